@@ -1,0 +1,1 @@
+"""loadshare_ros: grasp planning for load sharing in human-robot collaborative manipulation."""

@@ -1,0 +1,106 @@
+"""Rotations and frames: quaternions (x, y, z, w as in ROS) and skew matrices, batched."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices: ``skew(v) @ u == cross(v, u)``.
+
+    Args:
+        v: (..., 3) vectors.
+    Returns:
+        (..., 3, 3) skew-symmetric matrices.
+    """
+    v = np.asarray(v, dtype=float)
+    s = np.zeros(v.shape[:-1] + (3, 3))
+    s[..., 0, 1], s[..., 0, 2] = -v[..., 2], v[..., 1]
+    s[..., 1, 0], s[..., 1, 2] = v[..., 2], -v[..., 0]
+    s[..., 2, 0], s[..., 2, 1] = -v[..., 1], v[..., 0]
+    return s
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of unit quaternions.
+
+    Args:
+        q: (..., 4) quaternions (x, y, z, w); normalised here.
+    Returns:
+        (..., 3, 3) rotation matrices whose columns are the rotated frame's axes.
+    Raises:
+        ValueError: a quaternion has zero or non-finite norm.
+    """
+    q = np.asarray(q, dtype=float)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(n)) or np.any(n < 1e-12):
+        raise ValueError("quaternion with zero or non-finite norm")
+    x, y, z, w = np.moveaxis(q / n, -1, 0)
+    r = np.empty(q.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    r[..., 0, 1] = 2 * (x * y - z * w)
+    r[..., 0, 2] = 2 * (x * z + y * w)
+    r[..., 1, 0] = 2 * (x * y + z * w)
+    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    r[..., 1, 2] = 2 * (y * z - x * w)
+    r[..., 2, 0] = 2 * (x * z - y * w)
+    r[..., 2, 1] = 2 * (y * z + x * w)
+    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w, with w >= 0) of rotation matrices (..., 3, 3)."""
+    r = np.asarray(r, dtype=float)
+    m = r.reshape(-1, 3, 3)
+    # Shepperd's method: pick the largest of (w, x, y, z) per matrix for numerical stability.
+    diag = np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1)
+    trace = diag.sum(axis=1)
+    cand = np.stack([trace, diag[:, 0], diag[:, 1], diag[:, 2]], axis=1)
+    k = np.argmax(cand, axis=1)
+    q = np.empty((len(m), 4))
+    for case in range(4):
+        sel = k == case
+        if not np.any(sel):
+            continue
+        a = m[sel]
+        if case == 0:
+            s = 2 * np.sqrt(1 + trace[sel])
+            q[sel] = np.stack([(a[:, 2, 1] - a[:, 1, 2]) / s, (a[:, 0, 2] - a[:, 2, 0]) / s,
+                               (a[:, 1, 0] - a[:, 0, 1]) / s, s / 4], axis=1)
+        elif case == 1:
+            s = 2 * np.sqrt(1 + a[:, 0, 0] - a[:, 1, 1] - a[:, 2, 2])
+            q[sel] = np.stack([s / 4, (a[:, 0, 1] + a[:, 1, 0]) / s, (a[:, 0, 2] + a[:, 2, 0]) / s,
+                               (a[:, 2, 1] - a[:, 1, 2]) / s], axis=1)
+        elif case == 2:
+            s = 2 * np.sqrt(1 + a[:, 1, 1] - a[:, 0, 0] - a[:, 2, 2])
+            q[sel] = np.stack([(a[:, 0, 1] + a[:, 1, 0]) / s, s / 4, (a[:, 1, 2] + a[:, 2, 1]) / s,
+                               (a[:, 0, 2] - a[:, 2, 0]) / s], axis=1)
+        else:
+            s = 2 * np.sqrt(1 + a[:, 2, 2] - a[:, 0, 0] - a[:, 1, 1])
+            q[sel] = np.stack([(a[:, 0, 2] + a[:, 2, 0]) / s, (a[:, 1, 2] + a[:, 2, 1]) / s, s / 4,
+                               (a[:, 1, 0] - a[:, 0, 1]) / s], axis=1)
+    q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(r.shape[:-2] + (4,))
+
+
+def frame_from_z(z: np.ndarray, x_hint: np.ndarray | None = None) -> np.ndarray:
+    """A right-handed rotation whose z axis is ``z`` and whose x axis is closest to ``x_hint``.
+
+    Args:
+        z: (3,) direction (normalised here).
+        x_hint: (3,) preferred x direction; any direction not parallel to z (default: the one of
+            the unit axes least aligned with z).
+    Returns:
+        (3, 3) rotation matrix with columns x, y, z.
+    """
+    z = np.asarray(z, dtype=float)
+    z = z / np.linalg.norm(z)
+    if x_hint is None:
+        x_hint = np.eye(3)[np.argmin(np.abs(z))]
+    x = np.asarray(x_hint, dtype=float) - np.dot(x_hint, z) * z
+    if np.linalg.norm(x) < 1e-9:
+        x = np.eye(3)[np.argmin(np.abs(z))] - z[np.argmin(np.abs(z))] * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])

@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: parameters, QoS, topics, conversions and diagnostics around the core."""

@@ -1,0 +1,160 @@
+"""What every loadshare_ros node shares: QoS profiles, parameters from config dataclasses,
+diagnostics and the main entry point."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from loadshare_ros.core.params import param_specs
+
+NAMESPACE = "/loadshare"  # INTERFACES.md: every node starts here unless -r __ns:= says otherwise
+
+# Sensor data: best effort, keep only the newest frame, so a slow node drops stale clouds
+# instead of queueing them.
+SENSOR_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                        reliability=qos_profile_sensor_data.reliability,
+                        durability=qos_profile_sensor_data.durability)
+# Results: reliable and transient local, so late subscribers (RViz, other stacks, a restarted
+# node) receive the last value.
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+class LoadshareNode(Node):
+    """A node whose parameters are the fields of a core config dataclass.
+
+    Parameters are declared with their descriptions and ranges, validated by the dataclass at
+    start-up (an invalid value raises ``ValueError`` before the node does anything) and on every
+    change (an invalid change is rejected with the dataclass's reason, the old config stays).
+    Subclasses read ``self.config`` and may override ``on_config(config)`` to react to changes.
+    """
+
+    def __init__(self, name: str, config_cls: type, **kwargs: Any) -> None:
+        super().__init__(name, namespace=NAMESPACE, **kwargs)
+        self._config_cls = config_cls
+        self._specs = {s.name: s for s in param_specs(config_cls)}
+        for spec in self._specs.values():
+            self.declare_parameter(spec.name, _ros_value(spec.default), _descriptor(spec))
+        self.config = self._build({})
+        for spec in self._specs.values():
+            self.get_logger().info(f"{spec.name} = {getattr(self.config, spec.field)!r}")
+        self.diagnostics = Diagnostics(self)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def _build(self, changes: dict[str, Any]) -> Any:
+        values = {}
+        for spec in self._specs.values():
+            value = changes.get(spec.name, self.get_parameter(spec.name).value)
+            values[spec.field] = tuple(value) if isinstance(spec.default, tuple) else value
+        return self._config_cls(**values)
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in self._specs}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            config = self._build(changes)
+        except (ValueError, TypeError) as exc:
+            self.get_logger().error(f"rejected parameter change {changes}: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.config = config
+        self.get_logger().info(f"parameters changed: {changes}")
+        self.on_config(config)
+        return SetParametersResult(successful=True)
+
+    def on_config(self, config: Any) -> None:
+        """Called after a valid parameter change; ``self.config`` is already ``config``."""
+
+
+def _ros_value(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [float(v) for v in value]
+    return value
+
+
+def _descriptor(spec: Any) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=spec.doc)
+    if spec.choices:
+        desc.additional_constraints = f"one of {list(spec.choices)}"
+    elif isinstance(spec.default, bool) or spec.low is None or spec.high is None:
+        pass
+    elif isinstance(spec.default, int):
+        desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+    elif isinstance(spec.default, float):
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                        to_value=float(spec.high))]
+    return desc
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus for its node on /diagnostics and logs problems, throttled.
+
+    ``report(level, message, **values)`` publishes the status with every counter and value;
+    counters of errors and warnings accumulate for the life of the node.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.counts: dict[str, int] = {}
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counts[key] = self.counts.get(key, 0) + n
+
+    def report(self, level: bytes, message: str, **values: Any) -> None:
+        logger = self._node.get_logger()
+        if level == ERROR:
+            self.count("errors")
+            logger.error(message, throttle_duration_sec=1.0)
+        elif level == WARN:
+            self.count("warnings")
+            logger.warning(message, throttle_duration_sec=1.0)
+        status = DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(),
+                                  message=message, hardware_id="loadshare_ros")
+        items = {**{f"count.{k}": v for k, v in self.counts.items()}, **values}
+        status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in items.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(array)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """The Jazzy main: init, spin until Ctrl-C or shutdown, always clean up.
+
+    Returns:
+        The process exit code: 0, or 1 when the node could not start (invalid parameters).
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # a config dataclass rejected the start-up parameters
+        print(f"[FATAL] invalid parameters: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+

@@ -1,0 +1,31 @@
+"""ament_python build of loadshare_ros (colcon build, then ros2 run loadshare_ros <exe>)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "loadshare_ros"
+
+# One console script per executable of the public interface (INTERFACES.md in the README).
+EXECUTABLES = {
+    "qp_postplanner": "loadshare_ros.nodes.qp_postplanner:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="loadshare_ros maintainers",
+    maintainer_email="maintainers@loadshare.invalid",
+    description="Grasp planning for load sharing in human-robot collaborative lifting.",
+    license="BSD-3-Clause",
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+)
