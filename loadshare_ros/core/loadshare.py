@@ -487,11 +487,11 @@ def total_cost(system: NormalSystem, second_moment: np.ndarray) -> np.ndarray:
     lin = np.einsum("ji,jlk->ilk", t, b) + np.einsum("jik,jl->ilk", b, t)
     quad = np.einsum("jik,jlm->ilkm", b, b)
     coeffs = np.zeros((6, 10))
-    for e, (i, l) in enumerate(_SYM):
-        coeffs[e, 0] = t[:, i] @ t[:, l]
-        coeffs[e, 1:4] = lin[i, l]
-        coeffs[e, 4:] = [quad[i, l, k, m] + (quad[i, l, m, k] if k != m else 0.0) for k, m in _SYM]
-        if i != l:  # S^-1 is symmetric: off-diagonal entries count twice
+    for e, (i, k2) in enumerate(_SYM):
+        coeffs[e, 0] = t[:, i] @ t[:, k2]
+        coeffs[e, 1:4] = lin[i, k2]
+        coeffs[e, 4:] = [quad[i, k2, k, m] + (quad[i, k2, m, k] if k != m else 0.0) for k, m in _SYM]
+        if i != k2:  # S^-1 is symmetric: off-diagonal entries count twice
             coeffs[e] *= 2
     c = system.c
     monomials = np.vstack([np.ones((1, c.shape[1])), c, [c[k] * c[m] for k, m in _SYM]])
