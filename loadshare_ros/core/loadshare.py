@@ -294,12 +294,12 @@ def agent_wrenches(system: NormalSystem, wrench: np.ndarray) -> np.ndarray:
     """
     y_f, y_t = system.solve(wrench)
     positions = [p[:, None] for p in system.fixed] + [system.candidates]
-    out = np.empty((y_f.shape[1], len(system.agents), 6))
+    out = np.empty((len(system.agents), 6, y_f.shape[1]))  # filled component-major: contiguous
     for i, (agent, p) in enumerate(zip(system.agents, positions)):  # the few agents
         b, a = 1.0 / agent.effort**2, 1.0 / agent.omega**2
-        out[:, i, :3] = (b * (y_f + _cross(y_t, p))).T
-        out[:, i, 3:] = (b * a * y_t).T
-    return out
+        out[i, :3] = b * (y_f + _cross(y_t, p))
+        out[i, 3:] = b * a * y_t
+    return out.transpose(2, 0, 1)
 
 
 def equality_matrix(positions: np.ndarray) -> np.ndarray:
@@ -362,7 +362,7 @@ def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.nda
                      eps_rel=1e-10, max_iter=20000, polishing=True, verbose=False)
         if x0 is not None:
             solver.warm_start(x=x0)
-        result = solver.solve()
+        result = solver.solve(raise_error=False)
         if "infeasible" in result.info.status:
             return None
         x = result.x
@@ -459,17 +459,16 @@ def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarr
 
     ranked = ~(too_close | infeasible)
     costs = np.where(ranked, costs, np.inf)
-    wrench0[~ranked] = np.nan
     order = np.flatnonzero(ranked)
     order = order[np.argsort(costs[order])]
 
+    wc = wrench0.transpose(1, 2, 0)  # (n, 6, N): contiguous when the closed form made it
+    wc[:, :, ~ranked] = np.nan
     f_task = w[0, :3]
-    f_new = wrench0[:, -1, :3]
-    share = f_new @ f_task / (f_task @ f_task) if f_task @ f_task > 0 else np.full(n_cand, np.nan)
-    line = cand - fixed[0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        internal = 0.5 * np.einsum("ni,ni->n", wrench0[:, 0, :3] - f_new, line) \
-            / np.sqrt(np.einsum("ni,ni->n", line, line))
+        share = f_task @ wc[-1, :3] / (f_task @ f_task)
+        line = system.candidates - fixed[0][:, None]
+        internal = 0.5 * np.sum((wc[0, :3] - wc[-1, :3]) * line, axis=0) / np.sqrt(np.sum(line * line, axis=0))
     return Ranking(order, costs, wrench0, share, internal, too_close, infeasible, limited)
 
 

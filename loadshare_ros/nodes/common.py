@@ -10,6 +10,7 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -149,7 +150,8 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # a config dataclass rejected the start-up parameters
+    except (ValueError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
+        # the config dataclass, or rclpy's range check, rejected the start-up parameters
         print(f"[FATAL] invalid parameters: {exc}", file=sys.stderr)
         return 1
     finally:

@@ -1,0 +1,36 @@
+"""The node graph as plain data: read by launch/loadshare.launch.py and by loadshare_graph, so
+the two cannot drift apart. ROS-free (importable without rclpy or launch)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class NodeEntry(NamedTuple):
+    """One node of the graph.
+
+    Attributes:
+        executable: its name under ``ros2 run loadshare_ros``.
+        config: "module:Class" of the core config dataclass its parameters come from.
+        reads_camera: True for the node that subscribes the camera topic (remapped by the
+            launch file's ``camera_topic`` argument).
+    """
+
+    executable: str
+    config: str
+    reads_camera: bool = False
+
+
+NODES: tuple[NodeEntry, ...] = (
+    NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig"),
+)
+
+CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_proc convention
+
+
+def config_class(entry: NodeEntry) -> type:
+    """The config dataclass of a node entry."""
+    import importlib
+
+    module, name = entry.config.split(":")
+    return getattr(importlib.import_module(module), name)

@@ -1,0 +1,150 @@
+"""qp_postplanner: ranks the candidate grasps by the load-sharing QP and explains the ranking.
+
+Inputs (reliable, transient local): human_grasp, object_cog (PointStamped), grasp_candidates
+(PoseArray), support_plane (PoseStamped). It replans whenever one of them, or a parameter,
+changes. Outputs: ranked_grasps, ranked_costs, ranked_details, robot_wrench, human_wrench,
+markers, /diagnostics.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank
+from loadshare_ros.nodes import markers
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
+from loadshare_ros.nodes.conversions import (float_array, point_to_array, pose_array_from_arrays,
+                                             pose_array_to_arrays, pose_to_arrays, wrench_from_arrays)
+
+DETAIL_COLUMNS = ("cost", "robot_share", "internal_force", "candidate_index")
+
+
+class QpPostPlanner(LoadshareNode):
+    def __init__(self) -> None:
+        super().__init__("qp_postplanner", PostPlannerConfig)
+        self._inputs: dict[str, object] = {}
+        for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
+                                ("grasp_candidates", PoseArray), ("support_plane", PoseStamped)):
+            self.create_subscription(msg_type, topic, self._setter(topic), LATCHED_QOS)
+        self._pub_ranked = self.create_publisher(PoseArray, "ranked_grasps", LATCHED_QOS)
+        self._pub_costs = self.create_publisher(Float64MultiArray, "ranked_costs", LATCHED_QOS)
+        self._pub_details = self.create_publisher(Float64MultiArray, "ranked_details", LATCHED_QOS)
+        self._pub_robot = self.create_publisher(WrenchStamped, "robot_wrench", LATCHED_QOS)
+        self._pub_human = self.create_publisher(WrenchStamped, "human_wrench", LATCHED_QOS)
+        self._pub_markers = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._reset)
+        self.diagnostics.report(OK, "waiting for human_grasp, object_cog, grasp_candidates, "
+                                "support_plane")
+
+    def _setter(self, topic: str):
+        def callback(msg) -> None:
+            self._inputs[topic] = msg
+            self.replan()
+        return callback
+
+    def on_config(self, config: PostPlannerConfig) -> None:
+        self.replan()
+
+    def _reset(self, request, response):
+        self._inputs.clear()
+        response.success, response.message = True, "forgot all inputs"
+        self.diagnostics.report(OK, "reset: waiting for new inputs")
+        return response
+
+    def replan(self) -> None:
+        missing = [t for t in ("human_grasp", "object_cog", "grasp_candidates", "support_plane")
+                   if t not in self._inputs]
+        if missing:
+            self.diagnostics.report(OK, f"waiting for {', '.join(missing)}")
+            return
+        human, cog = self._inputs["human_grasp"], self._inputs["object_cog"]
+        cands, plane = self._inputs["grasp_candidates"], self._inputs["support_plane"]
+        frames = {m.header.frame_id for m in (human, cog, cands, plane)}
+        if len(frames) != 1:
+            self.diagnostics.report(ERROR, f"inputs in different frames {sorted(frames)}: not "
+                                    "ranking (loadshare_ros does not transform between frames)")
+            return
+        cand_pos, cand_quat = pose_array_to_arrays(cands)
+        try:
+            origin, axes = self._object_frame(cog, plane)
+            p_human = (point_to_array(human.point) - origin) @ axes
+            if not len(cand_pos):
+                raise LoadShareError("grasp_candidates is empty: nothing to rank")
+            if not np.all(np.isfinite(cand_quat)):
+                raise LoadShareError("grasp_candidates has non-finite orientations")
+            start = time.perf_counter()
+            config = self.config
+            ranking = rank(p_human[None], (cand_pos - origin) @ axes, config.wrenches(),
+                           [config.human()], config.robot(), config.cog_sigma,
+                           config.human_clearance, config.solver)
+            elapsed_ms = (time.perf_counter() - start) * 1e3
+        except (LoadShareError, ValueError) as exc:
+            self.diagnostics.report(ERROR, f"cannot rank: {exc}")
+            if not len(cand_pos):
+                self._publish_ranking(cands.header, cand_pos, cand_quat, None, None)
+            return
+        self._publish_ranking(cands.header, cand_pos, cand_quat, ranking, axes)
+        self._pub_markers.publish(markers.ranking_markers(
+            cands.header, point_to_array(human.point), origin, cand_pos, cand_quat, ranking,
+            config.human_clearance))
+        self._report(ranking, elapsed_ms)
+
+    @staticmethod
+    def _object_frame(cog: PointStamped, plane: PoseStamped) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's object frame: origin at the CoG, axes of the support plane (z = normal)."""
+        origin = point_to_array(cog.point)
+        _, quat = pose_to_arrays(plane.pose)
+        if not (np.all(np.isfinite(origin)) and np.all(np.isfinite(quat))):
+            raise LoadShareError("object_cog or support_plane is not finite")
+        return origin, quat_to_matrix(quat)
+
+    def _publish_ranking(self, header, cand_pos, cand_quat, ranking: Ranking | None,
+                         axes: np.ndarray | None) -> None:
+        order = ranking.order if ranking is not None else np.zeros(0, dtype=int)
+        self._pub_ranked.publish(pose_array_from_arrays(header, cand_pos[order], cand_quat[order]))
+        costs = ranking.costs[order] if ranking is not None else np.zeros(0)
+        self._pub_costs.publish(float_array(costs, ("rank",)))
+        if ranking is None:
+            self._pub_details.publish(float_array(np.zeros((0, len(DETAIL_COLUMNS))),
+                                                  ("rank", ",".join(DETAIL_COLUMNS))))
+            return
+        details = np.column_stack([costs, ranking.robot_share[order], ranking.internal_force[order],
+                                   order])
+        self._pub_details.publish(float_array(details, ("rank", ",".join(DETAIL_COLUMNS))))
+        if not len(order):
+            return
+        best = ranking.wrenches[order[0]] @ np.kron(np.eye(2), axes.T)  # object -> header frame
+        for pub, wrench in ((self._pub_human, best[0]), (self._pub_robot, best[-1])):
+            pub.publish(WrenchStamped(header=header, wrench=wrench_from_arrays(wrench[:3], wrench[3:])))
+
+    def _report(self, ranking: Ranking, elapsed_ms: float) -> None:
+        n, order = len(ranking.costs), ranking.order
+        values = dict(candidates=n, ranked=len(order), dropped_too_close=int(ranking.too_close.sum()),
+                      dropped_infeasible=int(ranking.infeasible.sum()),
+                      solved_with_limits=int(ranking.limited.sum()), rank_ms=elapsed_ms)
+        if not len(order):
+            self.diagnostics.report(WARN, f"no candidate of {n} can be ranked (too close to the "
+                                    "human or beyond the force limits)", **values)
+            return
+        best = order[0]
+        values.update(best_index=int(best), best_cost=float(ranking.costs[best]),
+                      best_robot_share=float(ranking.robot_share[best]))
+        self.diagnostics.report(OK, f"ranked {len(order)} of {n} candidates; best #{best} cost "
+                                f"{ranking.costs[best]:.4g}, robot share "
+                                f"{ranking.robot_share[best]:.2f}", **values)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(QpPostPlanner, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

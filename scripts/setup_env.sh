@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Create or refresh the project's venv (.venv, or $LOADSHARE_VENV) on a Debian/Ubuntu machine:
+# Debian's libraries that open3d needs, then the pinned Python dependencies of requirements.txt.
+# Re-running is cheap: pip runs again only when requirements.txt changed.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+venv=${LOADSHARE_VENV:-$root/.venv}
+
+missing=()
+for pkg in libusb-1.0-0 libgl1 libgomp1; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing Debian packages: ${missing[*]}"
+  sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+stamp="$venv/.loadshare-requirements.sha256"
+want=$(sha256sum "$root/requirements.txt" | cut -d' ' -f1)
+if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
+  echo "installing Python dependencies into $venv (about a minute)"
+  # (pip's notes about absent local index folders of the machine are noise here)
+  "$venv/bin/python" -m pip install -q --upgrade pip 2> >(grep -v "^WARNING: Location" >&2)
+  "$venv/bin/python" -m pip install -q -r "$root/requirements.txt" 2> >(grep -v "^WARNING: Location" >&2)
+  echo "$want" > "$stamp"
+fi

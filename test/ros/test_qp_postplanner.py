@@ -1,0 +1,186 @@
+"""qp_postplanner as a real node in its own process, over real DDS on loopback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import spin_until
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
+from loadshare_ros.core.loadshare import PostPlannerConfig, rank
+from loadshare_ros.nodes.common import LATCHED_QOS
+from loadshare_ros.nodes.conversions import pose_array_from_arrays, pose_from_arrays
+
+FRAME = "camera_depth_optical_frame"
+# A table seen by the camera: the support normal is -y (up) in the optical frame, tilted.
+AXES = frame_from_z(np.array([0.0, -0.8, -0.6]), x_hint=np.array([1.0, 0.0, 0.0]))
+COG = np.array([0.1, 0.2, 2.0])
+HUMAN = COG + AXES @ np.array([0.35, 0.05, 0.02])
+
+
+def candidates(n: int = 12, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    local = np.column_stack([rng.uniform(-0.4, 0.4, n), rng.uniform(-0.3, 0.3, n), np.full(n, 0.02)])
+    quat = np.tile(matrix_to_quat(AXES @ np.diag([1.0, -1.0, -1.0])), (n, 1))
+    return COG + local @ AXES.T, quat
+
+
+class Inputs:
+    """Publishes the post-planner's four inputs from the test's node."""
+
+    def __init__(self, node):
+        self.node = node
+        self.human = node.create_publisher(PointStamped, "/loadshare/human_grasp", LATCHED_QOS)
+        self.cog = node.create_publisher(PointStamped, "/loadshare/object_cog", LATCHED_QOS)
+        self.cands = node.create_publisher(PoseArray, "/loadshare/grasp_candidates", LATCHED_QOS)
+        self.plane = node.create_publisher(PoseStamped, "/loadshare/support_plane", LATCHED_QOS)
+
+    def header(self, frame: str = FRAME):
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.header.stamp.sec = 7
+        return msg.header
+
+    def point(self, pub, p, frame=FRAME):
+        msg = PointStamped(header=self.header(frame))
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in p)
+        pub.publish(msg)
+
+    def publish_all(self, cand_pos, cand_quat, human=HUMAN, frame=FRAME):
+        self.plane.publish(PoseStamped(header=self.header(), pose=pose_from_arrays(
+            COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))
+        self.point(self.cog, COG)
+        self.point(self.human, human)
+        self.cands.publish(pose_array_from_arrays(self.header(frame), cand_pos, cand_quat))
+
+
+class Outputs:
+    def __init__(self, node, qos=LATCHED_QOS):
+        self.ranked, self.costs, self.details, self.robot, self.markers = [], [], [], [], []
+        self.diag: list[DiagnosticStatus] = []
+        node.create_subscription(PoseArray, "/loadshare/ranked_grasps", self.ranked.append, qos)
+        node.create_subscription(Float64MultiArray, "/loadshare/ranked_costs", self.costs.append, qos)
+        node.create_subscription(Float64MultiArray, "/loadshare/ranked_details", self.details.append, qos)
+        node.create_subscription(WrenchStamped, "/loadshare/robot_wrench", self.robot.append, qos)
+        node.create_subscription(MarkerArray, "/loadshare/markers", self.markers.append, qos)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+
+    def _on_diag(self, msg):
+        self.diag.extend(s for s in msg.status if s.name.endswith("qp_postplanner"))
+
+    def errors(self):
+        return [s.message for s in self.diag if s.level == DiagnosticStatus.ERROR]
+
+
+def expected_ranking(cand_pos, human=HUMAN, config=PostPlannerConfig()):
+    return rank(((human - COG) @ AXES)[None], (cand_pos - COG) @ AXES, config.wrenches(),
+                [config.human()], config.robot(), config.cog_sigma, config.human_clearance)
+
+
+def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node):
+    node_proc = start_node("qp_postplanner")
+    inputs = Inputs(ros_node)
+    out = Outputs(ros_node)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+    inputs.publish_all(cand_pos, cand_quat)
+    assert spin_until(ros_node, lambda: out.ranked and out.costs and out.details and out.robot
+                      and out.markers)
+
+    ref = expected_ranking(cand_pos)
+    ranked = np.array([[p.position.x, p.position.y, p.position.z] for p in out.ranked[-1].poses])
+    np.testing.assert_allclose(ranked, cand_pos[ref.order], atol=1e-9)
+    costs = np.array(out.costs[-1].data)
+    np.testing.assert_allclose(costs, ref.costs[ref.order], rtol=1e-9)
+    assert np.all(np.diff(costs) >= 0)
+    assert len(ref.order) < len(cand_pos) or np.all(~ref.too_close)
+    details = np.array(out.details[-1].data).reshape(-1, 4)
+    np.testing.assert_allclose(details[:, 1], ref.robot_share[ref.order], rtol=1e-9)
+    np.testing.assert_array_equal(details[:, 3], ref.order)
+    assert out.ranked[-1].header.frame_id == FRAME and out.ranked[-1].header.stamp.sec == 7
+    # The robot's wrench, back in the camera frame: its force along the support normal is its
+    # share of the weight.
+    f = out.robot[-1].wrench.force
+    lift = np.array([f.x, f.y, f.z]) @ AXES[:, 2]
+    assert lift == pytest.approx(ref.robot_share[ref.order[0]] * 9.81, rel=1e-6)
+
+    # A late subscriber (RViz, another stack) still gets the last ranking and markers.
+    late = Outputs(ros_node)
+    assert spin_until(ros_node, lambda: late.ranked and late.markers and late.costs)
+    assert len(late.ranked[-1].poses) == len(ref.order)
+    kinds = {m.type for m in late.markers[-1].markers}
+    assert {2, 1, 0} <= kinds  # spheres, cubes (candidates) and arrows (best's axes)
+    assert node_proc.stop() == 0
+
+
+def test_bad_inputs_are_reported_and_the_next_good_input_is_ranked(ros_node, start_node):
+    start_node("qp_postplanner")
+    inputs = Inputs(ros_node)
+    out = Outputs(ros_node)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+
+    inputs.publish_all(cand_pos, cand_quat, human=np.array([np.nan, 0.0, 1.0]))
+    assert spin_until(ros_node, lambda: any("non-finite" in m for m in out.errors()))
+    assert not out.ranked
+
+    inputs.publish_all(cand_pos, cand_quat, frame="other_frame")
+    assert spin_until(ros_node, lambda: any("different frames" in m for m in out.errors()))
+
+    inputs.publish_all(cand_pos[:0], cand_quat[:0])
+    assert spin_until(ros_node, lambda: any("empty" in m for m in out.errors()))
+    assert spin_until(ros_node, lambda: out.ranked and not out.ranked[-1].poses)
+
+    inputs.publish_all(cand_pos, cand_quat)
+    ref = expected_ranking(cand_pos)
+    assert spin_until(ros_node, lambda: out.ranked and len(out.ranked[-1].poses) == len(ref.order)
+                      and out.costs and len(out.costs[-1].data) == len(ref.order))
+    np.testing.assert_allclose(np.array(out.costs[-1].data), ref.costs[ref.order], rtol=1e-9)
+
+
+def _set(ros_node, client, name, value: ParameterValue):
+    request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
+    future = client.call_async(request)
+    assert spin_until(ros_node, future.done)
+    return future.result().results[0]
+
+
+def test_parameter_changes_are_validated_and_replan(ros_node, start_node):
+    start_node("qp_postplanner")
+    inputs = Inputs(ros_node)
+    out = Outputs(ros_node)
+    client = ros_node.create_client(SetParameters, "/loadshare/qp_postplanner/set_parameters")
+    assert client.wait_for_service(timeout_sec=20)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+    inputs.publish_all(cand_pos, cand_quat)
+    assert spin_until(ros_node, lambda: out.costs)
+
+    bad = _set(ros_node, client, "epsilon", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                            double_value=-1.0))
+    assert not bad.successful and "epsilon" in bad.reason
+    bad = _set(ros_node, client, "task", ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                         string_value="dance"))
+    assert not bad.successful and "task" in bad.reason
+
+    n_before = len(out.costs)
+    good = _set(ros_node, client, "epsilon", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                             double_value=0.5))
+    assert good.successful
+    assert spin_until(ros_node, lambda: len(out.costs) > n_before)
+    ref = expected_ranking(cand_pos, config=PostPlannerConfig(epsilon=0.5))
+    np.testing.assert_allclose(np.array(out.costs[-1].data), ref.costs[ref.order], rtol=1e-9)
+
+
+def test_invalid_start_up_parameters_fail_loudly(start_node):
+    proc = start_node("qp_postplanner", "-p", "mass:=-2.0")
+    assert proc.proc.wait(timeout=30) == 1
+    proc.stop()
+    assert "mass" in proc.output

@@ -1,0 +1,54 @@
+"""config/loadshare.yaml mirrors the core's config defaults; setup.py installs every node."""
+
+from __future__ import annotations
+
+import ast
+
+import pytest
+import yaml
+from conftest import PARAMS_FILE, ROOT
+
+from loadshare_ros.core.params import param_specs
+from loadshare_ros.node_table import NODES, config_class
+
+
+def yaml_sections() -> dict[str, dict]:
+    data = yaml.safe_load(PARAMS_FILE.read_text())
+    return {key.split("/")[-1]: value["ros__parameters"] for key, value in data.items()}
+
+
+@pytest.mark.parametrize("entry", NODES, ids=[n.executable for n in NODES])
+def test_yaml_values_equal_the_dataclass_defaults(entry):
+    section = yaml_sections()[entry.executable]
+    specs = param_specs(config_class(entry))
+    assert set(section) == {s.name for s in specs}
+    for spec in specs:
+        value, expected = section[spec.name], spec.default
+        if isinstance(expected, tuple):
+            value, expected = tuple(value), expected
+        assert value == expected, spec.name
+        # rclpy refuses a params-file int for a double parameter: 1.0 must be written 1.0
+        for v, e in zip(*(x if isinstance(x, tuple) else (x,) for x in (value, expected))):
+            assert type(v) is type(e), f"{spec.name}: YAML {v!r} is not a {type(e).__name__}"
+
+
+def test_every_node_in_the_table_is_a_console_script():
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    executables = next(node.value for node in ast.walk(tree) if isinstance(node, ast.Assign)
+                       and getattr(node.targets[0], "id", "") == "EXECUTABLES")
+    names = {k.value for k in executables.keys}
+    assert {n.executable for n in NODES} <= names
+    for name, target in zip(names, executables.values):
+        module = target.value.split(":")[0]
+        assert (ROOT / (module.replace(".", "/") + ".py")).exists(), name
+
+
+def test_the_core_never_imports_ros():
+    for path in (ROOT / "loadshare_ros" / "core").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            for name in names:
+                root = name.split(".")[0]
+                assert root not in {"rclpy", "rosidl_runtime_py"} and not root.endswith("_msgs") \
+                    and root not in {"std_srvs", "builtin_interfaces"}, f"{path.name} imports {name}"
