@@ -28,6 +28,16 @@ NODES: tuple[NodeEntry, ...] = (
 CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_proc convention
 
 
+NAMESPACE = "/loadshare"  # INTERFACES.md: every node starts here unless -r __ns:= says otherwise
+
+
+def launch_nodes() -> list[dict]:
+    """What the launch file starts: one dict per node (executable, namespace, the camera topic
+    to remap or None)."""
+    return [{"executable": n.executable, "namespace": NAMESPACE,
+             "camera_remap": CAMERA_TOPIC if n.reads_camera else None} for n in NODES]
+
+
 def config_class(entry: NodeEntry) -> type:
     """The config dataclass of a node entry."""
     import importlib

@@ -468,7 +468,8 @@ def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarr
     with np.errstate(invalid="ignore", divide="ignore"):
         share = f_task @ wc[-1, :3] / (f_task @ f_task)
         line = system.candidates - fixed[0][:, None]
-        internal = 0.5 * np.sum((wc[0, :3] - wc[-1, :3]) * line, axis=0) / np.sqrt(np.sum(line * line, axis=0))
+        internal = 0.5 * np.sum((wc[0, :3] - wc[-1, :3]) * line, axis=0) \
+            / np.sqrt(np.sum(line * line, axis=0))
     return Ranking(order, costs, wrench0, share, internal, too_close, infeasible, limited)
 
 

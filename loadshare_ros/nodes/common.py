@@ -16,8 +16,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from loadshare_ros.core.params import param_specs
-
-NAMESPACE = "/loadshare"  # INTERFACES.md: every node starts here unless -r __ns:= says otherwise
+from loadshare_ros.node_table import NAMESPACE
 
 # Sensor data: best effort, keep only the newest frame, so a slow node drops stale clouds
 # instead of queueing them.

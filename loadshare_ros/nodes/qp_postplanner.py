@@ -21,8 +21,14 @@ from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank
 from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
-from loadshare_ros.nodes.conversions import (float_array, point_to_array, pose_array_from_arrays,
-                                             pose_array_to_arrays, pose_to_arrays, wrench_from_arrays)
+from loadshare_ros.nodes.conversions import (
+    float_array,
+    point_to_array,
+    pose_array_from_arrays,
+    pose_array_to_arrays,
+    pose_to_arrays,
+    wrench_from_arrays,
+)
 
 DETAIL_COLUMNS = ("cost", "robot_share", "internal_force", "candidate_index")
 

@@ -79,7 +79,8 @@ class Outputs:
         return [s.message for s in self.diag if s.level == DiagnosticStatus.ERROR]
 
 
-def expected_ranking(cand_pos, human=HUMAN, config=PostPlannerConfig()):
+def expected_ranking(cand_pos, human=HUMAN, config=None):
+    config = config or PostPlannerConfig()
     return rank(((human - COG) @ AXES)[None], (cand_pos - COG) @ AXES, config.wrenches(),
                 [config.human()], config.robot(), config.cog_sigma, config.human_clearance)
 

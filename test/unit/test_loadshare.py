@@ -8,9 +8,17 @@ import numpy as np
 import pytest
 from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 
-from loadshare_ros.core.loadshare import (GRAVITY, Agent, LoadShareError, PostPlannerConfig,
-                                          cost_matrix, equality_matrix, lift_wrench, rank,
-                                          solve_qp)
+from loadshare_ros.core.loadshare import (
+    GRAVITY,
+    Agent,
+    LoadShareError,
+    PostPlannerConfig,
+    cost_matrix,
+    equality_matrix,
+    lift_wrench,
+    rank,
+    solve_qp,
+)
 
 HUMAN, ROBOT = Agent(1.0, 5.0), Agent(1.0, 5.0)
 
