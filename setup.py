@@ -9,6 +9,7 @@ PACKAGE = "loadshare_ros"
 # One console script per executable of the public interface (INTERFACES.md in the README).
 EXECUTABLES = {
     "qp_postplanner": "loadshare_ros.nodes.qp_postplanner:main",
+    "loadshare_graph": "loadshare_ros.graph:main",
 }
 
 setup(

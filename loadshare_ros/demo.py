@@ -20,10 +20,11 @@ import yaml
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped
 from std_msgs.msg import Float64MultiArray
 
+from loadshare_ros.node_table import share_dir
 from loadshare_ros.nodes.common import LATCHED_QOS
 from loadshare_ros.nodes.conversions import pose_array_from_arrays, pose_from_arrays
 
-SHARE = Path(__file__).resolve().parents[1] / "config"
+SHARE = share_dir() / "config"
 
 
 def publish_scene(node, scene: dict) -> list:

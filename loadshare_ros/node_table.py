@@ -3,6 +3,7 @@ the two cannot drift apart. ROS-free (importable without rclpy or launch)."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import NamedTuple
 
 
@@ -44,3 +45,14 @@ def config_class(entry: NodeEntry) -> type:
 
     module, name = entry.config.split(":")
     return getattr(importlib.import_module(module), name)
+
+
+def share_dir() -> Path:
+    """The package's share directory (config/, launch/, urdf/): the installed one when the
+    package is in the ament index, else the source tree."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        return Path(get_package_share_directory("loadshare_ros"))
+    except (ImportError, PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH at all
+        return Path(__file__).resolve().parents[1]

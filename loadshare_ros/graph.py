@@ -1,0 +1,179 @@
+"""loadshare_graph: start the whole node graph, optionally play a recording into it, wait for the
+decision, print a summary and write a report.
+
+Each node of ``node_table.NODES`` runs in its own process, as ``ros2 run`` would start it (or,
+with ``--composed``, all in this process on a multi-threaded executor), with the parameter file.
+Every child process is stopped on success, on timeout and on Ctrl-C: each gets SIGINT, then
+SIGKILL after a grace period, by process group, so none is orphaned.
+
+    loadshare_graph [--bag bags/table_pose1] [--report out.png] [--timeout 120] [--composed]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from loadshare_ros.node_table import NODES, NodeEntry, share_dir
+
+
+def node_command(entry: NodeEntry, params_file: Path, ros_args: list[str]) -> list[str]:
+    """The command line of one node, as ``ros2 run loadshare_ros <executable>`` would run it."""
+    return [sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}", "--ros-args",
+            "--params-file", str(params_file), *ros_args]
+
+
+class Processes:
+    """Child processes, each in its own process group, stopped together."""
+
+    def __init__(self) -> None:
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, name: str, cmd: list[str], env: dict[str, str] | None = None,
+              quiet: bool = True) -> subprocess.Popen:
+        out = subprocess.DEVNULL if quiet else None
+        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=out, start_new_session=True)
+        self.procs.append((name, proc))
+        return proc
+
+    def stop(self, grace: float = 10.0) -> dict[str, int]:
+        for _, proc in self.procs:
+            if proc.poll() is None:
+                _signal_group(proc, signal.SIGINT)
+        deadline = time.monotonic() + grace
+        codes = {}
+        for name, proc in self.procs:
+            try:
+                proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(proc, signal.SIGKILL)
+                proc.wait()
+            codes[name] = proc.returncode
+        self.procs.clear()
+        return codes
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def node_parameter(params_file: Path, node: str, name: str, default):
+    """One parameter of a node from a ROS parameter file (``/**/node:`` sections)."""
+    import yaml
+
+    for key, section in (yaml.safe_load(params_file.read_text()) or {}).items():
+        if key.rsplit("/", 1)[-1] == node:
+            return section.get("ros__parameters", {}).get(name, default)
+    return default
+
+
+def composed_nodes(entries: tuple[NodeEntry, ...]) -> list:
+    """One instance of each node's LoadshareNode subclass, for a single-process executor."""
+    from loadshare_ros.nodes.common import LoadshareNode
+
+    nodes = []
+    for entry in entries:
+        module = importlib.import_module(f"loadshare_ros.nodes.{entry.executable}")
+        cls = next(c for _, c in inspect.getmembers(module, inspect.isclass)
+                   if issubclass(c, LoadshareNode) and c is not LoadshareNode
+                   and c.__module__ == module.__name__)
+        nodes.append(cls())
+    return nodes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bag", type=Path, help="a rosbag2 recording to play into the graph")
+    parser.add_argument("--rate", type=float, default=1.0, help="bag playback rate")
+    parser.add_argument("--params-file", type=Path, default=share_dir() / "config" / "loadshare.yaml")
+    parser.add_argument("--report", type=Path, help="write the decision's PNG report here")
+    parser.add_argument("--timeout", type=float, default=120.0, help="give up after this many s")
+    parser.add_argument("--composed", action="store_true",
+                        help="run every node in this process on a multi-threaded executor")
+    parser.add_argument("--camera-topic", default=None, help="remap /camera/depth/points")
+    parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(share_dir() / "config" / "fastdds_shm.xml"))
+
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+
+    from loadshare_ros.observer import Observer, wants
+
+    procs = Processes()
+    rclpy.init(args=["--ros-args", "--params-file", str(args.params_file)] if args.composed else None)
+    observer = Observer(expect=wants(NODES))
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(observer)
+    composed = []
+    interrupted = threading.Event()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+
+    def on_sigint(signum, frame):  # Ctrl-C or SIGTERM: stop waiting, clean up below
+        interrupted.set()
+
+    old_int = signal.signal(signal.SIGINT, on_sigint)
+    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    try:
+        remaps = ["-r", f"/camera/depth/points:={args.camera_topic}"] if args.camera_topic else []
+        if args.composed:
+            composed = composed_nodes(NODES)
+            for node in composed:
+                executor.add_node(node)
+        else:
+            for entry in NODES:
+                procs.start(entry.executable, node_command(entry, args.params_file,
+                                                           remaps if entry.reads_camera else []),
+                            quiet=not args.verbose)
+        spinner.start()
+        if not observer.wait_for_graph(timeout=30.0, interrupted=interrupted):
+            if interrupted.is_set():
+                return 130
+            print("the nodes did not come up within 30 s", file=sys.stderr)
+            return 2
+        if args.bag is not None:
+            player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", str(args.bag),
+                      "--rate", str(args.rate)]
+            if args.camera_topic:
+                player += ["--remap", f"/camera/depth/points:={args.camera_topic}"]
+            procs.start("bag_player", player, quiet=not args.verbose)
+        done = observer.wait_for_decision(timeout=args.timeout, interrupted=interrupted)
+        time.sleep(0.5)  # latched outputs matched later than the decision still arrive
+        print(observer.summary())
+        if args.report is not None and observer.has_ranking():
+            from loadshare_ros.report import write_report
+
+            write_report(observer.snapshot(), args.report,
+                         epsilon=node_parameter(args.params_file, "qp_postplanner", "epsilon", 1.0))
+            print(f"report written to {args.report}")
+        if interrupted.is_set():
+            return 130
+        if not done:
+            print(f"no decision within {args.timeout:.0f} s", file=sys.stderr)
+            return 1
+        return 0
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+        procs.stop()
+        executor.shutdown()
+        if spinner.is_alive():
+            spinner.join(timeout=5.0)
+        for node in [observer, *composed]:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""An rclpy node that listens to every output of the graph, like RViz or another stack would, and
+keeps the latest of each: what loadshare_graph summarises and reports."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from loadshare_ros.node_table import NAMESPACE, NodeEntry
+from loadshare_ros.nodes.common import LATCHED_QOS
+from loadshare_ros.nodes.conversions import point_to_array, pose_array_to_arrays, pose_stamped_to_arrays
+
+# topic -> (type, the node that publishes it)
+OUTPUTS = {
+    "support_plane": (PoseStamped, "cloud_filter"),
+    "object_cloud": (PointCloud2, "human_grasp_detector"),
+    "object_cog": (PointStamped, "human_grasp_detector"),
+    "human_grasp": (PointStamped, "human_grasp_detector"),
+    "grasp_candidates": (PoseArray, "ega_preplanner"),
+    "ranked_grasps": (PoseArray, "qp_postplanner"),
+    "ranked_costs": (Float64MultiArray, "qp_postplanner"),
+    "ranked_details": (Float64MultiArray, "qp_postplanner"),
+    "robot_wrench": (WrenchStamped, "qp_postplanner"),
+    "selected_grasp": (PoseStamped, "arm_executor"),
+    "joint_trajectory": (JointTrajectory, "arm_executor"),
+    "expected_wrench": (WrenchStamped, "arm_executor"),
+}
+
+
+def wants(nodes: tuple[NodeEntry, ...]) -> tuple[str, ...]:
+    """The outputs that mark the end of a run of these nodes: the trajectory when the executor
+    runs, else the ranking."""
+    names = {n.executable for n in nodes}
+    return ("selected_grasp", "joint_trajectory") if "arm_executor" in names else ("ranked_details",)
+
+
+class Observer(Node):
+    def __init__(self, expect: tuple[str, ...]) -> None:
+        super().__init__("loadshare_observer", namespace=NAMESPACE)
+        self.expect = expect
+        self._lock = threading.Lock()
+        self._latest: dict[str, object] = {}
+        self._received_at: dict[str, float] = {}
+        self.diagnostics: dict[str, tuple[int, str, dict[str, str]]] = {}
+        for topic, (msg_type, _) in OUTPUTS.items():
+            self.create_subscription(msg_type, topic, self._keeper(topic), LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+
+    def _keeper(self, topic: str):
+        def keep(msg) -> None:
+            with self._lock:
+                self._latest[topic] = msg
+                self._received_at[topic] = time.monotonic()
+        return keep
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            for status in msg.status:
+                if status.name.startswith(NAMESPACE + "/"):
+                    name = status.name.rsplit("/", 1)[-1]
+                    self.diagnostics[name] = (status.level[0] if isinstance(status.level, bytes)
+                                              else int(status.level), status.message,
+                                              {kv.key: kv.value for kv in status.values})
+
+    def wait_for_graph(self, timeout: float, interrupted: threading.Event, nodes=None) -> bool:
+        """Wait until every node of the table is on the graph."""
+        from loadshare_ros.node_table import NODES
+
+        wanted = {n.executable for n in (nodes or NODES)}
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not interrupted.is_set():
+            present = {name for name, ns in self.get_node_names_and_namespaces() if ns == NAMESPACE}
+            if wanted <= present:
+                return True
+            time.sleep(0.1)
+        return False
+
+    def wait_for_decision(self, timeout: float, interrupted: threading.Event) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not interrupted.is_set():
+            with self._lock:
+                if all(t in self._latest for t in self.expect):
+                    return True
+            time.sleep(0.05)
+        return False
+
+    def has_ranking(self) -> bool:
+        with self._lock:
+            return "ranked_details" in self._latest
+
+    def snapshot(self) -> dict:
+        """The latest outputs as numpy arrays (absent ones left out)."""
+        with self._lock:
+            latest = dict(self._latest)
+            diagnostics = dict(self.diagnostics)
+        snap: dict[str, object] = {"diagnostics": diagnostics}
+        for topic in ("object_cog", "human_grasp"):
+            if topic in latest:
+                snap[topic] = point_to_array(latest[topic].point)
+        if "support_plane" in latest:
+            snap["support_plane"] = pose_stamped_to_arrays(latest["support_plane"])
+        for topic in ("grasp_candidates", "ranked_grasps"):
+            if topic in latest:
+                snap[topic] = pose_array_to_arrays(latest[topic])
+        for topic in ("ranked_costs", "ranked_details"):
+            if topic in latest:
+                snap[topic] = np.asarray(latest[topic].data)
+        if "selected_grasp" in latest:
+            snap["selected_grasp"] = pose_stamped_to_arrays(latest["selected_grasp"])
+        if "joint_trajectory" in latest:
+            traj = latest["joint_trajectory"]
+            snap["joint_trajectory"] = (list(traj.joint_names),
+                                        np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                                                  for p in traj.points]),
+                                        np.array([p.positions for p in traj.points]))
+        if "object_cloud" in latest:
+            from loadshare_ros.nodes.conversions import cloud_to_xyz
+
+            xyz = cloud_to_xyz(latest["object_cloud"]).reshape(-1, 3)
+            snap["object_cloud"] = xyz[np.all(np.isfinite(xyz), axis=1)]
+        return snap
+
+    def summary(self) -> str:
+        """What the graph decided and why, for a terminal."""
+        snap = self.snapshot()
+        lines = ["loadshare_ros decision", "======================"]
+        fmt = lambda p: "(" + ", ".join(f"{v:.3f}" for v in p) + ") m"  # noqa: E731
+        for key, label in (("object_cog", "centre of gravity"), ("human_grasp", "human grasp")):
+            lines.append(f"{label:18s}: {fmt(snap[key]) if key in snap else 'not received'}")
+        if "grasp_candidates" in snap:
+            lines.append(f"{'candidates':18s}: {len(snap['grasp_candidates'][0])}")
+        details = snap.get("ranked_details")
+        if details is not None and len(details):
+            rows = details.reshape(-1, 4)
+            lines.append(f"{'ranked':18s}: {len(rows)} (best first)")
+            lines.append("   rank  cand      cost  robot share")
+            for r, (cost, share, _, idx) in enumerate(rows[:5]):
+                lines.append(f"   {r:4d}  {int(idx):4d}  {cost:8.3f}  {share:10.1%}")
+        else:
+            lines.append(f"{'ranked':18s}: none")
+        if "selected_grasp" in snap:
+            pos, _ = snap["selected_grasp"]
+            lines.append(f"{'selected grasp':18s}: {fmt(pos)}")
+        for name, (level, message, _) in sorted(snap["diagnostics"].items()):
+            lines.append(f"[{('OK', 'WARN', 'ERROR', 'STALE')[min(level, 3)]:5s}] {name}: {message}")
+        return "\n".join(lines)
