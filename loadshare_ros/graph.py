@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import inspect
+import json
 import os
 import signal
 import subprocess
@@ -21,6 +22,8 @@ import sys
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 from loadshare_ros.node_table import NODES, NodeEntry, share_dir
 
@@ -68,6 +71,19 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
         pass
 
 
+def to_json(value):
+    """A snapshot (nested dicts, tuples and numpy arrays) as plain JSON values."""
+    if isinstance(value, dict):
+        return {k: to_json(v) for k, v in value.items() if k != "object_cloud"}
+    if isinstance(value, (list, tuple)):
+        return [to_json(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
 def node_parameter(params_file: Path, node: str, name: str, default):
     """One parameter of a node from a ROS parameter file (``/**/node:`` sections)."""
     import yaml
@@ -98,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=1.0, help="bag playback rate")
     parser.add_argument("--params-file", type=Path, default=share_dir() / "config" / "loadshare.yaml")
     parser.add_argument("--report", type=Path, help="write the decision's PNG report here")
+    parser.add_argument("--json", type=Path, help="write the decision's outputs here as JSON")
     parser.add_argument("--timeout", type=float, default=120.0, help="give up after this many s")
     parser.add_argument("--composed", action="store_true",
                         help="run every node in this process on a multi-threaded executor")
@@ -157,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
             write_report(observer.snapshot(), args.report,
                          epsilon=node_parameter(args.params_file, "qp_postplanner", "epsilon", 1.0))
             print(f"report written to {args.report}")
+        if args.json is not None:
+            args.json.write_text(json.dumps(to_json(observer.snapshot()), indent=1))
         if interrupted.is_set():
             return 130
         if not done:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
-from conftest import spin_until
+from conftest import ROOT, spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -185,3 +188,22 @@ def test_invalid_start_up_parameters_fail_loudly(start_node):
     assert proc.proc.wait(timeout=30) == 1
     proc.stop()
     assert "mass" in proc.output
+
+
+def test_readme_listener_example_receives_the_ranking(ros_node, start_node):
+    """examples/ranked_grasps_listener.py, as the README shows it, started after the ranking."""
+    start_node("qp_postplanner")
+    inputs = Inputs(ros_node)
+    out = Outputs(ros_node)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+    inputs.publish_all(cand_pos, cand_quat)
+    assert spin_until(ros_node, lambda: out.costs)
+    ref = expected_ranking(cand_pos)
+    listener = subprocess.run([sys.executable, str(ROOT / "examples" / "ranked_grasps_listener.py"),
+                               "--once"], capture_output=True, text=True, timeout=60)
+    assert listener.returncode == 0, listener.stderr
+    best = cand_pos[ref.order[0]]
+    assert f"{len(ref.order)} grasps in {FRAME}" in listener.stdout
+    assert f"best at ({best[0]:.3f}, {best[1]:.3f}, {best[2]:.3f})" in listener.stdout
+    assert f"cost {ref.costs[ref.order[0]]:.3f}" in listener.stdout
