@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import array
+
 import numpy as np
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
+from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from loadshare_ros.core.pointcloud import CloudBuffer, Field, cloud_view, openni_buffer, xyz_buffer, xyz_view
 
 
 def point_to_array(p: Point) -> np.ndarray:
@@ -66,3 +71,66 @@ def float_array(values: np.ndarray, labels: tuple[str, ...] = ()) -> Float64Mult
 def stamp_ns(stamp) -> int:
     """builtin_interfaces/Time as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def cloud_fields(msg: PointCloud2) -> tuple[Field, ...]:
+    """The fields of a PointCloud2 as plain ``Field`` values."""
+    return tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
+
+
+def cloud_to_array(msg: PointCloud2, require: tuple[str, ...] = ("x", "y", "z")) -> np.ndarray:
+    """Zero-copy (height, width) structured view of a PointCloud2's data, any layout.
+
+    Raises:
+        CloudLayoutError: the layout does not describe the data (see core.pointcloud).
+    """
+    return cloud_view(cloud_fields(msg), msg.point_step, msg.row_step, msg.height, msg.width,
+                      msg.is_bigendian, msg.data, require)
+
+
+def cloud_to_xyz(msg: PointCloud2) -> np.ndarray:
+    """(height, width, 3) float32 coordinates [m] of a PointCloud2 (zero-copy where possible).
+
+    Raises:
+        CloudLayoutError: see ``cloud_to_array``.
+    """
+    return xyz_view(cloud_to_array(msg))
+
+
+def cloud_from_buffer(header, buf: CloudBuffer) -> PointCloud2:
+    """A PointCloud2 message holding ``buf`` (one copy of the bytes)."""
+    msg = PointCloud2(header=header, height=buf.height, width=buf.width, point_step=buf.point_step,
+                      row_step=buf.row_step, is_bigendian=buf.is_bigendian, is_dense=buf.is_dense)
+    msg.fields = [PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
+                  for f in buf.fields]
+    data = array.array("B")
+    data.frombytes(buf.data)  # assigning an array.array skips rclpy's per-byte check
+    msg.data = data
+    return msg
+
+
+def cloud_from_points(header, points: np.ndarray, layout: str = "xyz") -> PointCloud2:
+    """A PointCloud2 of x y z float32 points [m]: (N, 3) unorganized or (H, W, 3) organized.
+
+    Args:
+        layout: ``xyz`` (point_step 12) or ``openni`` (x y z + 4 padding bytes, point_step 16,
+            as the openni/depth_image_proc drivers publish).
+    """
+    if layout not in ("xyz", "openni"):
+        raise ValueError(f"layout must be 'xyz' or 'openni', got {layout!r}")
+    return cloud_from_buffer(header, xyz_buffer(points) if layout == "xyz" else openni_buffer(points))
+
+
+def joint_trajectory_from_arrays(header, joint_names, times: np.ndarray, positions: np.ndarray,
+                                 velocities: np.ndarray):
+    """A trajectory_msgs/JointTrajectory: times (T,) [s], positions and velocities (T, n)."""
+    # imported here: only the arm executor needs these message types
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory(header=header, joint_names=list(joint_names))
+    for t, q, v in zip(times, positions, velocities):
+        sec, nanosec = divmod(int(round(float(t) * 1e9)), 1_000_000_000)
+        msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=v.tolist(),
+                                               time_from_start=Duration(sec=sec, nanosec=nanosec)))
+    return msg

@@ -1,0 +1,238 @@
+"""Object reference, centre of gravity and the human's grasp from the target cloud, frame by frame.
+
+The detector is a pure state machine: ``step(state, points, plane, config) -> (state, Update)``.
+
+1. Waiting: the target's centroid is tracked; once the last ``reference_frames`` centroids all
+   lie within ``stable_distance`` of each other, each of those frames overlaps the previous one
+   (``STABLE_OVERLAP``) and the support plane is known, the object is latched: its reference
+   (the union of those frames' points, which covers the sensor's noise better than one frame),
+   the last frame as the object cloud, and the CoG (``cog.py``).
+2. Latched: new points are the current target points farther than ``change_distance`` from the
+   reference. A hand touching the object joins its cluster and brings such points; with at least
+   ``min_new_points`` of them the frame's grasp estimate is the mean of the ``k_nearest`` new
+   points closest to the reference (the paper's), moved onto the object's surface (its nearest
+   reference point) with ``on_surface``. After ``grasp_frames`` consecutive such frames
+   the grasp is reported: the mean of the last ``grasp_frames`` estimates, updated every frame
+   while the hand stays; a frame without the hand restarts the count (sensor noise never lasts).
+   The reference and the CoG stay latched whatever the hand does, until ``reset``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from loadshare_ros.core.cog import COG_METHODS, estimate_cog
+from loadshare_ros.core.params import check_ranges, param
+
+# A still object's frame lies almost wholly within change_distance of the previous one; a cloud of
+# noise or a moving target does not, however still its centroid.
+STABLE_OVERLAP = 0.9
+# Coordinates beyond this [m] are no measurement (drivers mark invalid pixels with 1e30 or Inf).
+MAX_COORDINATE = 1e3
+
+
+class GraspInputError(ValueError):
+    """A target cloud or support plane the detector cannot use (the state is left unchanged).
+
+    Attributes:
+        n_points: number of finite points in the cloud.
+    """
+
+    def __init__(self, message: str, n_points: int = 0) -> None:
+        super().__init__(message)
+        self.n_points = n_points
+
+
+@dataclasses.dataclass(frozen=True)
+class HumanGraspConfig:
+    """Parameters of the ``human_grasp_detector`` node (``config/loadshare.yaml``)."""
+
+    reference_frames: int = param(10, "reference_frames", "frames of the object alone, its centroid "
+                                  "still, before its reference is latched", 1, 1000)
+    stable_distance: float = param(0.01, "stable_distance", "the target is still when its centroids "
+                                   "over reference_frames lie within this of each other [m]",
+                                   1e-4, 1.0)
+    change_distance: float = param(0.02, "change_distance", "a target point farther than this from "
+                                   "the reference is new (the hand) [m]", 1e-3, 1.0)
+    k_nearest: int = param(100, "k_nearest", "new points closest to the reference whose mean is the "
+                           "grasp location", 1, 100000)
+    min_new_points: int = param(30, "min_new_points", "fewest new points that make a hand", 1, 100000)
+    grasp_frames: int = param(3, "grasp_frames", "consecutive frames with a hand before the grasp is "
+                              "reported; the grasp is the mean of the last ones", 1, 100)
+    on_surface: bool = param(True, "grasp.on_surface", "move each grasp estimate to the nearest "
+                             "reference point: the paper's mean of new points lies a few cm "
+                             "outside the object, the grasp point is on its surface")
+    cog_method: str = param("mirrored", "cog.method", "CoG estimator: 'mirrored' (visible surface "
+                            "completed by symmetry), 'support_box' (centre of the box on the support "
+                            "plane) or 'aabb' (the paper's camera-axis box)", choices=COG_METHODS)
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Reference:
+    """The latched object.
+
+    Attributes:
+        points: (N, 3) the stable frames' points, one per cell of change_distance / 4 [m]: the
+            reference for new points.
+        cloud: (M, 3) float32 the last stable frame's points: the object alone [m].
+        cog: (3,) centre of gravity [m].
+        tree: k-d tree of ``points``.
+    """
+
+    points: np.ndarray
+    cloud: np.ndarray
+    cog: np.ndarray
+    tree: cKDTree
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DetectorState:
+    """Everything the detector remembers; ``DetectorState()`` is the reset state.
+
+    Attributes:
+        window: the last clouds (up to reference_frames) before latching.
+        overlaps: per window cloud, the fraction of its points within change_distance of the
+            previous cloud (1 for the first).
+        reference: the latched object, or None.
+        estimates: per-frame grasp estimates of the current run of frames with a hand.
+        grasp: (3,) the last reported grasp [m], or None.
+    """
+
+    window: tuple = ()
+    overlaps: tuple = ()
+    reference: Reference | None = None
+    estimates: tuple = ()
+    grasp: np.ndarray | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Update:
+    """What one frame changed, for the node to publish.
+
+    Attributes:
+        latched: the reference was latched on this frame (publish object_cloud and object_cog).
+        grasp: (3,) the grasp to publish on this frame, or None.
+        new_points: number of new points (0 before latching).
+        spread: largest distance between two of the window's centroids [m] (NaN once latched).
+        overlap: smallest frame-to-frame overlap in the window (NaN once latched).
+    """
+
+    latched: bool = False
+    grasp: np.ndarray | None = None
+    new_points: int = 0
+    spread: float = float("nan")
+    overlap: float = float("nan")
+
+
+def finite_points(points: np.ndarray) -> np.ndarray:
+    """(N, 3) float64 rows of a cloud with finite coordinates within ``MAX_COORDINATE``.
+
+    Raises:
+        GraspInputError: not (N, 3), or no valid point.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise GraspInputError(f"target points must be (N, 3), got shape {points.shape}")
+    with np.errstate(invalid="ignore"):
+        valid = np.all(np.abs(points) <= MAX_COORDINATE, axis=1)  # False for NaN and Inf too
+    if not np.any(valid):
+        raise GraspInputError(f"target cloud has no finite point within {MAX_COORDINATE:g} m "
+                              f"(of {len(points)})")
+    return points[valid].astype(float)
+
+
+def centroid_spread(centroids: np.ndarray) -> float:
+    """How far [m] the target moved: the largest distance between two of (K, 3) centroids."""
+    return float(np.max(np.linalg.norm(centroids[:, None] - centroids[None], axis=2)))
+
+
+def new_points(reference: cKDTree, points: np.ndarray, change_distance: float) -> tuple[np.ndarray,
+                                                                                         np.ndarray]:
+    """Points farther than ``change_distance`` from the reference, and their distances.
+
+    Args:
+        reference: k-d tree of the reference points [m].
+        points: (N, 3) current target points [m].
+    Returns:
+        ((K, 3) new points, (K,) their distances to the reference [m]).
+    """
+    # A bounded query prunes the tree for the many old points; only the few new ones need their
+    # exact distance.
+    bounded, _ = reference.query(points, distance_upper_bound=change_distance)
+    new = points[~np.isfinite(bounded)]
+    distance, _ = reference.query(new)
+    return new, distance
+
+
+def grasp_estimate(points: np.ndarray, distance: np.ndarray, k: int) -> np.ndarray:
+    """(3,) mean of the ``k`` points with the smallest ``distance`` (all of them if fewer)."""
+    if len(points) > k:
+        points = points[np.argpartition(distance, k - 1)[:k]]
+    return points.mean(axis=0)
+
+
+def step(state: DetectorState, points: np.ndarray, plane: tuple[np.ndarray, np.ndarray] | None,
+         config: HumanGraspConfig) -> tuple[DetectorState, Update]:
+    """Advance the detector by one target cloud.
+
+    Args:
+        state: the state after the previous frame.
+        points: (N, 3) target points [m], camera frame; non-finite rows are ignored.
+        plane: (point (3,), up normal (3,)) of the support plane, or None if not known yet
+            (the object is not latched before it is known, except with ``cog_method`` aabb).
+        config: the parameters.
+    Returns:
+        The new state and what changed.
+    Raises:
+        GraspInputError: no finite point.
+        CogError: the CoG cannot be estimated from the stable frame.
+        The state is unchanged after either.
+    """
+    p = finite_points(points)
+    if state.reference is None:
+        return _wait(state, p, plane, config)
+    ref = state.reference
+    new, distance = new_points(ref.tree, p, config.change_distance)
+    if len(new) < config.min_new_points:
+        return dataclasses.replace(state, estimates=()), Update(new_points=len(new))
+    estimate = grasp_estimate(new, distance, config.k_nearest)
+    if config.on_surface:
+        estimate = ref.points[ref.tree.query(estimate)[1]]
+    estimates = (*state.estimates, estimate)[-config.grasp_frames:]
+    if len(estimates) < config.grasp_frames:
+        return dataclasses.replace(state, estimates=estimates), Update(new_points=len(new))
+    grasp = np.mean(estimates, axis=0)
+    return (dataclasses.replace(state, estimates=estimates, grasp=grasp),
+            Update(grasp=grasp, new_points=len(new)))
+
+
+def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
+    overlap = 1.0
+    if state.window:
+        distance, _ = cKDTree(state.window[-1]).query(p, distance_upper_bound=config.change_distance)
+        overlap = float(np.mean(np.isfinite(distance)))
+    window = (*state.window, p)[-config.reference_frames:]
+    overlaps = (*state.overlaps, overlap)[-config.reference_frames:]
+    spread = centroid_spread(np.array([w.mean(axis=0) for w in window]))
+    least = min(overlaps[1:], default=1.0)
+    stable = (len(window) == config.reference_frames and spread < config.stable_distance
+              and least >= STABLE_OVERLAP)
+    if not stable or (plane is None and config.cog_method != "aabb"):
+        return (dataclasses.replace(state, window=window, overlaps=overlaps),
+                Update(spread=spread, overlap=least))
+    union = np.concatenate(window)
+    # One point per cell of a quarter of change_distance: the frames repeat the same surface, and
+    # a point moves by at most the cell's diagonal (0.43 change_distance) for a query 3-4x faster.
+    _, first = np.unique(np.floor(union / (config.change_distance / 4)).astype(np.int64), axis=0,
+                         return_index=True)
+    union = union[first]
+    plane_point, plane_normal = plane if plane is not None else (None, None)
+    cog = estimate_cog(p, config.cog_method, plane_point, plane_normal)
+    reference = Reference(points=union, cloud=p.astype(np.float32), cog=cog, tree=cKDTree(union))
+    return DetectorState(reference=reference), Update(latched=True, spread=spread, overlap=least)

@@ -1,0 +1,404 @@
+"""Target extraction from a depth cloud: the paper's filter chain, one function per stage.
+
+crop box -> voxel grid -> RANSAC support plane (removed with everything beneath it) ->
+statistical outlier removal -> Euclidean clustering -> the largest cluster is the target.
+
+Speed (a VGA Kinect frame at 30 Hz, one core) comes from choices that keep the result of the
+textbook chain:
+
+- the voxel grid first merges consecutive pixels of an image row that fall in the same voxel
+  (run-length encoding along the raster order: a 1 cm voxel spans several pixels of a row), so
+  only the runs — about a quarter of the points — are sorted; the centroids are the same;
+- the columns x, y, z are made contiguous once, every later pass runs on contiguous memory;
+- RANSAC scores every hypothesis at once on a random subsample and refines the best plane by
+  least squares on its inliers;
+- the outlier filter and the clustering share one kd-tree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from loadshare_ros.core.params import check_ranges, param
+
+
+class TargetError(ValueError):
+    """A cloud in which no target can be found; carries the stage counts reached so far.
+
+    Attributes:
+        stage: the stage that came up empty (``crop``, ``plane``, ``cluster``).
+        counts: points left after each stage run.
+        timings: milliseconds per stage run.
+    """
+
+    def __init__(self, stage: str, message: str, counts: dict, timings: dict) -> None:
+        self.stage, self.counts, self.timings = stage, dict(counts), dict(timings)
+        super().__init__(message)
+
+
+@dataclasses.dataclass(frozen=True)
+class CloudFilterConfig:
+    """Parameters of the filter chain (``cloud_filter`` node, ``config/loadshare.yaml``)."""
+
+    crop_min: tuple = param((-1.5, -1.5, 0.3), "crop.min", "crop box lower corner in the cloud "
+                            "frame (camera optical: x right, y down, z forward) [m]", -100.0, 100.0)
+    crop_max: tuple = param((1.5, 1.5, 3.0), "crop.max", "crop box upper corner in the cloud frame "
+                            "[m]", -100.0, 100.0)
+    voxel_size: float = param(0.01, "voxel_size", "voxel grid edge [m]", 1e-3, 0.5)
+    plane_distance: float = param(0.015, "plane.distance", "RANSAC inlier distance to the support "
+                                  "plane [m]", 1e-4, 0.5)
+    plane_iterations: int = param(200, "plane.iterations", "RANSAC hypotheses", 1, 100000)
+    plane_up: tuple = param((0.0, -0.866, -0.5), "plane.up", "expected up direction in the cloud "
+                            "frame (optical frame of a camera pitched 30 deg down: (0, -cos 30, "
+                            "-sin 30)); only planes within plane.max_angle of it can be the support",
+                            -1.0, 1.0)
+    plane_max_angle: float = param(45.0, "plane.max_angle", "largest angle between the support "
+                                   "normal and plane.up [deg]: 45 takes floors and tables seen from "
+                                   "a camera pitched 0-75 deg down, not walls; 90 accepts any plane",
+                                   0.0, 90.0)
+    outlier_neighbors: int = param(10, "outlier.neighbors", "neighbours of the statistical outlier "
+                                   "filter (the point itself included, as Open3D)", 2, 500)
+    outlier_std_ratio: float = param(1.0, "outlier.std_ratio", "a point is an outlier when its mean "
+                                     "neighbour distance exceeds the mean by this many std. dev.",
+                                     0.0, 100.0)
+    cluster_tolerance: float = param(0.02, "cluster.tolerance", "Euclidean clustering distance [m]; "
+                                     "> voxel_size", 1e-3, 1.0)
+    cluster_min_points: int = param(50, "cluster.min_points", "smallest cluster that can be the "
+                                    "target [points]", 1, 1000000)
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+        if len(self.crop_min) != 3 or len(self.crop_max) != 3 or len(self.plane_up) != 3:
+            raise ValueError("crop.min, crop.max and plane.up must be 3-vectors")
+        if not all(lo < hi for lo, hi in zip(self.crop_min, self.crop_max)):
+            raise ValueError(f"crop.min {self.crop_min} must be below crop.max {self.crop_max} on "
+                             "every axis")
+        if np.linalg.norm(self.plane_up) < 1e-6:
+            raise ValueError("plane.up must be a non-zero direction")
+        if self.cluster_tolerance <= self.voxel_size:
+            raise ValueError(f"cluster.tolerance {self.cluster_tolerance} must exceed voxel_size "
+                             f"{self.voxel_size}, or neighbouring voxels never connect")
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """The result of the chain on one cloud.
+
+    Attributes:
+        points: (M, 3) float32 voxel centroids of the largest cluster [m].
+        plane: (4,) float64 support plane (n, d): n . p + d = 0, unit n pointing up, away from
+            the support, towards the camera side (d > 0 for a camera at the origin).
+        foot: (3,) the foot of the target's centroid on the plane [m].
+        clusters: number of clusters of at least ``cluster.min_points``.
+        counts: points after each stage: ``input``, ``crop`` (points in the box), ``voxel``,
+            ``plane_inliers`` and ``above_plane`` (voxels), ``outliers_kept``, ``target``.
+        timings: milliseconds per stage (``crop``, ``voxel``, ``plane``, ``outliers``, ``cluster``,
+            ``total``).
+    """
+
+    points: np.ndarray
+    plane: np.ndarray
+    foot: np.ndarray
+    clusters: int
+    counts: dict
+    timings: dict
+
+
+def columns(xyz: np.ndarray) -> list[np.ndarray]:
+    """The x, y, z coordinates of (..., 3) points as three contiguous (N,) float32 arrays.
+
+    One strided read each: the stages after it run on contiguous memory (about ten times
+    faster than on the interleaved layout of a PointCloud2).
+    """
+    return [np.ascontiguousarray(xyz[..., axis], dtype=np.float32).reshape(-1) for axis in range(3)]
+
+
+def in_box(cols: list[np.ndarray], lo, hi) -> np.ndarray:
+    """(N,) bool: lo <= p < hi on every axis (NaN compares false: outside)."""
+    inside = None
+    for col, low, high in zip(cols, lo, hi):
+        ok = col >= np.float32(low)
+        ok &= col < np.float32(high)
+        inside = ok if inside is None else inside & ok
+    return inside
+
+
+def crop_cells(cols: list[np.ndarray], lo, hi, voxel_size: float) -> tuple[np.ndarray, int]:
+    """Crop box and voxel indices: the voxel key of every point, -1 outside the box.
+
+    A point is inside when lo <= p < hi; NaN, +-inf and huge values never are. The grid is
+    Open3D's (voxel_down_sample): anchored half a voxel below the smallest coordinates of the
+    points inside, so both give the same voxels.
+
+    Args:
+        cols: ``columns(xyz)`` of N points [m] (raster order for an organized cloud).
+        lo, hi: (3,) box corners [m].
+        voxel_size: voxel edge [m].
+    Returns:
+        key: (N,) int32 (int64 for grids of 2^31 cells or more) voxel keys, -1 outside the
+        box; the number of points inside.
+    """
+    inside = in_box(cols, lo, hi)
+    count = int(np.count_nonzero(inside))
+    if not count:
+        return np.full(len(inside), -1, dtype=np.int32), 0
+    scale = np.float32(1.0 / voxel_size)
+    origins = [np.float32(np.where(inside, col, np.float32(np.inf)).min() - 0.5 * voxel_size) for col in cols]
+    dims = [int((np.float32(high) - origin) * scale) + 2 for origin, high in zip(origins, hi)]
+    key_type = np.int32 if np.prod([float(d) for d in dims]) < 2**31 else np.int64
+    key = None
+    for col, origin, dim in zip(cols, origins, dims):
+        cell = col - origin
+        cell *= scale
+        with np.errstate(invalid="ignore"):  # NaN, inf cast to garbage: overwritten below
+            q = cell.astype(key_type)
+        key = q if key is None else key * dim + q
+    key[~inside] = -1
+    return key, count
+
+
+def voxel_centroids(cols: list[np.ndarray], key: np.ndarray) -> np.ndarray:
+    """Centroids of the occupied voxels.
+
+    Consecutive points of one voxel (a row of an organized cloud crosses a voxel in several
+    pixels) are first merged into runs, so only the runs are sorted; any order gives the same
+    centroids.
+
+    Args:
+        cols: ``columns(xyz)`` of N points [m].
+        key: (N,) voxel keys of ``crop_cells``, -1 for points to leave out.
+    Returns:
+        (V, 3) float32 centroids, in the order of their voxel key.
+    """
+    n = len(key)
+    change = np.empty(n, dtype=bool)
+    change[:1] = True
+    np.not_equal(key[1:], key[:-1], out=change[1:])
+    starts = np.flatnonzero(change)
+    run_keys = key.take(starts)
+    good = np.flatnonzero(run_keys >= 0)
+    if not len(good):
+        return np.zeros((0, 3), np.float32)
+    bits = int(len(starts)).bit_length()
+    if key.dtype == np.int32 and bits <= 32:
+        # sort (key, run) pairs packed in one int64: a plain sort, several times faster than argsort
+        packed = (run_keys.take(good).astype(np.int64) << bits) | good
+        packed.sort()
+        order, sorted_keys = packed & ((1 << bits) - 1), packed >> bits
+    else:
+        order = good.take(np.argsort(run_keys.take(good)))
+        sorted_keys = run_keys.take(order)
+    change = np.empty(len(order), dtype=bool)
+    change[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=change[1:])
+    voxels = int(np.count_nonzero(change))
+    run_voxel = np.full(len(starts), voxels)  # the runs left out go to one extra bin
+    run_voxel[order] = np.cumsum(change) - 1
+    point_voxel = np.repeat(run_voxel, np.diff(starts, append=n))
+    counts = np.bincount(point_voxel, minlength=voxels + 1)[:voxels]
+    out = np.empty((voxels, 3), np.float32)
+    for axis, col in enumerate(cols):  # NaN only in the extra bin
+        out[:, axis] = np.bincount(point_voxel, weights=col, minlength=voxels + 1)[:voxels] / counts
+    return out
+
+
+def voxel_grid(points: np.ndarray, voxel_size: float, lo=None, hi=None) -> np.ndarray:
+    """Voxel grid filter: (V, 3) float32 centroids of the points in each occupied voxel.
+
+    Args:
+        points: (..., 3) float32 [m].
+        voxel_size: voxel edge [m].
+        lo, hi: crop box [m]; default: all finite points. The grid is anchored half a voxel
+            below the smallest coordinates of the points kept.
+    """
+    cols = columns(np.asarray(points, dtype=np.float32))
+    finite = np.isfinite(cols[0]) & np.isfinite(cols[1]) & np.isfinite(cols[2])
+    if not finite.any():
+        return np.zeros((0, 3), np.float32)
+    # margins of a voxel: no point on the box's edges
+    lo = [c[finite].min() - voxel_size for c in cols] if lo is None else lo
+    hi = [c[finite].max() + voxel_size for c in cols] if hi is None else hi
+    return voxel_centroids(cols, crop_cells(cols, lo, hi, voxel_size)[0])
+
+
+def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator,
+              up=(0.0, -1.0, 0.0), max_angle: float = 90.0,
+              sample: int = 512, refine: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """RANSAC support plane, refined by least squares, oriented towards the camera side.
+
+    Args:
+        points: (N, 3) float32 [m].
+        distance: inlier distance [m].
+        iterations: hypotheses (three random points each), scored together on ``sample`` points.
+        refine: inliers (evenly spread) of the least-squares refinement.
+        rng: random generator (seeded by the caller for reproducible results).
+        up: (3,) expected up direction; hypotheses tilted more than ``max_angle`` [deg] from it
+            are rejected (90: any plane).
+    Returns:
+        plane (4,) float64 (n, d) with n . p + d = 0, |n| = 1, d >= 0 (the origin, where the
+        camera is, on the positive side); inliers (N,) bool.
+    Raises:
+        ValueError: fewer than 3 points, or no hypothesis within ``max_angle`` of ``up``.
+    """
+    n = len(points)
+    if n < 3:
+        raise ValueError(f"a plane needs 3 points, the cloud has {n}")
+    p = points.astype(np.float64, copy=False)
+    tri = p.take(rng.integers(0, n, size=(iterations, 3)), axis=0)
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norms = np.linalg.norm(normals, axis=1)
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals /= norms[:, None]
+        ok = (norms > 1e-12) & (np.abs(normals @ up) >= np.cos(np.radians(max_angle)) - 1e-9)
+    if not ok.any():
+        raise ValueError(f"no plane within {max_angle} deg of up {up.round(3).tolist()} among "
+                         f"{iterations} hypotheses")
+    normals = normals[ok]
+    offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
+    sub = (points if n <= sample else points.take(rng.integers(0, n, sample), axis=0)).astype(np.float32)
+    # (sample, hypotheses) distances by broadcasting in float32: a BLAS product would start
+    # threads, float64 temporaries would fault in fresh pages
+    h = normals.astype(np.float32)
+    dist = sub[:, :1] * h[:, 0] + offsets.astype(np.float32)
+    dist += sub[:, 1:2] * h[:, 1]
+    dist += sub[:, 2:] * h[:, 2]
+    scores = (np.abs(dist, out=dist) < distance).sum(axis=0)
+    normal, offset = normals[np.argmax(scores)], offsets[np.argmax(scores)]
+    inliers = np.abs(p @ normal + offset) < distance
+    for _ in range(2):  # least squares on (a few thousand of) the inliers, then re-select them
+        index = np.flatnonzero(inliers)
+        q = p.take(index[::max(1, len(index) // refine)], axis=0)
+        centre = q.mean(axis=0)
+        q -= centre
+        normal = np.linalg.eigh(np.einsum("ij,ik->jk", q, q))[1][:, 0]
+        offset = -normal @ centre
+        if abs(normal @ up) < np.cos(np.radians(max_angle)) - 1e-9:
+            raise ValueError(f"the best plane within {max_angle} deg of up is tilted "
+                             f"{np.degrees(np.arccos(abs(normal @ up))):.0f} deg once fitted to its "
+                             f"{int(inliers.sum())} inliers")
+        inliers = np.abs(p @ normal + offset) < distance
+    if offset < 0 or (offset == 0 and normal @ up < 0):
+        normal, offset = -normal, -offset
+    return np.append(normal, offset), inliers
+
+
+def knn(points: np.ndarray, k: int) -> tuple[cKDTree, np.ndarray, np.ndarray]:
+    """kd-tree and the k nearest neighbours of every point (itself first).
+
+    Returns:
+        tree; distances (N, k) [m] (inf past the N points); indices (N, k) (N past them).
+    """
+    tree = cKDTree(points, leafsize=16, balanced_tree=False, compact_nodes=False)
+    dist, idx = tree.query(points, k=max(1, min(k, len(points))))
+    if dist.ndim == 1:
+        dist, idx = dist[:, None], idx[:, None]
+    return tree, dist, idx
+
+
+def outlier_mask(dist: np.ndarray, std_ratio: float) -> np.ndarray:
+    """Statistical outlier removal (as Open3D's remove_statistical_outlier).
+
+    Args:
+        dist: (N, k) distances to the k nearest neighbours, the point itself included [m].
+        std_ratio: threshold in standard deviations above the mean of the mean distances.
+    Returns:
+        (N,) bool, True for the points kept (mean distance below mean + std_ratio * std).
+    """
+    if len(dist) < 2:
+        return np.ones(len(dist), dtype=bool)
+    mean = dist.mean(axis=1)
+    return mean < mean.mean() + std_ratio * mean.std(ddof=1)
+
+
+def euclidean_clusters(points: np.ndarray, tolerance: float, min_points: int,
+                       keep: np.ndarray | None = None, tree: cKDTree | None = None) -> np.ndarray:
+    """Connected components of the graph joining points at most ``tolerance`` apart.
+
+    Args:
+        points: (N, 3) [m].
+        tolerance: linking distance [m].
+        min_points: clusters smaller than this get label -1.
+        keep: (N,) bool, the points to cluster (others get -1); default all.
+        tree: a kd-tree of ``points``, reused when the caller has one.
+    Returns:
+        (N,) int labels: 0 for the largest cluster, 1 for the next... -1 for none.
+    """
+    n = len(points)
+    keep = np.ones(n, dtype=bool) if keep is None else keep
+    tree = cKDTree(points) if tree is None else tree
+    pairs = tree.query_pairs(tolerance, output_type="ndarray")
+    pairs = pairs[keep[pairs[:, 0]] & keep[pairs[:, 1]]]
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, comp = connected_components(graph.tocsr(), directed=False)
+    comp = np.where(keep, comp, -1)
+    sizes = np.bincount(comp[keep], minlength=1) if keep.any() else np.zeros(0, int)
+    ranked = np.argsort(-sizes, kind="stable")
+    rank = np.full(len(sizes), -1)
+    big = sizes[ranked] >= min_points
+    rank[ranked[big]] = np.arange(big.sum())
+    return np.where(keep, rank[np.maximum(comp, 0)], -1)
+
+
+def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) -> Target:
+    """The whole chain on one cloud.
+
+    Args:
+        xyz: (H, W, 3) organized or (N, 3) float32 coordinates [m]; NaN/inf allowed (dropped).
+        config: the chain's parameters.
+        seed: seed of the RANSAC generator (the same cloud gives the same target).
+    Returns:
+        the target, its support plane and per-stage counts and timings.
+    Raises:
+        TargetError: no point in the crop box, no support plane, or no cluster big enough.
+    """
+    counts, timings = {"input": int(np.prod(xyz.shape[:-1]))}, {}
+    clock = [time.perf_counter()]
+
+    def lap(stage: str) -> None:
+        clock.append(time.perf_counter())
+        timings[stage] = 1000.0 * (clock[-1] - clock[-2])
+
+    cols = columns(xyz)
+    key, counts["crop"] = crop_cells(cols, config.crop_min, config.crop_max, config.voxel_size)
+    lap("crop")
+    if counts["crop"] < 3:
+        raise TargetError("crop", f"{counts['crop']} finite points in the crop box "
+                          f"{config.crop_min}..{config.crop_max}", counts, timings)
+    voxels = voxel_centroids(cols, key)
+    counts["voxel"] = len(voxels)
+    lap("voxel")
+    try:
+        plane, inliers = fit_plane(voxels, config.plane_distance, config.plane_iterations,
+                                   np.random.default_rng(seed), config.plane_up, config.plane_max_angle)
+    except ValueError as exc:
+        raise TargetError("plane", f"no support plane: {exc}", counts, timings) from None
+    # the support and what lies beneath it (seen past its edge) cannot be the target
+    above = voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= config.plane_distance]
+    counts["plane_inliers"], counts["above_plane"] = int(inliers.sum()), len(above)
+    lap("plane")
+    if len(above) < config.cluster_min_points:
+        raise TargetError("cluster", f"{len(above)} voxels above the support plane, fewer than "
+                          f"cluster.min_points {config.cluster_min_points}", counts, timings)
+    neighbours = knn(above, config.outlier_neighbors)
+    keep = outlier_mask(neighbours[1], config.outlier_std_ratio)
+    counts["outliers_kept"] = int(keep.sum())
+    lap("outliers")
+    labels = euclidean_clusters(above, config.cluster_tolerance, config.cluster_min_points, keep,
+                                neighbours[0])
+    points = above[labels == 0]
+    counts["target"] = len(points)
+    lap("cluster")
+    timings["total"] = 1000.0 * (clock[-1] - clock[0])
+    if not len(points):
+        raise TargetError("cluster", f"no cluster of at least {config.cluster_min_points} points "
+                          f"among {counts['outliers_kept']}", counts, timings)
+    centre = points.mean(axis=0, dtype=np.float64)
+    foot = centre - (plane[:3] @ centre + plane[3]) * plane[:3]
+    return Target(points, plane, foot, int(labels.max()) + 1, counts, timings)

@@ -1,0 +1,108 @@
+"""cloud_filter: the target object and its support plane from the depth camera's cloud.
+
+Input: /camera/depth/points (sensor_msgs/PointCloud2, any layout; sensor QoS, depth 1, so a
+frame that arrives while one is being processed replaces the waiting one: stale frames are
+dropped, never queued). Outputs: target_cloud (x y z float32, unorganized, sensor QoS),
+support_plane (PoseStamped, latched: position = foot of the target's centroid on the plane,
+z axis = plane normal, up, towards the camera), /diagnostics with per-stage timings.
+
+Every output carries the header of its input cloud. A cloud that cannot be read (layout
+errors) is an ERROR, one without a target (empty, all NaN, no plane, no cluster) a WARN; a
+changing frame_id or a stamp going backwards is a WARN and the cloud is still processed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import Trigger
+
+from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
+from loadshare_ros.core.pointcloud import CloudLayoutError
+from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, SENSOR_QOS, WARN, LoadshareNode, run
+from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_from_arrays, stamp_ns
+
+CAMERA_TOPIC = "/camera/depth/points"
+
+
+class CloudFilter(LoadshareNode):
+    def __init__(self) -> None:
+        super().__init__("cloud_filter", CloudFilterConfig)
+        self._pub_target = self.create_publisher(PointCloud2, "target_cloud", SENSOR_QOS)
+        self._pub_plane = self.create_publisher(PoseStamped, "support_plane", LATCHED_QOS)
+        self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS)
+        self.create_service(Trigger, "~/reset", self._reset)
+        self._last_frame: str | None = None
+        self._last_stamp: int | None = None
+        self.diagnostics.report(OK, f"waiting for {CAMERA_TOPIC}")
+
+    def _reset(self, request, response):
+        self._last_frame = self._last_stamp = None
+        response.success, response.message = True, "forgot the last frame_id and stamp"
+        self.diagnostics.report(OK, "reset")
+        return response
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        self.diagnostics.count("clouds")
+        self._check_sequence(msg)
+        start = time.perf_counter()
+        try:
+            xyz = cloud_to_xyz(msg)
+        except CloudLayoutError as exc:
+            self.diagnostics.count("bad_layout")
+            self.diagnostics.report(ERROR, f"unreadable cloud ({type(exc).__name__}): {exc}",
+                                    frame_id=msg.header.frame_id)
+            return
+        convert_ms = 1000.0 * (time.perf_counter() - start)
+        try:
+            target = extract_target(xyz, self.config)
+        except TargetError as exc:
+            self.diagnostics.count(f"no_target_{exc.stage}")
+            self.diagnostics.report(WARN, f"no target: {exc}", stage=exc.stage,
+                                    **_flat(exc.counts, exc.timings))
+            return
+        except ValueError as exc:  # a cloud the chain cannot handle: reported, the node goes on
+            self.diagnostics.count("chain_errors")
+            self.diagnostics.report(ERROR, f"filter chain failed: {exc}", frame_id=msg.header.frame_id)
+            return
+        start = time.perf_counter()
+        self._pub_target.publish(cloud_from_points(msg.header, target.points))
+        plane = PoseStamped(header=msg.header)
+        rotation = frame_from_z(target.plane[:3], x_hint=(1.0, 0.0, 0.0))
+        plane.pose = pose_from_arrays(target.foot, matrix_to_quat(rotation))
+        self._pub_plane.publish(plane)
+        publish_ms = 1000.0 * (time.perf_counter() - start)
+        self.diagnostics.count("targets")
+        self.diagnostics.report(
+            OK, f"target {len(target.points)} points, {target.clusters} clusters, "
+            f"{target.timings['total']:.1f} ms", clusters=target.clusters,
+            normal=" ".join(f"{v:.4f}" for v in target.plane[:3]), plane_offset=float(target.plane[3]),
+            **{"ms.convert": convert_ms, "ms.publish": publish_ms}, **_flat(target.counts, target.timings))
+
+    def _check_sequence(self, msg: PointCloud2) -> None:
+        frame, stamp = msg.header.frame_id, stamp_ns(msg.header.stamp)
+        if self._last_frame is not None and frame != self._last_frame:
+            self.diagnostics.count("frame_changes")
+            self.diagnostics.report(WARN, f"frame_id changed from {self._last_frame!r} to {frame!r}; "
+                                    "outputs follow the input's frame")
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            self.diagnostics.count("stamps_backwards")
+            self.diagnostics.report(WARN, f"stamp went backwards by {(self._last_stamp - stamp) / 1e9:.3f} s "
+                                    "(bag restarted or clock reset?); processing it")
+        self._last_frame, self._last_stamp = frame, stamp
+
+
+def _flat(counts: dict, timings: dict) -> dict:
+    return {**{f"points.{k}": v for k, v in counts.items()}, **{f"ms.{k}": v for k, v in timings.items()}}
+
+
+def main(args=None) -> int:
+    return run(lambda: CloudFilter(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""human_grasp_detector: latches the object, estimates its centre of gravity, finds the human grasp.
+
+Inputs: target_cloud (PointCloud2, sensor data QoS) and support_plane (PoseStamped, latched),
+both from cloud_filter. Outputs (reliable, transient local, headers from the cloud): object_cloud
+(x y z float32, the object alone), object_cog and human_grasp (PointStamped), /diagnostics.
+``~/reset`` (std_srvs/Trigger) forgets the object and the grasp. The state machine is
+``loadshare_ros.core.human_grasp``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import Trigger
+
+from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.human_grasp import DetectorState, HumanGraspConfig, step
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, SENSOR_QOS, WARN, LoadshareNode, run
+from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_to_arrays, stamp_ns
+
+
+def point_stamped(header, p: np.ndarray) -> PointStamped:
+    return PointStamped(header=header, point=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])))
+
+
+class HumanGraspDetector(LoadshareNode):
+    def __init__(self) -> None:
+        super().__init__("human_grasp_detector", HumanGraspConfig)
+        self._state = DetectorState()
+        self._plane: tuple[np.ndarray, np.ndarray] | None = None
+        self._plane_frame = ""
+        self._last: tuple[str, int] | None = None  # frame_id and stamp of the last good cloud
+        self._pub_cloud = self.create_publisher(PointCloud2, "object_cloud", LATCHED_QOS)
+        self._pub_cog = self.create_publisher(PointStamped, "object_cog", LATCHED_QOS)
+        self._pub_grasp = self.create_publisher(PointStamped, "human_grasp", LATCHED_QOS)
+        self.create_subscription(PoseStamped, "support_plane", self._on_plane, LATCHED_QOS)
+        self.create_subscription(PointCloud2, "target_cloud", self._on_cloud, SENSOR_QOS)
+        self.create_service(Trigger, "~/reset", self._reset)
+        self.diagnostics.report(OK, "waiting for target_cloud")
+
+    def on_config(self, config: HumanGraspConfig) -> None:
+        self._forget()  # a reference latched under other parameters no longer applies
+
+    def _forget(self) -> None:
+        self._state = DetectorState()
+        self._last = None
+
+    def _reset(self, request, response):
+        self._forget()
+        response.success, response.message = True, "forgot the object reference, CoG and grasp"
+        self.diagnostics.report(OK, "reset: waiting for the object to be still")
+        return response
+
+    def _on_plane(self, msg: PoseStamped) -> None:
+        position, quat = pose_to_arrays(msg.pose)
+        try:
+            normal = quat_to_matrix(quat)[:, 2]
+        except ValueError as exc:
+            self.diagnostics.report(ERROR, f"support_plane ignored: {exc}")
+            return
+        if not np.all(np.isfinite(position)):
+            self.diagnostics.report(ERROR, f"support_plane ignored: non-finite position {position}")
+            return
+        self._plane, self._plane_frame = (position, normal), msg.header.frame_id
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        start = time.perf_counter()
+        header, stamp = msg.header, stamp_ns(msg.header.stamp)
+        if self._last is not None and header.frame_id != self._last[0]:
+            self.diagnostics.report(WARN, f"target_cloud frame_id changed from {self._last[0]!r} to "
+                                    f"{header.frame_id!r}: the object reference is forgotten")
+            self._forget()
+        if self._last is not None and stamp < self._last[1]:
+            self.diagnostics.report(WARN, "target_cloud stamp went backwards: frame dropped",
+                                    stamp_ns=stamp, last_stamp_ns=self._last[1])
+            return
+        plane = self._plane
+        if plane is not None and self._plane_frame != header.frame_id:
+            self.diagnostics.report(WARN, f"support_plane is in {self._plane_frame!r}, the cloud in "
+                                    f"{header.frame_id!r}: plane not used")
+            plane = None
+        try:
+            points = cloud_to_xyz(msg).reshape(-1, 3)
+            self._state, update = step(self._state, points, plane, self.config)
+        except ValueError as exc:  # CloudLayoutError, GraspInputError, CogError
+            self.diagnostics.count(type(exc).__name__)
+            self.diagnostics.report(ERROR, f"target_cloud rejected: {exc}")
+            return
+        self._last = (header.frame_id, stamp)
+        ref = self._state.reference
+        if update.latched:
+            self._pub_cloud.publish(cloud_from_points(header, ref.cloud))
+            self._pub_cog.publish(point_stamped(header, ref.cog))
+        if update.grasp is not None:
+            self._pub_grasp.publish(point_stamped(header, update.grasp))
+        phase = "waiting" if ref is None else ("grasped" if self._state.grasp is not None else "latched")
+        ms = (time.perf_counter() - start) * 1e3
+        if ref is None and plane is None and self.config.cog_method != "aabb":
+            self.diagnostics.report(WARN, "waiting for support_plane", phase=phase, ms=ms)
+        else:
+            self.diagnostics.report(OK, phase, phase=phase, new_points=update.new_points,
+                                    spread=update.spread, overlap=update.overlap, ms=ms)
+
+
+def main(args=None) -> int:
+    return run(lambda: HumanGraspDetector(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

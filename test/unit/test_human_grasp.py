@@ -1,0 +1,228 @@
+"""The human grasp state machine on simulated Kinect sequences (loadshare_ros.sim) and by hand.
+
+A target cloud is what cloud_filter publishes: each simulated frame goes through its chain
+(core.target.extract_target), so an approaching hand joins the target only when it touches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from loadshare_ros.core.human_grasp import (
+    DetectorState,
+    GraspInputError,
+    HumanGraspConfig,
+    centroid_spread,
+    grasp_estimate,
+    new_points,
+    step,
+)
+from loadshare_ros.core.target import CloudFilterConfig, extract_target
+
+CONFIG = HumanGraspConfig()
+
+
+def voxelise(points: np.ndarray, voxel: float = 0.01) -> np.ndarray:
+    _, inverse, counts = np.unique(np.floor(points / voxel).astype(np.int64), axis=0, return_inverse=True,
+                                   return_counts=True)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, inverse.ravel(), points)
+    return sums / counts[:, None]
+
+
+@dataclasses.dataclass(frozen=True)
+class Sequence:
+    clouds: tuple          # per frame, (N, 3) target points, camera frame [m]
+    planes: tuple          # per frame, (point, up normal) found by the chain, camera frame
+    cog: np.ndarray        # true CoG, camera frame
+    normal: np.ndarray     # true support normal, camera frame
+    grasp: np.ndarray      # true grasp point, camera frame
+    touch: int             # first frame with the hand on the object
+    exact: np.ndarray      # the object alone without noise (N, 3)
+
+
+@functools.cache
+def simulated(name: str, seed: int = 0, alone: int = 12, approach: int = 4, hold: int = 6) -> Sequence:
+    from loadshare_ros.sim.camera import KinectModel, render
+    from loadshare_ros.sim.scenes import FrameLayout, make_scene
+    from loadshare_ros.sim.sequence import simulate
+
+    scene = make_scene(name, FrameLayout(alone, approach, hold))
+    model, chain = KinectModel(), CloudFilterConfig()
+    rot, origin = scene.world_T_camera[:3, :3], scene.world_T_camera[:3, 3]
+
+    def to_camera(p):
+        return (np.asarray(p, float) - origin) @ rot
+
+    frames = simulate(scene, model, seed)
+    targets = [extract_target(frame.xyz, chain, seed=k) for k, frame in enumerate(frames)]
+    exact = render(model, [scene.floor.mesh(), *(p.mesh() for p in scene.parts)], scene.world_T_camera, None)
+    ids = exact.part_ids.ravel()
+    return Sequence(tuple(t.points for t in targets), tuple((t.foot, t.plane[:3]) for t in targets),
+                    to_camera(scene.cog), rot.T @ np.array([0.0, 0.0, 1.0]), to_camera(scene.grasp_point),
+                    scene.layout.touch, exact.xyz.reshape(-1, 3)[ids > 0].astype(float))
+
+
+def run(seq: Sequence, config: HumanGraspConfig = CONFIG):
+    """(state, [updates]) after every frame of a sequence."""
+    state, updates = DetectorState(), []
+    for cloud, plane in zip(seq.clouds, seq.planes):
+        state, update = step(state, cloud, plane, config)
+        updates.append(update)
+    return state, updates
+
+
+@pytest.mark.parametrize("name", ["box", "chair"])
+def test_simulated_grasp_is_reported_after_touch_within_tolerance(name):
+    seq = simulated(name)
+    state, updates = run(seq)
+    latched = [i for i, u in enumerate(updates) if u.latched]
+    assert latched == [CONFIG.reference_frames - 1]
+    reported = [i for i, u in enumerate(updates) if u.grasp is not None]
+    assert reported, "no grasp reported"
+    assert seq.touch <= reported[0] <= seq.touch + 4  # within 5 frames of the touch, never before
+    assert all(u.new_points < CONFIG.min_new_points for u in updates[:seq.touch])
+    for i in reported:
+        assert np.linalg.norm(updates[i].grasp - seq.grasp) <= 0.03
+    # The hand never leaks into the latched CoG.
+    d = state.reference.cog - seq.cog
+    assert np.linalg.norm(d - np.dot(d, seq.normal) * seq.normal) <= {"box": 0.02, "chair": 0.04}[name]
+
+
+def test_hand_does_not_change_the_latched_reference():
+    seq = simulated("box")
+    state = DetectorState()
+    n = CONFIG.reference_frames
+    for cloud, plane in zip(seq.clouds[:n], seq.planes[:n]):
+        state, _ = step(state, cloud, plane, CONFIG)
+    reference = state.reference
+    for cloud, plane in zip(seq.clouds[n:], seq.planes[n:]):
+        state, _ = step(state, cloud, plane, CONFIG)
+    assert state.reference is reference
+    assert state.grasp is not None
+
+
+def test_no_grasp_on_200_frames_of_sensor_noise():
+    # Independent axial noise every frame: harsher than the simulator, whose noise is mostly
+    # a fixed per-pixel pattern.
+    seq = simulated("table_pose1", alone=1, approach=1, hold=1)
+    rng = np.random.default_rng(7)
+    z = seq.exact[:, 2:3]
+    sigma = 0.0012 + 0.0019 * (z - 0.4) ** 2
+    state, counts = DetectorState(), []
+    for _ in range(CONFIG.reference_frames + 200):
+        cloud = voxelise(seq.exact * (1.0 + rng.normal(size=z.shape) * sigma / z))
+        state, update = step(state, cloud, seq.planes[0], CONFIG)
+        assert update.grasp is None
+        counts.append(update.new_points)
+    assert state.reference is not None and state.grasp is None
+    assert max(counts) < CONFIG.min_new_points
+
+
+def test_moving_target_is_not_latched():
+    rng = np.random.default_rng(0)
+    cloud = rng.normal(size=(300, 3)) * 0.05 + [0.0, 0.0, 2.0]
+    plane = (np.array([0.0, 0.3, 2.0]), np.array([0.0, -1.0, 0.0]))
+    state = DetectorState()
+    for i in range(30):  # 2 cm per frame: never still
+        state, update = step(state, cloud + [0.02 * i, 0.0, 0.0], plane, CONFIG)
+        assert not update.latched
+    assert state.reference is None
+    assert update.spread == pytest.approx(0.02 * (CONFIG.reference_frames - 1), rel=1e-6)
+
+
+def test_no_latch_without_plane_but_aabb_needs_none():
+    cloud = np.random.default_rng(0).normal(size=(300, 3)) * 0.05 + [0.0, 0.0, 2.0]
+    state = DetectorState()
+    for _ in range(CONFIG.reference_frames + 2):
+        state, _ = step(state, cloud, None, CONFIG)
+    assert state.reference is None
+    aabb = dataclasses.replace(CONFIG, cog_method="aabb")
+    state, latched = DetectorState(), []
+    for _ in range(CONFIG.reference_frames):
+        state, update = step(state, cloud, None, aabb)
+        latched.append(update.latched)
+    assert latched[-1] and not any(latched[:-1])
+    np.testing.assert_allclose(state.reference.cog, cloud.min(0) / 2 + cloud.max(0) / 2, atol=0.02)
+
+
+def test_grasp_estimate_is_mean_of_k_nearest_new_points():
+    reference = np.zeros((1, 3))
+    points = np.array([[0.01, 0, 0], [0.05, 0, 0], [0.06, 0, 0], [0.5, 0, 0]])
+    new, distance = new_points(cKDTree(reference), points, 0.02)
+    np.testing.assert_allclose(new, points[1:])
+    np.testing.assert_allclose(grasp_estimate(new, distance, 2), [0.055, 0, 0])
+    np.testing.assert_allclose(grasp_estimate(new, distance, 10), new.mean(0))
+    assert centroid_spread(np.array([[0, 0, 0], [0.02, 0, 0], [0.01, 0.01, 0]])) == pytest.approx(0.02)
+
+
+def test_bad_input_raises_and_keeps_state():
+    state = DetectorState()
+    for bad, match in [(np.full((5, 3), np.nan), "no finite"), (np.zeros((0, 3)), "no finite"),
+                       (np.full((5, 3), 1e30), "no finite"), (np.full((5, 3), np.inf), "no finite"),
+                       (np.zeros((5, 2)), "shape")]:
+        with pytest.raises(GraspInputError, match=match):
+            step(state, bad, None, CONFIG)
+
+
+@pytest.mark.parametrize("field, value", [("reference_frames", 0), ("change_distance", -0.01),
+                                          ("k_nearest", 0), ("cog_method", "obb")])
+def test_config_rejects_bad_values(field, value):
+    with pytest.raises(ValueError):
+        HumanGraspConfig(**{field: value})
+
+
+def test_real_cereal_box_latches_without_false_grasp():
+    # mOSD test5: the largest cluster is a cereal box (label 20). Replayed as 30 frames with the
+    # sensor's noise redrawn, it latches once, its CoG stands over its own footprint, both
+    # plane-aligned estimators agree on a box, and no grasp is ever reported.
+    from conftest import REAL_DATA
+
+    from loadshare_ros.core.cog import estimate_cog
+    from loadshare_ros.core.pcd import read_pcd
+
+    pcd = read_pcd(REAL_DATA / "mosd_test5.pcd")
+    xyz = pcd.xyz(finite=False).reshape(pcd.height, pcd.width, 3)
+    labels = pcd.data["label"]
+    rng = np.random.default_rng(3)
+    z = xyz[..., 2:3]
+    state, updates = DetectorState(), []
+    for k in range(30):
+        noisy = xyz * (1.0 + rng.normal(size=z.shape) * (0.0012 + 0.0019 * (z - 0.4) ** 2) / z)
+        target = extract_target(noisy.astype(np.float32), CloudFilterConfig(), seed=k)
+        state, update = step(state, target.points, (target.foot, target.plane[:3]), CONFIG)
+        updates.append(update)
+    assert [u.latched for u in updates].count(True) == 1
+    assert all(u.grasp is None for u in updates) and state.grasp is None
+    foot, normal = target.foot, target.plane[:3]
+    box = xyz[labels == 20].astype(float)
+    cog = state.reference.cog
+    support = estimate_cog(state.reference.cloud, "support_box", foot, normal)
+    d = cog - support
+    assert np.linalg.norm(d - np.dot(d, normal) * normal) < 0.01
+    # The CoG's foot lies within the labelled box's footprint, in the plane's axes.
+    axes = np.linalg.svd(np.eye(3) - np.outer(normal, normal))[0][:, :2]
+    uv = (box - foot) @ axes
+    lo, hi = uv.min(0), uv.max(0)
+    assert np.all((cog - foot) @ axes > lo) and np.all((cog - foot) @ axes < hi)
+
+
+def test_pure_noise_target_never_latches_nor_grasps():
+    # A target of sensor noise alone (a blob redrawn every frame): its centroid is still, but no
+    # frame resembles the previous one, so nothing is latched and no grasp reported.
+    rng = np.random.default_rng(5)
+    plane = (np.array([0.0, 0.3, 2.0]), np.array([0.0, -1.0, 0.0]))
+    state, still = DetectorState(), 0
+    for k in range(200):
+        cloud = rng.uniform([-0.2, 0.0, 1.8], [0.2, 0.3, 2.2], size=(2000, 3))
+        state, update = step(state, cloud, plane, CONFIG)
+        assert not update.latched and update.grasp is None
+        if k >= CONFIG.reference_frames:
+            assert update.overlap < 0.9
+            still += update.spread < CONFIG.stable_distance
+    assert still > 100  # the centroid alone would have latched

@@ -1,0 +1,292 @@
+"""The filter chain: each stage against a brute-force or Open3D reference, then the real clouds."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import REAL_DATA
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from loadshare_ros.core.pcd import read_pcd
+from loadshare_ros.core.target import (
+    CloudFilterConfig,
+    TargetError,
+    columns,
+    crop_cells,
+    euclidean_clusters,
+    extract_target,
+    fit_plane,
+    knn,
+    outlier_mask,
+    voxel_centroids,
+    voxel_grid,
+)
+
+RNG = np.random.default_rng(11)
+CONFIG = CloudFilterConfig()
+
+
+@pytest.fixture(scope="module")
+def clouds() -> dict:
+    return {p.name: read_pcd(p) for p in sorted(REAL_DATA.glob("*.pcd"))}
+
+
+def test_config_validation():
+    assert CONFIG.crop_max[2] == 3.0 and CONFIG.voxel_size == 0.01
+    with pytest.raises(ValueError, match="below crop.max"):
+        CloudFilterConfig(crop_min=(0.0, 0.0, 2.0), crop_max=(1.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="must exceed voxel_size"):
+        CloudFilterConfig(cluster_tolerance=0.01, voxel_size=0.01)
+    with pytest.raises(ValueError, match="plane.max_angle"):
+        CloudFilterConfig(plane_max_angle=120.0)
+    with pytest.raises(ValueError, match="3-vectors"):
+        CloudFilterConfig(crop_min=(0.0, 0.0))
+    with pytest.raises(ValueError, match="non-zero"):
+        CloudFilterConfig(plane_up=(0.0, 0.0, 0.0))
+
+
+def test_crop_cells_edges_and_bad_values():
+    lo, hi = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+    pts = np.array([[0.5, 0.5, 0.5], [-0.004, 0.5, 0.5], [0.0, 0.0, 0.0], [0.999, 0.5, 0.5],
+                    [1.0, 0.5, 0.5], [np.nan, 0.5, 0.5], [np.inf, 0.5, 0.5], [0.5, -np.inf, 0.5],
+                    [1e30, 0.5, 0.5], [-1e30, 0.5, 0.5], [0.5, 0.5, 3e9]], np.float32)
+    key, count = crop_cells(columns(pts), lo, hi, 0.01)
+    assert count == 3
+    np.testing.assert_array_equal(key >= 0, [True, False, True, True] + [False] * 7)
+    # keys identify voxels: two points 2 mm apart in one voxel share a key, 1 cm apart do not
+    key, _ = crop_cells(columns(np.array([[0.501, 0.5, 0.5], [0.503, 0.5, 0.5], [0.513, 0.5, 0.5]],
+                                         np.float32)), lo, hi, 0.01)
+    assert key[0] == key[1] != key[2]
+
+
+def _reference_voxels(points: np.ndarray, voxel: float) -> np.ndarray:
+    """np.unique over Open3D's voxel indices, computed in float64."""
+    origin = points.min(axis=0).astype(np.float64) - voxel / 2
+    ijk = np.floor((points - origin) / voxel).astype(np.int64)
+    _, inv = np.unique(ijk, axis=0, return_inverse=True)
+    sums = np.stack([np.bincount(inv.ravel(), points[:, i].astype(np.float64)) for i in range(3)], 1)
+    return sums / np.bincount(inv.ravel())[:, None]
+
+
+def _match(a: np.ndarray, b: np.ndarray, tol: float) -> float:
+    """Fraction of the rows of a with a row of b within tol."""
+    return float(np.mean(cKDTree(b).query(a)[0] < tol))
+
+
+def test_voxel_grid_matches_reference_in_any_order():
+    pts = RNG.uniform(-0.5, 0.5, size=(20000, 3)).astype(np.float32)
+    ours = voxel_grid(pts, 0.05)
+    ref = _reference_voxels(pts, 0.05)
+    assert len(ours) == len(ref)
+    assert _match(ours, ref, 1e-5) == 1.0
+    shuffled = voxel_grid(pts[RNG.permutation(len(pts))], 0.05)
+    np.testing.assert_allclose(np.sort(shuffled, axis=0), np.sort(ours, axis=0), atol=1e-6)
+
+
+def test_organized_voxel_grid_matches_open3d(clouds):
+    o3d = pytest.importorskip("open3d")
+    xyz = clouds["milk_cartoon_all_small_clorox.pcd"].xyz(finite=False).reshape(480, 640, 3)
+    cols = columns(xyz)
+    key, count = crop_cells(cols, CONFIG.crop_min, CONFIG.crop_max, CONFIG.voxel_size)
+    ours = voxel_centroids(cols, key)
+    pts = xyz.reshape(-1, 3)[key >= 0]
+    assert count == len(pts) == 241407
+    ref = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+                     .voxel_down_sample(CONFIG.voxel_size).points)
+    # the same grid; but the Kinect's depth is quantized (1 mm steps here), so many points sit
+    # exactly on a voxel boundary, and float32 (ours) and float64 (Open3D) rounding send some
+    # of them to either side: a few percent of the centroids move, by less than half a voxel
+    assert abs(len(ours) - len(ref)) <= 0.005 * len(ref)
+    assert _match(ours, ref, 1e-4) > 0.9
+    assert _match(ours, ref, 0.5 * CONFIG.voxel_size) > 0.98
+
+
+def _scene(n_floor=6000, n_wall=9000, n_box=4000, noise=0.003):
+    """A camera 1 m above a floor pitched 30 deg down, a larger wall behind, a box on the floor
+    (20 cm cube, filled)."""
+    rng = np.random.default_rng(5)
+    pitch = np.radians(30.0)
+    up = np.array([0.0, -np.cos(pitch), -np.sin(pitch)])  # world up in the optical frame
+    ahead = np.array([0.0, -np.sin(pitch), np.cos(pitch)])  # horizontal, forward
+    right = np.array([1.0, 0.0, 0.0])
+    floor = (-1.0 * up + rng.uniform(-1, 1, (n_floor, 1)) * right
+             + rng.uniform(1.0, 2.5, (n_floor, 1)) * ahead)
+    wall = (2.6 * ahead + rng.uniform(-1.5, 1.5, (n_wall, 1)) * right
+            + rng.uniform(-1.0, 1.5, (n_wall, 1)) * up)
+    box = (-1.0 * up + 1.6 * ahead + rng.uniform(-0.1, 0.1, (n_box, 1)) * right
+           + rng.uniform(0.0, 0.2, (n_box, 1)) * up + rng.uniform(-0.1, 0.1, (n_box, 1)) * ahead)
+    pts = np.vstack([floor, wall, box]) + rng.normal(0, noise, (n_floor + n_wall + n_box, 3))
+    return pts.astype(np.float32), up, ahead
+
+
+def test_fit_plane_picks_the_support_not_the_larger_wall():
+    pts, up, ahead = _scene()
+    plane, inliers = fit_plane(pts, 0.015, 200, np.random.default_rng(0), CONFIG.plane_up, 45.0)
+    assert abs(plane[:3] @ up) > 0.999
+    assert plane[:3] @ up > 0 and plane[3] > 0  # up, towards the camera at the origin
+    assert abs(plane[3] - 1.0) < 0.005  # the floor is 1 m below the camera
+    assert inliers[:6000].mean() > 0.95 and inliers[6000:15000].mean() < 0.05
+    wall, _ = fit_plane(pts, 0.015, 200, np.random.default_rng(0), CONFIG.plane_up, 90.0)
+    assert abs(wall[:3] @ ahead) > 0.999  # any plane: the wall has more points
+    with pytest.raises(ValueError, match="no plane within"):
+        fit_plane(pts[6000:15000], 0.015, 100, np.random.default_rng(0), (1.0, 0.0, 0.0), 5.0)
+    with pytest.raises(ValueError, match="needs 3 points"):
+        fit_plane(pts[:2], 0.015, 10, np.random.default_rng(0))
+
+
+def test_outlier_mask_is_open3d_statistical_outlier_removal():
+    pts = np.vstack([RNG.normal(0, 0.05, (2000, 3)), RNG.uniform(-1, 1, (40, 3))]).astype(np.float32)
+    _, dist, _ = knn(pts, 20)
+    keep = outlier_mask(dist, 1.0)
+    # brute force: mean distance to the 20 nearest (the point itself included), mean + 1 std
+    full = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    mean = np.sort(full, axis=1)[:, :20].mean(axis=1)
+    np.testing.assert_array_equal(keep, mean < mean.mean() + mean.std(ddof=1))
+    assert keep[:2000].mean() > 0.95 and keep[2000:].mean() < 0.2
+
+
+def test_open3d_outlier_removal_agrees():
+    o3d = pytest.importorskip("open3d")
+    pts = np.vstack([RNG.normal(0, 0.05, (3000, 3)), RNG.uniform(-1, 1, (60, 3))])
+    _, ind = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).remove_statistical_outlier(20, 1.0)
+    keep = outlier_mask(knn(pts.astype(np.float32), 20)[1], 1.0)
+    np.testing.assert_array_equal(np.flatnonzero(keep), np.sort(ind))
+
+
+def _brute_clusters(pts, tol, keep):
+    idx = np.flatnonzero(keep)
+    dist = np.linalg.norm(pts[idx][:, None] - pts[idx][None], axis=2)
+    pairs = np.argwhere(np.triu(dist <= tol, 1))
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx),) * 2)
+    return idx, connected_components(g, directed=False)[1]
+
+
+def test_euclidean_clusters_equal_radius_graph_components():
+    # dense blobs, a chain of points 1.5 cm apart bridging two of them, scattered points
+    blobs = [RNG.normal(c, 0.01, (400, 3)) for c in ((0, 0, 0), (0.3, 0, 0), (0, 0.5, 0))]
+    chain = np.column_stack([np.arange(0.03, 0.28, 0.015), np.zeros(17), np.zeros(17)])
+    pts = np.vstack(blobs + [chain, RNG.uniform(-1, 1, (100, 3))]).astype(np.float32)
+    keep = RNG.random(len(pts)) > 0.02
+    keep[1200:1217] = True  # the bridge stays
+    labels = euclidean_clusters(pts, 0.02, 30, keep, knn(pts, 20)[0])
+    idx, comp = _brute_clusters(pts, 0.02, keep)
+    sizes = np.bincount(comp)
+    assert np.all(labels[~keep] == -1)
+    assert labels.max() + 1 == np.sum(sizes >= 30) == 2  # the bridged pair, and the third blob
+    for c in np.flatnonzero(sizes >= 30):
+        members = idx[comp == c]
+        assert len(set(labels[members])) == 1 and labels[members[0]] >= 0
+    assert np.sum(labels == 0) == np.sort(sizes)[-1] > 700  # label 0 is the largest: the pair
+    assert np.all(labels[idx[sizes[comp] < 30]] == -1)
+    keep[1205] = False  # cut the bridge: three clusters
+    assert euclidean_clusters(pts, 0.02, 30, keep).max() == 2
+
+
+def test_extract_target_on_a_synthetic_scene():
+    pts, up, ahead = _scene()
+    target = extract_target(pts, CONFIG)
+    centre = target.points.mean(axis=0)
+    truth = -1.0 * up + 1.6 * ahead + 0.1 * up
+    assert np.linalg.norm(centre - truth) < 0.02
+    assert 1000 < len(target.points) < 4000
+    assert abs(target.plane[:3] @ target.foot + target.plane[3]) < 1e-9  # the foot is on the plane
+    assert abs((centre - target.foot) @ target.plane[:3] - 0.1) < 0.02  # 10 cm below the centre
+    assert set(target.timings) == {"crop", "voxel", "plane", "outliers", "cluster", "total"}
+    in_box = np.all((pts >= CONFIG.crop_min) & (pts < CONFIG.crop_max), axis=1)
+    assert target.counts["crop"] == in_box.sum()
+    voxels = target.counts["voxel"]
+    assert 0.25 * voxels < target.counts["plane_inliers"] <= voxels - target.counts["above_plane"]
+    again = extract_target(pts, CONFIG)
+    np.testing.assert_array_equal(again.points, target.points)  # seeded: reproducible
+
+
+def test_extract_target_errors():
+    nan = np.full((48, 64, 3), np.nan, np.float32)
+    with pytest.raises(TargetError, match="0 finite points") as info:
+        extract_target(nan, CONFIG)
+    assert info.value.stage == "crop" and info.value.counts["input"] == 48 * 64
+    with pytest.raises(TargetError) as info:
+        extract_target(np.zeros((0, 3), np.float32), CONFIG)
+    assert info.value.stage == "crop"
+    wall = _scene()[0][6000:15000]  # only a wall in view: no support plane
+    with pytest.raises(TargetError, match="no support plane") as info:
+        extract_target(wall, CONFIG)
+    assert info.value.stage == "plane" and info.value.counts["voxel"] > 0
+    floor = _scene()[0][:6000]  # a floor and nothing on it
+    with pytest.raises(TargetError, match="above the support plane") as info:
+        extract_target(floor, CONFIG)
+    assert info.value.stage == "cluster"
+
+
+# office1 is left out: 1.8-5.4 m deep, its floor and desk lie beyond the crop box of a Kinect
+# working at 1-3 m (see ../shared/data/real/SOURCES.md, "a harder case").
+REAL = ["frame_20121214T142256.332395.pcd", "milk_cartoon_all_small_clorox.pcd", "mosd_test5.pcd",
+        "mosd_test35.pcd", "table_scene_mug_stereo_textured.pcd"]
+
+
+@pytest.mark.parametrize("name", REAL)
+def test_real_cloud_support_and_target(clouds, name):
+    xyz = clouds[name].xyz(finite=False).reshape(480, 640, 3)
+    target = extract_target(xyz, CONFIG)
+    normal = target.plane[:3]
+    # the table or floor: the camera looks down on it (SOURCES.md: normal about (0, -0.8, -0.6)),
+    # and it holds most of the points (table 59-90%, floor 73-82% of the finite points)
+    assert normal[1] < -0.65 and normal[2] < -0.5 and target.plane[3] > 0.3
+    pts = clouds[name].xyz()
+    assert np.mean(np.abs(pts @ normal + target.plane[3]) < CONFIG.plane_distance) > 0.5
+    extent = target.points.max(axis=0) - target.points.min(axis=0)
+    assert np.all(extent > 0.05) and np.all(extent < 0.7), extent  # object-sized
+    height = target.points @ normal + target.plane[3]
+    assert height.min() < 0.05  # it stands on the support
+
+
+def _labels_of(cloud, points: np.ndarray) -> np.ndarray:
+    flat = cloud.data.reshape(-1)
+    xyz = cloud.xyz(finite=False)
+    finite = np.isfinite(xyz).all(axis=1)
+    return flat["label"][finite][cKDTree(xyz[finite]).query(points)[1]]
+
+
+@pytest.mark.parametrize("name", ["mosd_test5.pcd", "mosd_test35.pcd"])
+def test_mosd_plane_inliers_are_the_table(clouds, name):
+    cloud = clouds[name]
+    target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), CONFIG)
+    xyz, labels = cloud.xyz(finite=False), cloud.data.reshape(-1)["label"]
+    inside = (xyz >= CONFIG.crop_min).all(axis=1) & (xyz < CONFIG.crop_max).all(axis=1)
+    on_plane = inside & (np.abs(xyz @ target.plane[:3] + target.plane[3]) < CONFIG.plane_distance)
+    table = (labels >= 1) & (labels <= 9)
+    assert table[on_plane].mean() >= 0.95
+    assert on_plane[table & inside].mean() > 0.9  # and the table is on the plane
+
+
+def test_mosd_test5_target_is_one_object(clouds):
+    cloud = clouds["mosd_test5.pcd"]
+    target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), CONFIG)
+    objects = _labels_of(cloud, target.points) // 10  # 20-29: object 2, 30-39: object 3...
+    assert np.bincount(objects).max() >= 0.9 * len(objects)
+    assert np.bincount(objects).argmax() == 2  # the larger cereal box
+
+
+def test_mosd_test35_target_is_the_stack(clouds):
+    # objects 2 (label 20) and 3 (label 30) touch (1.3 mm apart) and object 4 (label 40) is 1.4 cm
+    # from object 3, within cluster.tolerance: the Euclidean chain of the paper returns the stack
+    # as one cluster
+    cloud = clouds["mosd_test35.pcd"]
+    target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), CONFIG)
+    objects = _labels_of(cloud, target.points) // 10
+    assert np.isin(objects, [2, 3, 4]).mean() > 0.98
+
+
+@pytest.mark.xfail(strict=True, reason="acceptance item not met: the largest cluster of mosd_test35 "
+                   "is a stack of touching objects (labels 20 and 30), which Euclidean clustering "
+                   "cannot split; see test_mosd_test35_target_is_the_stack")
+def test_mosd_test35_target_is_one_object(clouds):
+    cloud = clouds["mosd_test35.pcd"]
+    config = dataclasses.replace(CONFIG, voxel_size=0.005, cluster_tolerance=0.012)
+    target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), config)
+    objects = _labels_of(cloud, target.points) // 10
+    assert np.bincount(objects).max() >= 0.9 * len(objects)
