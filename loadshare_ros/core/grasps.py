@@ -1,0 +1,377 @@
+"""EGA5 surface grasps on the rectangular faces of an object, validated with a simplified hand.
+
+Grasp pose (INTERFACES.md "Frames and conventions"): position = the grasp point on the face
+(centre of the palm contact); z = approach direction, from the hand into the object (minus the
+face's outward normal); y = the fingers' closing direction, along one side of the rectangle;
+x = y x z, along the other side.
+
+A face is graspable across a side (y along it) when the side's length plus twice
+``gripper.clearance`` fits within ``gripper.max_opening`` and the object reaches at least
+``gripper.finger_width`` behind the face for the fingers to close on (measured from the points
+behind the face's footprint, e.g. the adjacent faces, and for an upward face from the support).
+Candidates are spread along the other side every ``candidate_spacing``, inset by half a finger
+width from its ends.
+
+Besides the fitted faces (``core.faces``), the thin faces along the borders of a large face (a
+table top's or a seat's 2-3 cm edge, two or three rows of voxels that RANSAC cannot fit well)
+are read from the points just behind each border (``_edge_faces``): their thickness is what the
+hand closes across.
+
+The hand is a Barrett-style model of boxes in the grasp frame (`hand_boxes`): a palm behind the
+contact and three fingers (two on +y, one on -y) opened to the face's width plus the clearance
+on each side, reaching ``gripper.finger_depth`` behind the face. Each box is swept along z from
+``approach_clearance`` before the grasp to the grasp pose; a candidate is rejected when the
+swept hand goes below the support plane (plus ``support_margin``), contains a point of the
+object outside the grasped face's region (against those points the boxes grow by the cloud's
+point spacing, at most half the clearance: a sampled surface may end that far beyond its last
+point), or reaches into the sphere of ``human_radius`` around the human's grasp.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, cross3, fit_faces
+from loadshare_ros.core.frames import matrix_to_quat
+from loadshare_ros.core.params import check_ranges, param
+
+# Rejection reasons of a (face, closing side) pair, then of single candidates.
+SIDE_REJECTIONS = ("too_wide", "too_narrow", "no_depth")
+CANDIDATE_REJECTIONS = ("support_collision", "human_collision", "object_collision")
+
+
+class GraspError(ValueError):
+    """Inputs the pre-planner cannot plan on (no usable cloud, a bad support plane).
+
+    Attributes:
+        reason: what is wrong.
+        n_points: finite object points received.
+    """
+
+    def __init__(self, reason: str, n_points: int = 0) -> None:
+        self.reason = reason
+        self.n_points = n_points
+        super().__init__(reason)
+
+
+@dataclasses.dataclass(frozen=True)
+class PrePlannerConfig:
+    """Parameters of the pre-planner (``ega_preplanner`` node, ``config/loadshare.yaml``).
+
+    The defaults model a Barrett BH8-282 (palm about 9 cm, fingers 2.5 cm wide, fingertips
+    spanning roughly 0.3 m spread out). ``gripper.max_opening`` = 0.36 m between the fingers'
+    inner faces is chosen so that the hand closes across the paper's box on its 0.30 m side
+    (measured up to ~0.31 m from a Kinect cloud, plus 1.5 cm clearance on each side = 0.34 m)
+    and across a table top's 2-3 cm edge, but not across the box's 0.40 m side; the box's
+    0.20 m height is never closed across because the lower finger would go under the box.
+    """
+
+    gripper_max_opening: float = param(0.36, "gripper.max_opening", "largest distance between the "
+                                       "opposed fingers' inner faces [m]", 0.01, 2.0)
+    gripper_finger_width: float = param(0.025, "gripper.finger_width", "finger width along the "
+                                        "face [m]; also the least object depth behind a face", 0.001, 0.2)
+    gripper_clearance: float = param(0.015, "gripper.clearance", "gap between each open finger and "
+                                     "the face's edge [m]", 0.0, 0.1)
+    gripper_finger_depth: float = param(0.04, "gripper.finger_depth", "how far the fingertips reach "
+                                        "behind the face when closing [m]", 0.005, 0.3)
+    gripper_finger_thickness: float = param(0.02, "gripper.finger_thickness", "finger thickness "
+                                            "along the closing direction [m]", 0.001, 0.1)
+    gripper_finger_spread: float = param(0.05, "gripper.finger_spread", "distance between the two "
+                                         "fingers on one side, centre to centre [m]", 0.0, 0.3)
+    gripper_palm_width: float = param(0.09, "gripper.palm_width", "palm side (square) [m]", 0.01, 0.5)
+    gripper_palm_depth: float = param(0.08, "gripper.palm_depth", "palm (with wrist) length along "
+                                      "the approach behind the contact [m]", 0.01, 0.5)
+    face_plane_distance: float = param(0.01, "face.plane_distance", "RANSAC inlier distance of "
+                                       "face planes [m]", 0.001, 0.1)
+    face_min_points: int = param(50, "face.min_points", "fewest points of a face", 3, 1000000)
+    face_min_fill: float = param(0.6, "face.min_fill", "smallest fraction of a face's rectangle "
+                                 "covered by points", 0.0, 1.0)
+    face_max_planes: int = param(16, "face.max_planes", "RANSAC planes extracted at most", 1, 100)
+    face_iterations: int = param(128, "face.iterations", "plane hypotheses per RANSAC round", 8, 100000)
+    candidate_spacing: float = param(0.03, "candidate_spacing", "distance between candidates "
+                                     "along a face [m]", 0.001, 1.0)
+    approach_clearance: float = param(0.10, "approach_clearance", "the hand is swept from this "
+                                      "far before the grasp pose along the approach [m]", 0.0, 1.0)
+    support_margin: float = param(0.005, "support_margin", "least height of the hand above the "
+                                  "support plane [m]", 0.0, 0.1)
+    human_radius: float = param(0.10, "human_radius", "radius of the sphere around the human "
+                                "grasp the hand must stay out of [m]", 0.0, 1.0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+        if self.gripper_finger_spread + self.gripper_finger_width > self.gripper_palm_width:
+            raise ValueError("gripper.finger_spread + gripper.finger_width must fit the palm "
+                             f"({self.gripper_finger_spread} + {self.gripper_finger_width} > "
+                             f"{self.gripper_palm_width})")
+        if 2 * self.gripper_clearance >= self.gripper_max_opening:
+            raise ValueError("gripper.max_opening must exceed twice gripper.clearance")
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspPlan:
+    """Candidate grasps of one object cloud.
+
+    Attributes:
+        positions: (K, 3) grasp points on the faces [m].
+        rotations: (K, 3, 3) grasp frames (columns x, y, z, see the module docstring).
+        quats: (K, 4) the same as quaternions (x, y, z, w).
+        face: (K,) index into ``faces`` of each candidate's face.
+        opening: (K,) hand opening of each candidate (face width + 2 clearance) [m].
+        faces: the faces planned on: the fitted large faces, the fitted thin ones, then the edges
+            read along the large faces' borders.
+        rejected_faces: count of rejected patches by reason (``faces.FACE_REJECTIONS``).
+        rejected_sides: count of (face, closing side) pairs rejected by reason (``SIDE_REJECTIONS``).
+        rejected_candidates: count of candidates rejected by reason (``CANDIDATE_REJECTIONS``,
+            the first failing check in that order).
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    quats: np.ndarray
+    face: np.ndarray
+    opening: np.ndarray
+    faces: tuple[Face, ...]
+    rejected_faces: dict[str, int]
+    rejected_sides: dict[str, int]
+    rejected_candidates: dict[str, int]
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+def hand_boxes(config: PrePlannerConfig, width: float, swept: float = 0.0) -> np.ndarray:
+    """The hand's boxes in the grasp frame when opened around a face of ``width``.
+
+    Args:
+        width: the face's side along y [m].
+        swept: extend every box this far back along -z (the approach sweep) [m].
+    Returns:
+        (4, 2, 3) boxes (min, max corners): palm, the two fingers on +y, the finger on -y [m].
+    """
+    c = config
+    half_palm = c.gripper_palm_width / 2
+    inner = width / 2 + c.gripper_clearance
+    outer = inner + c.gripper_finger_thickness
+    hw, sx = c.gripper_finger_width / 2, c.gripper_finger_spread / 2
+    z0 = -c.gripper_palm_depth - swept
+    zf = c.gripper_finger_depth
+    return np.array([
+        [[-half_palm, -half_palm, z0], [half_palm, half_palm, 0.0]],
+        [[-sx - hw, inner, z0], [-sx + hw, outer, zf]],
+        [[sx - hw, inner, z0], [sx + hw, outer, zf]],
+        [[-hw, -outer, z0], [hw, -inner, zf]],
+    ])
+
+
+def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | None,
+                config: PrePlannerConfig, human: np.ndarray | None = None,
+                viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> GraspPlan:
+    """EGA5 surface grasps on the faces of an object's partial cloud.
+
+    Args:
+        points: (N, 3) float32 object points [m], the support plane removed.
+        support: (point (3,), unit normal (3,) pointing up) of the support plane [m].
+        config: the pre-planner's parameters.
+        human: (3,) the human's grasp point [m], or None when not known.
+        viewpoint: (3,) the sensor position [m] (outward normals point to its side).
+    Returns:
+        The candidates (possibly none) with the faces and rejection counts.
+    Raises:
+        GraspError: no support plane, a non-finite or zero support normal, or too few points.
+    """
+    if support is None:
+        raise GraspError("no support plane: candidates cannot be checked against it")
+    s_point, s_normal = (np.asarray(v, dtype=float).reshape(3) for v in support)
+    norm = np.linalg.norm(s_normal)
+    if not (np.all(np.isfinite(s_point)) and np.isfinite(norm) and norm > 1e-9):
+        raise GraspError("support plane with a non-finite point or a zero normal")
+    s_normal = s_normal / norm
+    c = config
+    try:
+        fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,
+                        c.face_max_planes, c.face_iterations, (s_point, s_normal), viewpoint)
+    except FaceError as exc:
+        raise GraspError(str(exc), exc.n_points) from exc
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
+    rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
+    thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
+    big = [f for f in fit.faces if f.lengths[1] > thin]
+    edges: list[Face] = []
+    for face in fit.faces:
+        if face.lengths[1] >= c.gripper_palm_width:
+            edges += _edge_faces(face, face.local(pts), big + edges, thin, c)
+    # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
+    # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
+    faces = list(big) + [f for f in fit.faces if f.lengths[1] <= thin and not any(
+        _same_place(f, e, c.face_plane_distance, 45.0) for e in edges)] + edges
+    # Against the cloud, the hand grows by the point spacing (at most half the clearance, so the
+    # faces the fingers close on stay clear).
+    margin = min(fit.spacing, c.gripper_clearance / 2)
+    reach_z = (-c.gripper_finger_depth - margin, c.gripper_palm_depth + c.approach_clearance + margin)
+    reach_xy = max(c.gripper_palm_width / 2, c.gripper_finger_spread / 2 + c.gripper_finger_width / 2,
+                   c.gripper_clearance + c.gripper_finger_thickness) + margin
+    out_pos, out_rot, out_face, out_open = [], [], [], []
+    for fi, face in enumerate(faces):
+        loc = face.local(pts)  # once per face; non-finite rows fail every comparison below
+        depth = _depth_behind(face, loc, c.face_plane_distance, s_point, s_normal)
+        # Obstacles: the points outside the face's region that the swept hand can reach.
+        reach = ((loc[:, 2] > reach_z[0]) & (loc[:, 2] < reach_z[1])
+                 & np.all(np.abs(loc[:, :2]) < face.lengths / 2 + reach_xy, axis=1))
+        reach[face.indices] = False
+        obstacles = loc[reach]
+        to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
+        for j in (0, 1):
+            width, length = face.lengths[j], face.lengths[1 - j]
+            if width + 2 * c.gripper_clearance > c.gripper_max_opening:
+                rejected_sides["too_wide"] += 1
+                continue
+            if length < c.gripper_finger_width:
+                rejected_sides["too_narrow"] += 1
+                continue
+            if depth < c.gripper_finger_width:
+                rejected_sides["no_depth"] += 1
+                continue
+            y = face.axes[j]
+            z = -face.normal
+            rot = np.column_stack([cross3(y, z), y, z])
+            n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
+            offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
+            positions = face.centre + offsets[:, None] * rot[:, 0]
+            reason = _collisions(rot, face.centre, offsets, width, obstacles @ (to_face @ rot), s_point,
+                                 s_normal, human, c, margin)
+            for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
+                rejected_cands[name] += int(np.count_nonzero(reason == k))
+            ok = reason == 0
+            out_pos.append(positions[ok])
+            out_rot.append(np.repeat(rot[None], np.count_nonzero(ok), axis=0))
+            out_face.append(np.full(np.count_nonzero(ok), fi))
+            out_open.append(np.full(np.count_nonzero(ok), width + 2 * c.gripper_clearance))
+    positions = np.vstack(out_pos) if out_pos else np.zeros((0, 3))
+    rotations = np.concatenate(out_rot) if out_rot else np.zeros((0, 3, 3))
+    quats = matrix_to_quat(rotations) if len(rotations) else np.zeros((0, 4))
+    return GraspPlan(positions, rotations, quats,
+                     np.concatenate(out_face) if out_face else np.zeros(0, dtype=int),
+                     np.concatenate(out_open) if out_open else np.zeros(0),
+                     tuple(faces), {k: fit.rejected[k] for k in FACE_REJECTIONS}, rejected_sides,
+                     rejected_cands)
+
+
+def _same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
+    """Two faces facing the same way (within ``angle`` degrees) with centres within their thickness."""
+    return (np.dot(f.normal, g.normal) > np.cos(np.radians(angle))
+            and np.linalg.norm(f.centre - g.centre) < max(f.lengths[1], g.lengths[1]) / 2 + 2 * distance)
+
+
+def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
+                config: PrePlannerConfig) -> list[Face]:
+    """Thin faces along the sides of a face, from the points just behind its borders.
+
+    A table top's 2-3 cm edge holds only two or three rows of voxels: too few for a plane of its
+    own, or taken by the top's band. Its thickness is read instead from the points within a band
+    of the top's border that lie behind the top: per 2 cm slot along the border the deepest
+    point, and the median over the slots (so that a leg flush with the edge does not count).
+    A side gives a face when that thickness is at most ``thin``, the slots along the side are
+    filled (``face.min_fill``) and no face is already there.
+
+    Returns:
+        The new faces (``indices``: the band's points down to the thickness, so they are not
+        obstacles of the edge's own grasps).
+    """
+    c, d = config, config.face_plane_distance
+    behind = (-loc[:, 2] > d / 2) & (-loc[:, 2] <= c.gripper_max_opening)
+    found = []
+    for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
+        a = 1 - b
+        along = np.abs(loc[:, a]) <= face.lengths[a] / 2
+        for sign in (-1.0, 1.0):
+            band = np.flatnonzero(behind & along & (np.abs(loc[:, b] - sign * face.lengths[b] / 2) <= 2 * d))
+            if len(band) < max(c.face_min_points // 2, 3):
+                continue
+            slot = np.floor((loc[band, a] + face.lengths[a] / 2) / 0.02).astype(np.int64)
+            deepest = np.zeros(slot.max() + 1)
+            np.maximum.at(deepest, slot, -loc[band, 2])
+            thickness = float(np.median(deepest[deepest > 0]))
+            fill = np.count_nonzero(deepest > 0) / len(deepest)
+            if not 1.5 * d <= thickness <= thin or fill < c.face_min_fill:
+                continue
+            normal = sign * face.axes[b]
+            axes = np.vstack([face.axes[a], cross3(normal, face.axes[a])])
+            lengths = np.array([face.lengths[a], thickness])
+            if lengths[1] > lengths[0]:
+                axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
+            region = band[-loc[band, 2] <= thickness + d]  # deeper points (a flush leg) stay obstacles
+            edge = Face(face.centre + normal * face.lengths[b] / 2 - face.normal * thickness / 2,
+                        normal, axes, lengths, fill, 0.0, region)
+            if not any(_same_place(edge, f, d) for f in known + found):
+                found.append(edge)
+    return found
+
+
+def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndarray,
+                  s_normal: np.ndarray) -> float:
+    """How far the object reaches behind a face [m]: the deepest point over its footprint, and
+    for a face looking up, its height above the support (the object stands on it).
+
+    Args:
+        loc: (N, 3) the object's points in the face frame (``Face.local``).
+    """
+    over = np.all(np.abs(loc[:, :2]) <= face.lengths / 2 + distance, axis=1)
+    depth = float(max(0.0, -loc[over, 2].min())) if np.any(over) else 0.0
+    if np.dot(face.normal, s_normal) > np.cos(np.radians(30.0)):
+        depth = max(depth, float(np.dot(face.centre - s_point, s_normal)))
+    return depth
+
+
+def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, width: float,
+                obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
+                human: np.ndarray | None, config: PrePlannerConfig, margin: float) -> np.ndarray:
+    """First failing check of each candidate of one face and closing side (0 = none).
+
+    The candidates differ only by their offset along x, so the obstacles are expressed once in
+    the frame at the face's centre and each box test becomes an interval test along x: sorted
+    x coordinates and two binary searches per box and candidate.
+
+    Args:
+        rot: (3, 3) the candidates' common rotation (columns x, y, z).
+        centre: (3,) the face's centre; candidate k sits at centre + offsets[k] * x [m].
+        offsets: (K,) candidate offsets along x [m].
+        width: the face's side along y [m].
+        obstacles: (M, 3) object points outside the grasped face's region, in the frame of
+            ``rot`` at ``centre`` [m].
+        margin: the boxes grow by this much against the obstacle points [m].
+    Returns:
+        (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``.
+    """
+    boxes = hand_boxes(config, width, swept=config.approach_clearance)
+    # Palm contact: points of the adjacent faces within the face band's thickness of the face
+    # plane are its edge's noise, not obstacles.
+    boxes[0, 1, 2] = -config.face_plane_distance
+    reason = np.zeros(len(offsets), dtype=int)
+    # Support: the lowest corner of every box (a box's height is linear in its corners).
+    corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
+    local = boxes[:, corners, [0, 1, 2]]  # (B, 8, 3)
+    base = (centre - s_point) @ s_normal + local @ (rot.T @ s_normal)  # (B, 8)
+    low = base.min(axis=(0, 1)) + offsets * (rot[:, 0] @ s_normal)  # x-offset shifts every corner
+    reason[low < config.support_margin] = 1
+    if human is not None and config.human_radius > 0:
+        h = (np.asarray(human, dtype=float) - centre) @ rot  # the human grasp in the face frame
+        shift = np.zeros((len(offsets), 1, 3))
+        shift[:, 0, 0] = offsets
+        lo, hi = boxes[:, 0] + shift, boxes[:, 1] + shift  # (K, B, 3)
+        gap = np.linalg.norm(h - np.clip(h, lo, hi), axis=2).min(axis=1)
+        reason[(reason == 0) & (gap < config.human_radius)] = 2
+    if len(obstacles):
+        q = obstacles
+        # A cloud sampled every `margin` shows a surface up to that far short of its true end.
+        grown = boxes + np.array([[-margin], [margin]])[None]
+        grown[0, 1, 2] = boxes[0, 1, 2]
+        hit = np.zeros(len(offsets), dtype=bool)
+        for lo, hi in grown:  # four boxes: a loop over the hand's parts, not over points
+            inside = np.all((q[:, 1:] > lo[1:]) & (q[:, 1:] < hi[1:]), axis=1)
+            xs = np.sort(q[inside, 0])
+            hit |= np.searchsorted(xs, offsets + hi[0]) > np.searchsorted(xs, offsets + lo[0], side="right")
+        reason[(reason == 0) & hit] = 3
+    return reason

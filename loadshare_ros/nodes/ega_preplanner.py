@@ -1,0 +1,149 @@
+"""ega_preplanner: candidate surface grasps on the rectangular faces of the object.
+
+Inputs (reliable, transient local): object_cloud (PointCloud2, the object alone), support_plane
+(PoseStamped) and, optionally, human_grasp (PointStamped). Outputs (latched, header of the
+cloud): grasp_candidates (PoseArray, the INTERFACES.md grasp convention), ~/markers
+(MarkerArray: face rectangles and candidate approach arrows) and /diagnostics with the counts of
+faces and of rejections by reason. The planning is ``loadshare_ros.core.grasps``; every input
+change replans. ``~/reset`` forgets the inputs.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import Point, PointStamped, PoseArray, PoseStamped
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import ColorRGBA
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
+from loadshare_ros.core.pointcloud import CloudLayoutError
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
+from loadshare_ros.nodes.conversions import (
+    cloud_to_xyz,
+    point_to_array,
+    pose_array_from_arrays,
+    pose_to_arrays,
+)
+
+FACE_COLOUR = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.9)
+GRASP_COLOUR = ColorRGBA(r=0.1, g=0.9, b=0.2, a=0.9)
+
+
+class EgaPreplanner(LoadshareNode):
+    def __init__(self) -> None:
+        super().__init__("ega_preplanner", PrePlannerConfig)
+        self._cloud: PointCloud2 | None = None
+        self._plane: tuple[np.ndarray, np.ndarray] | None = None
+        self._plane_frame = ""
+        self._human: np.ndarray | None = None
+        self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
+        self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
+        self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
+        self.create_subscription(PoseStamped, "support_plane", self._on_plane, LATCHED_QOS)
+        self.create_subscription(PointStamped, "human_grasp", self._on_human, LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._reset)
+        self.diagnostics.report(OK, "waiting for object_cloud and support_plane")
+
+    def on_config(self, config: PrePlannerConfig) -> None:
+        self.replan()
+
+    def _reset(self, request, response):
+        self._cloud, self._plane, self._plane_frame, self._human = None, None, "", None
+        response.success, response.message = True, "forgot the object cloud, support plane and human grasp"
+        self.diagnostics.report(OK, "reset: waiting for object_cloud and support_plane")
+        return response
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        self._cloud = msg
+        self.replan()
+
+    def _on_plane(self, msg: PoseStamped) -> None:
+        position, quat = pose_to_arrays(msg.pose)
+        try:
+            normal = quat_to_matrix(quat)[:, 2]
+        except ValueError as exc:
+            self._plane = None
+            self.diagnostics.report(ERROR, f"support_plane ignored: {exc}")
+        else:
+            self._plane, self._plane_frame = (position, normal), msg.header.frame_id
+        self.replan()
+
+    def _on_human(self, msg: PointStamped) -> None:
+        self._human = point_to_array(msg.point)
+        self.replan()
+
+    def replan(self) -> None:
+        if self._cloud is None:
+            return
+        start = time.perf_counter()
+        header = self._cloud.header
+        if self._plane is not None and self._plane_frame != header.frame_id:
+            self._publish_nothing(header, f"support_plane is in {self._plane_frame!r}, object_cloud in "
+                                  f"{header.frame_id!r}: no transform is applied")
+            return
+        try:
+            points = cloud_to_xyz(self._cloud).reshape(-1, 3)
+            plan = plan_grasps(points, self._plane, self.config, self._human)
+        except (GraspError, CloudLayoutError) as exc:
+            self._publish_nothing(header, str(exc))
+            return
+        self._pub.publish(pose_array_from_arrays(header, plan.positions, plan.quats))
+        self._pub_markers.publish(plan_markers(header, plan))
+        self._report(plan, 1000.0 * (time.perf_counter() - start))
+
+    def _publish_nothing(self, header, reason: str) -> None:
+        self._pub.publish(PoseArray(header=header))
+        self._pub_markers.publish(MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL)]))
+        self.diagnostics.report(ERROR, f"no grasp candidates: {reason}", candidates=0)
+
+    def _report(self, plan: GraspPlan, elapsed_ms: float) -> None:
+        values = {"candidates": len(plan), "faces": len(plan.faces), "plan_ms": elapsed_ms,
+                  "human_grasp_known": self._human is not None}
+        values.update({f"rejected_faces.{k}": v for k, v in plan.rejected_faces.items()})
+        values.update({f"rejected_sides.{k}": v for k, v in plan.rejected_sides.items()})
+        values.update({f"rejected_candidates.{k}": v for k, v in plan.rejected_candidates.items()})
+        if len(plan):
+            self.diagnostics.report(OK, f"{len(plan)} grasp candidates on {len(plan.faces)} faces", **values)
+        elif not plan.faces:
+            self.diagnostics.report(ERROR, "no grasp candidates: no planar rectangular face in the object "
+                                    "cloud (see rejected_faces.*)", **values)
+        else:
+            self.diagnostics.report(WARN, f"no grasp candidates on {len(plan.faces)} faces: the hand fits "
+                                    "nowhere (see rejected_sides.*, rejected_candidates.*)", **values)
+
+
+def plan_markers(header, plan: GraspPlan) -> MarkerArray:
+    """Face rectangles (LINE_STRIP, namespace ``faces``) and candidates (ARROW along the approach,
+    ending at the grasp point, namespace ``grasps``), replacing the previous ones."""
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    for i, face in enumerate(plan.faces):
+        m = Marker(header=header, ns="faces", id=i, type=Marker.LINE_STRIP, action=Marker.ADD,
+                   color=FACE_COLOUR)
+        m.scale.x = 0.005
+        m.pose.orientation.w = 1.0
+        corners = face.corners()
+        m.points = [Point(x=float(c[0]), y=float(c[1]), z=float(c[2])) for c in (*corners, corners[0])]
+        markers.append(m)
+    for i, (p, r) in enumerate(zip(plan.positions, plan.rotations)):
+        m = Marker(header=header, ns="grasps", id=i, type=Marker.ARROW, action=Marker.ADD, color=GRASP_COLOUR)
+        m.scale.x, m.scale.y, m.scale.z = 0.004, 0.01, 0.015
+        m.pose.orientation.w = 1.0
+        tail = p - 0.08 * r[:, 2]
+        m.points = [Point(x=float(tail[0]), y=float(tail[1]), z=float(tail[2])),
+                    Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))]
+        markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(lambda: EgaPreplanner(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

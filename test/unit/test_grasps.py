@@ -1,0 +1,194 @@
+"""EGA5 grasps on the simulated box, tables and chair, checked against the scenes' ground truth
+(the true solids and floor, not the planner's own cloud-based check), and on bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_faces import sim_object, support
+
+from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.grasps import GraspError, PrePlannerConfig, hand_boxes, plan_grasps
+from loadshare_ros.sim.sequence import KINECT
+
+CONFIG = PrePlannerConfig()
+SCENES = ["box", "table_pose1", "table_pose2", "chair"]
+TOL = 0.003  # [m] surface contact and sensor-noise allowance of the ground-truth checks
+
+
+def plan(name: str, config: PrePlannerConfig = CONFIG, human=None):
+    scene, target, rot, origin = sim_object(name)
+    return plan_grasps(target.points, support(target), config, human), scene, rot, origin
+
+
+def box_sdf(part, p_world: np.ndarray) -> np.ndarray:
+    """Signed distance [m] of (N, 3) world points to a box part (negative inside)."""
+    q = np.abs((p_world - part.center) @ part.pose[:3, :3]) - np.asarray(part.size) / 2
+    return np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+
+
+def surface_samples(part, step: float = 0.005) -> np.ndarray:
+    """(M, 3) world points on a box part's six faces, every ``step``."""
+    half = np.asarray(part.size) / 2
+    out = []
+    for axis in range(3):
+        a, b = [k for k in range(3) if k != axis]
+        ua = np.linspace(-half[a], half[a], max(int(2 * half[a] / step), 1) + 1)
+        ub = np.linspace(-half[b], half[b], max(int(2 * half[b] / step), 1) + 1)
+        ga, gb = np.meshgrid(ua, ub, indexing="ij")
+        for sign in (-1, 1):
+            local = np.zeros((ga.size, 3))
+            local[:, a], local[:, b], local[:, axis] = ga.ravel(), gb.ravel(), sign * half[axis]
+            out.append(local)
+    return np.vstack(out) @ part.pose[:3, :3].T + part.center
+
+
+def check_against_truth(result, scene, rot, origin, config=CONFIG):
+    """Every candidate on the true surface, the swept hand above the floor and clear of the solids."""
+    assert len(result) > 0
+    pos_w = result.positions @ rot.T + origin
+    sdf = np.min([box_sdf(p, pos_w) for p in scene.parts], axis=0)
+    assert np.all(np.abs(sdf) < 0.01), f"candidates off the true surface by {np.abs(sdf).max():.4f} m"
+    assert np.all(pos_w[:, 2] > 0.0)
+    surface = np.vstack([surface_samples(p) for p in scene.parts])
+    for k in range(len(result)):
+        r_w = rot @ result.rotations[k]
+        boxes = hand_boxes(config, result.opening[k] - 2 * config.gripper_clearance,
+                           swept=config.approach_clearance)
+        corners = np.array([[b[i, 0], b[j, 1], b[m, 2]] for b in boxes for i in (0, 1) for j in (0, 1)
+                            for m in (0, 1)])
+        assert (corners @ r_w.T + pos_w[k])[:, 2].min() > 0.0, f"candidate {k} reaches into the floor"
+        local = (surface - pos_w[k]) @ r_w
+        # The palm rests on the face: the true surface may rise into it by the face's flatness
+        # band (face.plane_distance, e.g. a fitted plane across a rounded or bevelled edge).
+        boxes[0, 1, 2] = -config.face_plane_distance
+        for lo, hi in boxes:
+            inside = np.all((local > lo + TOL) & (local < hi - TOL), axis=1)
+            assert not np.any(inside), f"candidate {k}: the hand hits the object at {surface[inside][0]}"
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_candidates_against_ground_truth(name):
+    result, scene, rot, origin = plan(name)
+    check_against_truth(result, scene, rot, origin)
+
+
+def test_pose_convention():
+    result, *_ = plan("box")
+    assert len(result) > 0
+    for k in range(len(result)):
+        r = result.rotations[k]
+        np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-9)
+        assert np.linalg.det(r) > 0.999
+        face = result.faces[result.face[k]]
+        np.testing.assert_allclose(r[:, 2], -face.normal, atol=1e-9)  # z: into the object
+        assert min(abs(np.dot(r[:, 1], face.axes[0])), abs(np.dot(r[:, 1], face.axes[1]))) < 1e-9
+        np.testing.assert_allclose(r[:, 0], np.cross(r[:, 1], r[:, 2]), atol=1e-9)
+        np.testing.assert_allclose(quat_to_matrix(result.quats[k]), r, atol=1e-9)
+        # y closes across a side that fits the opening, x runs along the other side
+        width = abs(face.lengths @ np.abs(face.axes @ r[:, 1]))
+        assert width + 2 * CONFIG.gripper_clearance <= CONFIG.gripper_max_opening + 1e-9
+        np.testing.assert_allclose(result.opening[k], width + 2 * CONFIG.gripper_clearance, atol=1e-9)
+
+
+def test_box_candidates_only_where_the_hand_fits():
+    """The 0.40 x 0.30 x 0.20 m box: closing across the 0.30 m side on the top and on the short
+    side; never across 0.40 m, never across the 0.20 m height (a finger would go under the box)."""
+    result, scene, rot, origin = plan("box")
+    ups = np.array([(rot @ result.faces[f].normal)[2] for f in result.face])
+    closing_w = result.rotations[:, :, 1] @ rot.T
+    assert np.any(ups > 0.99) and np.any(np.abs(ups) < 0.1)
+    assert np.all(np.abs(closing_w[:, 2]) < 0.1), "no candidate closes vertically"
+    box_x = scene.parts[0].pose[:3, 0]  # the 0.40 m axis
+    assert np.all(np.abs(closing_w @ box_x) < 0.1), "no candidate closes across 0.40 m"
+    assert result.rejected_sides["too_wide"] >= 2
+    assert result.rejected_candidates["support_collision"] > 0
+
+
+@pytest.mark.parametrize("name", ["table_pose1", "table_pose2"])
+def test_table_candidates_on_the_top_edges(name):
+    result, scene, rot, origin = plan(name)
+    pos_w = result.positions @ rot.T + origin
+    approach_w = result.rotations[:, :, 2] @ rot.T
+    assert len(result) >= 10
+    assert np.all(np.abs(pos_w[:, 2] - 0.4875) < 0.01), "every candidate on the top's 2.5 cm edge"
+    assert np.all(np.abs(approach_w[:, 2]) < 0.1), "approaching the edge horizontally"
+    assert np.all(result.opening < 0.1)  # closing across the top's thickness
+
+
+def test_chair_candidates_on_seat_edges_and_backrest():
+    result, scene, rot, origin = plan("chair")
+    pos_w = result.positions @ rot.T + origin
+    seat, back = scene.parts[0], scene.parts[1]
+    on_seat_edge = (np.abs(box_sdf(seat, pos_w)) < 0.01) & (np.abs(pos_w[:, 2] - 0.435) < 0.01)
+    on_back = np.abs(box_sdf(back, pos_w)) < 0.01
+    assert on_seat_edge.sum() >= 5 and on_back.sum() >= 5
+
+
+def test_human_grasp_sphere_is_kept_clear():
+    scene, target, rot, origin = sim_object("box")
+    human = rot.T @ (scene.grasp_point - origin)
+    free, *_ = plan("box")
+    result, *_ = plan("box", human=human)
+    assert result.rejected_candidates["human_collision"] > 0
+    assert 0 < len(result) < len(free)
+    for k in range(len(result)):
+        h = (human - result.positions[k]) @ result.rotations[k]
+        width = result.opening[k] - 2 * CONFIG.gripper_clearance
+        boxes = hand_boxes(CONFIG, width, CONFIG.approach_clearance)
+        gap = min(np.linalg.norm(h - np.clip(h, lo, hi)) for lo, hi in boxes)
+        assert gap >= CONFIG.human_radius - 1e-9
+
+
+def test_hand_boxes_open_around_the_face():
+    boxes = hand_boxes(CONFIG, 0.2, swept=0.1)
+    inner = 0.1 + CONFIG.gripper_clearance
+    assert np.all(boxes[1:3, 0, 1] >= inner - 1e-12) and boxes[3, 1, 1] <= -inner + 1e-12
+    np.testing.assert_allclose(boxes[:, 0, 2], -CONFIG.gripper_palm_depth - 0.1)
+    np.testing.assert_allclose(boxes[1:, 1, 2], CONFIG.gripper_finger_depth)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="gripper.max_opening"):
+        PrePlannerConfig(gripper_max_opening=5.0)
+    with pytest.raises(ValueError, match="finger_spread"):
+        PrePlannerConfig(gripper_finger_spread=0.2)
+    with pytest.raises(ValueError, match="twice"):
+        PrePlannerConfig(gripper_max_opening=0.02, gripper_clearance=0.01)
+
+
+# ---- bad input ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("n", [0, 5])
+def test_empty_or_tiny_cloud_raises(n):
+    with pytest.raises(GraspError) as info:
+        plan_grasps(np.zeros((n, 3), np.float32), (np.zeros(3), np.array([0.0, -1.0, 0.0])), CONFIG)
+    assert info.value.n_points == n and "too few points" in str(info.value)
+
+
+def test_missing_or_bad_support_plane_raises():
+    _, target, *_ = sim_object("box")
+    with pytest.raises(GraspError, match="no support plane"):
+        plan_grasps(target.points, None, CONFIG)
+    with pytest.raises(GraspError, match="zero normal"):
+        plan_grasps(target.points, (target.foot, np.zeros(3)), CONFIG)
+
+
+def test_sphere_gives_no_candidates():
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(20000, 3))
+    pts = 0.12 * d / np.linalg.norm(d, axis=1, keepdims=True) + [0.0, 0.0, 1.2]
+    pts = pts[pts[:, 2] < 1.2][:5000] + rng.normal(0, KINECT.sigma(1.2), (5000, 3))
+    floor = (np.array([0.0, 0.13, 1.2]), np.array([0.0, -1.0, 0.0]))  # the sphere sits on it
+    result = plan_grasps(pts.astype(np.float32), floor, CONFIG)
+    assert len(result) == 0 and result.faces == ()
+    assert result.rejected_faces["curved"] > 0
+
+
+def test_faces_larger_than_any_opening_give_no_candidates():
+    small_hand = dataclasses.replace(CONFIG, gripper_max_opening=0.12)
+    result, *_ = plan("box", small_hand)
+    assert len(result) == 0 and len(result.faces) == 3
+    assert result.rejected_sides["too_wide"] == 6
