@@ -1,0 +1,199 @@
+"""arm_executor: the best ranked grasp the arm can reach, and the joint trajectory to it.
+
+Inputs (reliable, transient local): ranked_grasps (PoseArray, best first) and robot_wrench
+(WrenchStamped) from qp_postplanner, support_plane (PoseStamped) from cloud_filter, and
+object_cloud (PointCloud2) from human_grasp_detector for the object's bounding boxes (optional:
+without it the object is not collision-checked). All must share ranked_grasps' frame.
+Outputs (reliable, transient local, header of ranked_grasps): selected_grasp (PoseStamped, the
+pose the hand takes: the first feasible ranked pose, possibly turned half a turn about its
+approach axis), joint_trajectory (home -> pre-grasp -> grasp -> hand closed -> lift; the 7 arm
+and 4 actuated hand joints), expected_wrench (frame_id ``grasp_frame``: robot_wrench, which the
+post-planner computes for ranked grasp #0, moved to the selected grasp's origin and expressed in
+its axes), /diagnostics with the rejections by reason. Nothing feasible: no output, an ERROR
+naming the reasons. The support plane, republished with every cloud, triggers a replan only
+when it moves. ``~/reset`` forgets every input and the selection. The planning is
+``loadshare_ros.core.arm``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from loadshare_ros.core.arm import (
+    ArmConfig,
+    ArmError,
+    ArmModel,
+    GraspPlan,
+    Scene,
+    grasp_transforms,
+    object_boxes,
+    reason_counts,
+    wrench_in_grasp_frame,
+)
+from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, LoadshareNode, run
+from loadshare_ros.nodes.conversions import (
+    cloud_to_xyz,
+    joint_trajectory_from_arrays,
+    point_to_array,
+    pose_array_to_arrays,
+    pose_from_arrays,
+    pose_to_arrays,
+    wrench_from_arrays,
+)
+
+INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_cloud": PointCloud2,
+          "robot_wrench": WrenchStamped}
+
+
+# cloud_filter republishes the support plane with every cloud: replan only when it really moved.
+PLANE_MOVED_DISTANCE = 0.01  # [m]
+PLANE_MOVED_ANGLE = math.radians(2.0)
+
+
+def _plane_moved(old: PoseStamped, new: PoseStamped) -> bool:
+    """Whether the support plane moved beyond the tolerances (or changed frame, or is not finite)."""
+    if old.header.frame_id != new.header.frame_id:
+        return True
+    (p0, q0), (p1, q1) = pose_to_arrays(old.pose), pose_to_arrays(new.pose)
+    for p, q in ((p0, q0), (p1, q1)):
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-9):
+            return True
+    n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
+    angle = math.acos(float(np.clip(n0 @ n1, -1.0, 1.0)))
+    return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
+
+
+class ArmExecutor(LoadshareNode):
+    def __init__(self) -> None:
+        super().__init__("arm_executor", ArmConfig)
+        self._arm = ArmModel(self.config)
+        self._inputs: dict[str, object] = {}
+        self._plan: GraspPlan | None = None
+        self._pub_grasp = self.create_publisher(PoseStamped, "selected_grasp", LATCHED_QOS)
+        self._pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", LATCHED_QOS)
+        self._pub_wrench = self.create_publisher(WrenchStamped, "expected_wrench", LATCHED_QOS)
+        for topic, msg_type in INPUTS.items():
+            self.create_subscription(msg_type, topic, self._setter(topic), LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._reset)
+        self.diagnostics.report(OK, "waiting for ranked_grasps and support_plane")
+
+    def _setter(self, topic: str):
+        def callback(msg) -> None:
+            previous = self._inputs.get(topic)
+            self._inputs[topic] = msg
+            if topic == "robot_wrench":
+                self._publish_wrench()
+            elif topic != "support_plane" or previous is None or _plane_moved(previous, msg):
+                self.replan()
+        return callback
+
+    def on_config(self, config: ArmConfig) -> None:
+        self._arm = ArmModel(config)
+        self.replan()
+
+    def _reset(self, request, response):
+        self._inputs.clear()
+        self._plan = None
+        response.success, response.message = True, "forgot the inputs and the selected grasp"
+        self.diagnostics.report(OK, "reset: waiting for ranked_grasps and support_plane")
+        return response
+
+    def replan(self) -> None:
+        ranked, plane = self._inputs.get("ranked_grasps"), self._inputs.get("support_plane")
+        if ranked is None or plane is None:
+            return
+        self._plan = None
+        try:
+            scene = self._scene(ranked.header.frame_id)
+            positions, quats = pose_array_to_arrays(ranked)
+            if not len(positions):
+                raise ArmError("ranked_grasps is empty: nothing to execute")
+            grasps = grasp_transforms(positions, quats)
+            start = time.perf_counter()
+            plan, rejections = self._arm.select(grasps, scene)
+            elapsed_ms = (time.perf_counter() - start) * 1e3
+        except ValueError as exc:  # ArmError, or a cloud whose layout does not describe its data
+            self.diagnostics.report(ERROR, f"cannot plan: {exc}")
+            return
+        counts = {f"rejected.{k}": v for k, v in reason_counts(rejections).items()}
+        if plan is None:
+            reasons = "; ".join(f"#{i} {reason}: {detail}" for i, reason, detail in rejections[:5])
+            self.diagnostics.report(ERROR, f"no feasible grasp among {len(grasps)}: {reasons}",
+                                    candidates=len(grasps), plan_ms=elapsed_ms, **counts)
+            return
+        self._plan = plan
+        self._publish_plan(ranked.header, plan)
+        self.diagnostics.report(
+            OK, f"selected grasp #{plan.index} of {len(grasps)} after {len(rejections)} rejected; "
+            f"trajectory {plan.trajectory.times[-1]:.2f} s", candidates=len(grasps),
+            selected_index=plan.index, turned_over=plan.turned, plan_ms=elapsed_ms,
+            duration_s=float(plan.trajectory.times[-1]), **counts)
+
+    def _scene(self, frame: str) -> Scene:
+        """The support plane and object box, checked to be in the grasps' frame."""
+        if not frame:
+            raise ArmError("ranked_grasps has an empty frame_id")
+        for topic in ("support_plane", "object_cloud"):
+            msg = self._inputs.get(topic)
+            if msg is not None and msg.header.frame_id != frame:
+                raise ArmError(f"{topic} is in frame '{msg.header.frame_id}', ranked_grasps in "
+                               f"'{frame}' (no TF lookup: publish them in one frame)")
+        position, quat = pose_to_arrays(self._inputs["support_plane"].pose)
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))) or \
+                np.linalg.norm(quat) < 1e-9:
+            raise ArmError("support_plane is not a finite pose")
+        rotation = quat_to_matrix(quat)
+        cloud = self._inputs.get("object_cloud")
+        if cloud is None or cloud.width * cloud.height < 3:
+            return Scene(position, rotation[:, 2])
+        points = cloud_to_xyz(cloud).reshape(-1, 3)
+        points = points[np.all(np.isfinite(points), axis=1)]
+        centers, axes, halves = object_boxes(points, position, rotation)
+        return Scene(position, rotation[:, 2], centers, axes, halves, points)
+
+    def _publish_plan(self, header, plan: GraspPlan) -> None:
+        pose = plan.pose
+        self._pub_grasp.publish(PoseStamped(header=header, pose=pose_from_arrays(
+            pose[:3, 3], matrix_to_quat(pose[:3, :3]))))
+        traj = plan.trajectory
+        self._pub_traj.publish(joint_trajectory_from_arrays(header, traj.joint_names, traj.times,
+                                                            traj.positions, traj.velocities))
+        self._publish_wrench()
+
+    def _publish_wrench(self) -> None:
+        wrench, ranked = self._inputs.get("robot_wrench"), self._inputs.get("ranked_grasps")
+        if wrench is None or self._plan is None or not ranked.poses:
+            return
+        if wrench.header.frame_id != ranked.header.frame_id:
+            self.diagnostics.report(ERROR, f"robot_wrench is in frame '{wrench.header.frame_id}', "
+                                    f"ranked_grasps in '{ranked.header.frame_id}'")
+            return
+        force, torque = point_to_array(wrench.wrench.force), point_to_array(wrench.wrench.torque)
+        if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
+            self.diagnostics.report(ERROR, "robot_wrench is not finite")
+            return
+        # robot_wrench is the optimum for ranked grasp #0 (torque about its point): the same
+        # wrench, moved to the grasp actually selected.
+        about = point_to_array(ranked.poses[0].position)
+        f, tau = wrench_in_grasp_frame(force, torque, about, self._plan.pose)
+        out = WrenchStamped(wrench=wrench_from_arrays(f, tau))
+        out.header.stamp = ranked.header.stamp
+        out.header.frame_id = "grasp_frame"
+        self._pub_wrench.publish(out)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(lambda: ArmExecutor(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

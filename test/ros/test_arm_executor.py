@@ -1,0 +1,175 @@
+"""arm_executor as a real node in its own process, over real DDS on loopback."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import spin_until
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
+from trajectory_msgs.msg import JointTrajectory
+
+from loadshare_ros.core.arm import ArmConfig, ArmModel
+from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
+from loadshare_ros.nodes.common import LATCHED_QOS
+from loadshare_ros.nodes.conversions import (
+    pose_array_from_arrays,
+    pose_from_arrays,
+    pose_to_arrays,
+    wrench_from_arrays,
+)
+
+FRAME = "camera_depth_optical_frame"
+# Camera-like cloud frame looking down 30 deg; the arm base at the world origin (floor, z up).
+_P = math.radians(30)
+WORLD_T_CLOUD = np.eye(4)
+WORLD_T_CLOUD[:3, :3] = np.column_stack([[0, -1, 0], [-math.sin(_P), 0, -math.cos(_P)],
+                                         [math.cos(_P), 0, -math.sin(_P)]])
+WORLD_T_CLOUD[:3, 3] = [-1.5, 0.2, 1.1]
+C = np.linalg.inv(WORLD_T_CLOUD)  # cloud_T_world = the base pose
+BASE_POSE = [float(v) for v in (*C[:3, 3], *matrix_to_quat(C[:3, :3]))]
+DOWN = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]])  # grasp axes of a top grasp (world)
+TOP = C[:3, :3] @ [0.55, 0.0, 0.2] + C[:3, 3]
+FAR = C[:3, :3] @ [2.0, 0.0, 0.2] + C[:3, 3]
+QUAT = matrix_to_quat(C[:3, :3] @ DOWN)
+
+
+def header(frame: str = FRAME):
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec = 11
+    return msg.header
+
+
+class Harness:
+    def __init__(self, node):
+        self.node = node
+        self.ranked = node.create_publisher(PoseArray, "/loadshare/ranked_grasps", LATCHED_QOS)
+        self.plane = node.create_publisher(PoseStamped, "/loadshare/support_plane", LATCHED_QOS)
+        self.wrench = node.create_publisher(WrenchStamped, "/loadshare/robot_wrench", LATCHED_QOS)
+        self.selected, self.traj, self.expected, self.diag = [], [], [], []
+        node.create_subscription(PoseStamped, "/loadshare/selected_grasp", self.selected.append, LATCHED_QOS)
+        node.create_subscription(JointTrajectory, "/loadshare/joint_trajectory", self.traj.append,
+                                 LATCHED_QOS)
+        node.create_subscription(WrenchStamped, "/loadshare/expected_wrench", self.expected.append,
+                                 LATCHED_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+
+    def _on_diag(self, msg):
+        self.diag.extend(s for s in msg.status if s.name.endswith("arm_executor"))
+
+    def connect(self):
+        assert spin_until(self.node, lambda: self.ranked.get_subscription_count() > 0 and
+                          self.plane.get_subscription_count() > 0 and
+                          self.wrench.get_subscription_count() > 0, 30)
+
+    def send_plane(self, frame=FRAME):
+        self.plane.publish(PoseStamped(header=header(frame), pose=pose_from_arrays(
+            C[:3, 3], matrix_to_quat(C[:3, :3]))))
+
+    def send_grasps(self, positions, frame=FRAME):
+        positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        self.ranked.publish(pose_array_from_arrays(header(frame), positions,
+                                                   np.tile(QUAT, (len(positions), 1))))
+
+    def wait_error(self, text: str, timeout=30.0) -> DiagnosticStatus:
+        def found():
+            return any(s.level == DiagnosticStatus.ERROR and text in s.message for s in self.diag)
+        assert spin_until(self.node, found, timeout), [s.message for s in self.diag]
+        return next(s for s in self.diag if s.level == DiagnosticStatus.ERROR and text in s.message)
+
+
+@pytest.fixture
+def harness(start_node, ros_node):
+    proc = start_node("arm_executor", "-p", f"base_pose:={BASE_POSE}")
+    h = Harness(ros_node)
+    h.connect()
+    h.proc = proc
+    return h
+
+
+def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(harness):
+    h = harness
+    h.send_plane()
+    force, torque = np.array([0.0, -4.9, 0.0]), np.array([0.1, 0.0, 0.0])
+    h.wrench.publish(WrenchStamped(header=header(), wrench=wrench_from_arrays(force, torque)))
+    h.send_grasps([FAR, TOP])
+    assert spin_until(h.node, lambda: h.traj and h.selected and h.expected, 60), \
+        [s.message for s in h.diag]
+    position, quat = pose_to_arrays(h.selected[-1].pose)
+    np.testing.assert_allclose(position, TOP, atol=1e-9)
+    assert h.selected[-1].header.frame_id == FRAME and h.selected[-1].header.stamp.sec == 11
+    traj = h.traj[-1]
+    arm = ArmModel(ArmConfig(base_pose=tuple(BASE_POSE)))
+    assert tuple(traj.joint_names) == arm.joint_names
+    q = np.array([p.positions for p in traj.points])
+    v = np.array([p.velocities for p in traj.points])
+    t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points])
+    assert np.all(np.diff(t) > 0)
+    assert np.all(q >= arm.lower - 1e-9) and np.all(q <= arm.upper + 1e-9)
+    assert np.all(np.abs(v) <= arm.velocity_limit * (1 + 1e-9))
+    # the trajectory passes through the selected grasp pose
+    base_inv = np.linalg.inv(arm.config.base_transform())
+    reached = [np.linalg.norm(arm.tcp_pose(qk[:7])[:3, 3] - (base_inv[:3, :3] @ TOP + base_inv[:3, 3]))
+               for qk in q]
+    assert min(reached) <= 1e-3
+    # every link above the support plane (the floor, z = 0 of the base frame), checked on the
+    # robot's geometry points rather than with the node's own collision test
+    from unit.test_arm import robot_points
+    lowest = min(float(pts[:, 2].min()) for qk in q[::3] for pts in robot_points(arm, qk).values())
+    assert lowest >= -1e-3
+    def selected_status():
+        return [s for s in h.diag if s.level == DiagnosticStatus.OK and "selected" in s.message]
+    assert spin_until(h.node, selected_status, 10)
+    status = selected_status()[-1]
+    values = {kv.key: kv.value for kv in status.values}
+    assert values["selected_index"] == "1" and values["rejected.unreachable"] == "1"
+    # the expected wrench is robot_wrench in the grasp frame, its torque moved from grasp #0 to #1
+    w = h.expected[-1]
+    assert w.header.frame_id == "grasp_frame"
+    r = quat_to_matrix(quat)
+    f = np.array([w.wrench.force.x, w.wrench.force.y, w.wrench.force.z])
+    tau = np.array([w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z])
+    np.testing.assert_allclose(r @ f, force, atol=1e-9)
+    np.testing.assert_allclose(r @ tau, torque + np.cross(FAR - TOP, force), atol=1e-9)
+
+
+def test_survives_empty_nan_wrong_frame_and_unreachable_inputs(harness):
+    h = harness
+    h.send_plane()
+    h.send_grasps(np.zeros((0, 3)))
+    h.wait_error("empty")
+    h.send_grasps([[np.nan, 0.0, 1.0]])
+    h.wait_error("NaN")
+    h.send_plane(frame="base_link")  # replans the latched (NaN) grasps: the frame is checked first
+    h.wait_error("frame")
+    h.send_plane()
+    h.send_grasps([FAR])
+    status = h.wait_error("no feasible grasp")
+    assert "unreachable" in status.message
+    assert {kv.key: kv.value for kv in status.values}["rejected.unreachable"] == "1"
+    assert not h.traj and not h.selected  # nothing feasible: no trajectory
+    h.send_grasps([TOP])
+    assert spin_until(h.node, lambda: h.traj and h.selected, 60)
+    assert h.proc.proc.poll() is None
+    assert h.proc.stop() == 0
+
+
+def test_replans_only_when_the_support_plane_moves(harness):
+    h = harness
+    h.send_plane()
+    h.send_grasps([TOP])
+    assert spin_until(h.node, lambda: h.traj, 60)
+    n = len(h.traj)
+
+    def plane_at(height: float) -> PoseStamped:
+        return PoseStamped(header=header(), pose=pose_from_arrays(
+            C[:3, :3] @ [0.0, 0.0, height] + C[:3, 3], matrix_to_quat(C[:3, :3])))
+
+    h.plane.publish(plane_at(0.002))  # cloud_filter's frame-to-frame noise: no replan
+    spin_until(h.node, lambda: len(h.traj) > n, 3.0)
+    assert len(h.traj) == n
+    h.plane.publish(plane_at(0.05))  # the support really moved: replanned
+    assert spin_until(h.node, lambda: len(h.traj) > n, 30)
