@@ -1,0 +1,63 @@
+"""``make_scene_bag``: record a simulated Kinect scene (with its ground truth) as a rosbag2.
+
+    make_scene_bag box bags/box                      # 12 alone, 6 approach, 12 hold frames
+    make_scene_bag chair /tmp/chair --seed 3 --hold 60 --storage sqlite3
+
+The ground truth is written beside the bag as ``<bag>.ground_truth.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from loadshare_ros.core.rosbag import BagError
+from loadshare_ros.sim.scenes import DEFAULT_CAMERA, SCENES, FrameLayout, make_scene
+from loadshare_ros.sim.sequence import KINECT, RATE_HZ, ground_truth_path, write_scene_bag
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="make_scene_bag", description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("scene", choices=sorted(SCENES), help="scene to simulate")
+    p.add_argument("output", type=Path, help="bag directory to create (must not exist)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed: the same seed gives the same bytes")
+    p.add_argument("--alone", type=int, default=FrameLayout.alone, help="frames of the object alone")
+    p.add_argument("--approach", type=int, default=FrameLayout.approach, help="frames of the hand closing in")
+    p.add_argument("--hold", type=int, default=FrameLayout.hold, help="frames from the touch on, hand still")
+    xyz = ("X", "Y", "Z")
+    p.add_argument("--camera-position", type=float, nargs=3, default=DEFAULT_CAMERA[0], metavar=xyz,
+                   help="camera position in the world (z up, floor at z = 0) [m]")
+    p.add_argument("--camera-target", type=float, nargs=3, default=DEFAULT_CAMERA[1], metavar=xyz,
+                   help="point the camera looks at [m]")
+    p.add_argument("--rate", type=float, default=RATE_HZ, help="frame rate of the stamps [Hz]")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="rosbag2 storage")
+    p.add_argument("--no-compress", action="store_true", help="write without zstd compression")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        layout = FrameLayout(args.alone, args.approach, args.hold)
+        scene = make_scene(args.scene, layout, (tuple(args.camera_position), tuple(args.camera_target)))
+        if args.rate <= 0:
+            raise ValueError(f"--rate must be > 0, got {args.rate}")
+        start = time.perf_counter()
+        truth = write_scene_bag(args.output, scene, KINECT, args.seed, args.storage, not args.no_compress,
+                                args.rate)
+    except (BagError, ValueError) as exc:
+        print(f"make_scene_bag: error: {exc}", file=sys.stderr)
+        return 2
+    size = sum(f.stat().st_size for f in args.output.iterdir()) / 1e6
+    frames = truth["frames"]
+    print(f"{args.output}: {frames['count']} frames of '{args.scene}' (alone {frames['alone']}, approach "
+          f"{frames['approach']}, touch {frames['touch']}, hold {frames['hold']}), {size:.1f} MB, "
+          f"{time.perf_counter() - start:.1f} s; ground truth {ground_truth_path(args.output)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
