@@ -24,9 +24,16 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>example-robot-data</exec_depend>
+  <!-- Not in rosdep's Jazzy keys as pip wheels: osqp, open3d (simulator and benchmarks only) and
+       rosbags come from requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-psutil</test_depend>
   <test_depend>ament_index_python</test_depend>
 
   <export>

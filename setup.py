@@ -8,8 +8,15 @@ PACKAGE = "loadshare_ros"
 
 # One console script per executable of the public interface (INTERFACES.md in the README).
 EXECUTABLES = {
+    "cloud_filter": "loadshare_ros.nodes.cloud_filter:main",
     "qp_postplanner": "loadshare_ros.nodes.qp_postplanner:main",
     "loadshare_graph": "loadshare_ros.graph:main",
+    "human_grasp_detector": "loadshare_ros.nodes.human_grasp_detector:main",
+    "arm_executor": "loadshare_ros.nodes.arm_executor:main",
+    "ega_preplanner": "loadshare_ros.nodes.ega_preplanner:main",
+    "bag_player": "loadshare_ros.nodes.bag_player:main",
+    "make_scene_bag": "loadshare_ros.sim.make_scene_bag:main",
+    "pcd_to_bag": "loadshare_ros.sim.pcd_to_bag:main",
 }
 
 setup(

@@ -28,10 +28,21 @@ import numpy as np
 from loadshare_ros.node_table import NODES, NodeEntry, share_dir
 
 
-def node_command(entry: NodeEntry, params_file: Path, ros_args: list[str]) -> list[str]:
-    """The command line of one node, as ``ros2 run loadshare_ros <executable>`` would run it."""
-    return [sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}", "--ros-args",
-            "--params-file", str(params_file), *ros_args]
+def node_command(entry: NodeEntry, params_files: list[Path], ros_args: list[str]) -> list[str]:
+    """The command line of one node, as ``ros2 run loadshare_ros <executable>`` would run it
+    (later parameter files override earlier ones)."""
+    files = [arg for path in params_files for arg in ("--params-file", str(path))]
+    return [sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}", "--ros-args", *files,
+            *ros_args]
+
+
+def cell_params(bag: Path | None) -> list[Path]:
+    """The recording's cell configuration, ``<bag>.params.yaml`` beside it, if there is one: what
+    belongs to the place it was recorded in (where the arm stands in the camera frame)."""
+    if bag is None:
+        return []
+    path = bag.with_name(bag.name + ".params.yaml")
+    return [path] if path.is_file() else []
 
 
 class Processes:
@@ -119,8 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--composed", action="store_true",
                         help="run every node in this process on a multi-threaded executor")
     parser.add_argument("--camera-topic", default=None, help="remap /camera/depth/points")
+    parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
+                        default=[n.executable for n in NODES],
+                        help="run only these nodes of the graph (the others' inputs come from elsewhere)")
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
     args = parser.parse_args(argv)
+    nodes = tuple(n for n in NODES if n.executable in args.nodes)
     os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(share_dir() / "config" / "fastdds_shm.xml"))
 
     import rclpy
@@ -129,8 +144,10 @@ def main(argv: list[str] | None = None) -> int:
     from loadshare_ros.observer import Observer, wants
 
     procs = Processes()
-    rclpy.init(args=["--ros-args", "--params-file", str(args.params_file)] if args.composed else None)
-    observer = Observer(expect=wants(NODES))
+    params = [args.params_file, *cell_params(args.bag)]
+    rclpy.init(args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))]]
+               if args.composed else None)
+    observer = Observer(expect=wants(nodes))
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(observer)
     composed = []
@@ -145,25 +162,24 @@ def main(argv: list[str] | None = None) -> int:
     try:
         remaps = ["-r", f"/camera/depth/points:={args.camera_topic}"] if args.camera_topic else []
         if args.composed:
-            composed = composed_nodes(NODES)
+            composed = composed_nodes(nodes)
             for node in composed:
                 executor.add_node(node)
         else:
-            for entry in NODES:
-                procs.start(entry.executable, node_command(entry, args.params_file,
+            for entry in nodes:
+                procs.start(entry.executable, node_command(entry, params,
                                                            remaps if entry.reads_camera else []),
                             quiet=not args.verbose)
         spinner.start()
-        if not observer.wait_for_graph(timeout=30.0, interrupted=interrupted):
+        if not observer.wait_for_graph(nodes, timeout=30.0, interrupted=interrupted):
             if interrupted.is_set():
                 return 130
             print("the nodes did not come up within 30 s", file=sys.stderr)
             return 2
         if args.bag is not None:
-            player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", str(args.bag),
-                      "--rate", str(args.rate)]
-            if args.camera_topic:
-                player += ["--remap", f"/camera/depth/points:={args.camera_topic}"]
+            player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
+                      "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
+                      "-p", "wait_subscribers:=1", "-p", "progress:=false", *remaps]
             procs.start("bag_player", player, quiet=not args.verbose)
         done = observer.wait_for_decision(timeout=args.timeout, interrupted=interrupted)
         time.sleep(0.5)  # latched outputs matched later than the decision still arrive

@@ -23,7 +23,11 @@ class NodeEntry(NamedTuple):
 
 
 NODES: tuple[NodeEntry, ...] = (
+    NodeEntry("cloud_filter", "loadshare_ros.core.target:CloudFilterConfig", reads_camera=True),
+    NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig"),
+    NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig"),
     NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig"),
+    NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig"),
 )
 
 CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_proc convention

@@ -70,11 +70,10 @@ class Observer(Node):
                                               else int(status.level), status.message,
                                               {kv.key: kv.value for kv in status.values})
 
-    def wait_for_graph(self, timeout: float, interrupted: threading.Event, nodes=None) -> bool:
-        """Wait until every node of the table is on the graph."""
-        from loadshare_ros.node_table import NODES
-
-        wanted = {n.executable for n in (nodes or NODES)}
+    def wait_for_graph(self, nodes: tuple[NodeEntry, ...], timeout: float,
+                       interrupted: threading.Event) -> bool:
+        """Wait until every one of ``nodes`` is on the graph."""
+        wanted = {n.executable for n in nodes}
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not interrupted.is_set():
             present = {name for name, ns in self.get_node_names_and_namespaces() if ns == NAMESPACE}

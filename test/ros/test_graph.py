@@ -31,12 +31,13 @@ def start_graph(*args: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def children_when_up(graph: subprocess.Popen, timeout: float = 30.0) -> list[psutil.Process]:
-    """The graph's child processes once all nodes of the table have started."""
+def children_when_up(graph: subprocess.Popen, count: int = len(NODES),
+                     timeout: float = 30.0) -> list[psutil.Process]:
+    """The graph's child processes once ``count`` nodes have started."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         kids = psutil.Process(graph.pid).children(recursive=True)
-        if len(kids) >= len(NODES):
+        if len(kids) >= count:
             return kids
         time.sleep(0.2)
     raise AssertionError("the graph did not start its nodes")
@@ -49,8 +50,8 @@ def assert_no_orphans(kids: list[psutil.Process]) -> None:
 
 def test_graph_ranks_the_example_scene_and_exits_cleanly(ros_node, tmp_path):
     report = tmp_path / "report.png"
-    graph = start_graph("--timeout", "60", "--report", str(report))
-    kids = children_when_up(graph)
+    graph = start_graph("--timeout", "60", "--report", str(report), "--nodes", "qp_postplanner")
+    kids = children_when_up(graph, count=1)
     scene = yaml.safe_load((ROOT / "config" / "example_scene.yaml").read_text())
     publish_scene(ros_node, scene)
     out, _ = graph.communicate(timeout=90)

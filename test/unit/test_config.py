@@ -52,3 +52,15 @@ def test_the_core_never_imports_ros():
                 root = name.split(".")[0]
                 assert root not in {"rclpy", "rosidl_runtime_py"} and not root.endswith("_msgs") \
                     and root not in {"std_srvs", "builtin_interfaces"}, f"{path.name} imports {name}"
+
+
+def test_rviz_layout_shows_the_graphs_topics():
+    from loadshare_ros.observer import OUTPUTS
+
+    layout = yaml.safe_load((ROOT / "config" / "loadshare.rviz").read_text())
+    topics = {d["Topic"]["Value"] for d in layout["Visualization Manager"]["Displays"] if "Topic" in d}
+    published = {f"/loadshare/{t}" for t in OUTPUTS} | {
+        "/camera/depth/points", "/loadshare/target_cloud", "/loadshare/markers",
+        "/loadshare/ega_preplanner/markers"}
+    assert topics <= published, topics - published
+    assert {"/loadshare/markers", "/loadshare/selected_grasp", "/loadshare/support_plane"} <= topics

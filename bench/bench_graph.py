@@ -1,0 +1,132 @@
+"""Latency of the whole graph: a VGA recording published at 30 Hz into the five nodes, each in
+its own process over Fast DDS shared memory.
+
+Per frame: the time from a cloud's publication to the ``target_cloud`` cloud_filter made of it
+(matched by header stamp), p50 and p95, and the frames that produced none (dropped). Then the time
+from the first frame in which the hand is on the object (ground truth) to ``ranked_grasps`` and
+to ``joint_trajectory``. Targets (issue 7): cloud_filter keeps up with 30 Hz without dropping;
+ranking and trajectory within 300 ms of the grasp being stable.
+
+    python bench/bench_graph.py [--bag bags/table_pose1] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds_shm.xml"))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", "61")
+
+import rclpy  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import PointCloud2  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from loadshare_ros.core.rosbag import BagReader  # noqa: E402
+from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
+from loadshare_ros.node_table import CAMERA_TOPIC, NODES  # noqa: E402
+from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """The header stamp of a serialized message (CDR: 4-byte encapsulation, then sec, nanosec)."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: float) -> dict:
+    procs = Processes()
+    params = [ROOT / "config" / "loadshare.yaml", *cell_params(bag)]
+    for entry in NODES:
+        procs.start(entry.executable, node_command(entry, params, []))
+    node = rclpy.create_node("bench_graph")
+    pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
+    received: dict[int, float] = {}
+    outputs: dict[str, float] = {}
+    node.create_subscription(PointCloud2, "/loadshare/target_cloud",
+                             lambda m: received.setdefault(m.header.stamp.sec * 1_000_000_000
+                                                           + m.header.stamp.nanosec, time.perf_counter()),
+                             SENSOR_QOS)
+    for topic, msg_type in (("ranked_grasps", PoseArray), ("joint_trajectory", JointTrajectory)):
+        node.create_subscription(msg_type, f"/loadshare/{topic}",
+                                 lambda m, t=topic: outputs.setdefault(t, time.perf_counter()), LATCHED_QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        deadline = time.monotonic() + 60
+        while (pub.get_subscription_count() == 0 or len(node.get_publisher_names_and_types_by_node(
+                "cloud_filter", "/loadshare")) == 0) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(settle)  # every node up and matched
+        sent: dict[int, float] = {}
+        period = 1.0 / (30.0 * rate)
+        start = time.perf_counter()
+        for i, data in enumerate(frames):
+            while time.perf_counter() < start + i * period:
+                time.sleep(0.0005)
+            sent[cdr_stamp_ns(data)] = time.perf_counter()
+            pub.publish(data)  # the recorded bytes, as bag_player sends them
+        touch_time = sent[cdr_stamp_ns(frames[touch])]
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and len(outputs) < 2:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        latency = np.array([received[s] - t for s, t in sent.items() if s in received])
+        return {"latency_ms": latency * 1e3, "dropped": len(sent) - len(latency), "sent": len(sent),
+                **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
+    finally:
+        executor.shutdown()
+        spinner.join(timeout=5)
+        node.destroy_node()
+        procs.stop()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "table_pose1")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--rate", type=float, default=1.0)
+    args = parser.parse_args()
+    truth = json.loads(args.bag.with_name(args.bag.name + ".ground_truth.json").read_text())
+    frames = [data for _, _, data in BagReader(args.bag).messages([CAMERA_TOPIC])]
+    touch = int(truth["frames"]["touch"])
+    rclpy.init()
+    runs = []
+    try:
+        for _ in range(args.repeat):
+            runs.append(run_once(args.bag, frames, touch, args.rate, settle=2.0))
+    finally:
+        rclpy.try_shutdown()
+    latency = np.concatenate([r["latency_ms"] for r in runs])
+    dropped = sum(r["dropped"] for r in runs)
+    sent = sum(r["sent"] for r in runs)
+    print(f"{args.bag.name}: {len(frames)} VGA frames at {30 * args.rate:.0f} Hz, {args.repeat} runs")
+    print(f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
+          f"dropped {dropped} of {sent}")
+    for key in ("ranked_grasps_ms", "joint_trajectory_ms"):
+        values = [r[key] for r in runs if key in r]
+        label = key[:-3]
+        print(f"hand on the object (frame {touch}) -> {label}: "
+              + (f"median {np.median(values):.0f} ms over {len(values)} runs" if values else "never"))
+    period = 1000.0 / (30 * args.rate)
+    print(f"ratio p95 latency / frame period: {np.percentile(latency, 95) / period:.2f} "
+          f"(< 1 keeps up with {30 * args.rate:.0f} Hz)")
+
+
+if __name__ == "__main__":
+    main()
