@@ -69,8 +69,9 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
     spinner.start()
     try:
         deadline = time.monotonic() + 60
-        while (pub.get_subscription_count() == 0 or len(node.get_publisher_names_and_types_by_node(
-                "cloud_filter", "/loadshare")) == 0) and time.monotonic() < deadline:
+        wanted = {n.executable for n in NODES}
+        while time.monotonic() < deadline and (pub.get_subscription_count() == 0 or not wanted <= {
+                name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
             time.sleep(0.1)
         time.sleep(settle)  # every node up and matched
         sent: dict[int, float] = {}

@@ -207,3 +207,25 @@ def test_readme_listener_example_receives_the_ranking(ros_node, start_node):
     assert f"{len(ref.order)} grasps in {FRAME}" in listener.stdout
     assert f"best at ({best[0]:.3f}, {best[1]:.3f}, {best[2]:.3f})" in listener.stdout
     assert f"cost {ref.costs[ref.order[0]]:.3f}" in listener.stdout
+
+
+def test_a_killed_and_restarted_node_recovers_the_latched_inputs(ros_node, start_node):
+    """The inputs are transient local: a post-planner killed mid-run and started again gets them
+    back from their publishers and publishes the same ranking; late subscribers get it too."""
+    first = start_node("qp_postplanner")
+    inputs = Inputs(ros_node)
+    out = Outputs(ros_node)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+    inputs.publish_all(cand_pos, cand_quat)
+    assert spin_until(ros_node, lambda: out.costs and out.ranked)
+    before = np.array(out.costs[-1].data)
+    first.proc.kill()  # no clean shutdown
+    first.proc.wait(10)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() == 0)
+
+    start_node("qp_postplanner")  # the inputs are not published again
+    late = Outputs(ros_node)
+    assert spin_until(ros_node, lambda: late.costs and late.markers and late.ranked, timeout=30)
+    np.testing.assert_allclose(np.array(late.costs[-1].data), before, rtol=1e-12)
+    assert len(late.ranked[-1].poses) == len(before)
