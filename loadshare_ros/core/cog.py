@@ -30,6 +30,7 @@ import dataclasses
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from loadshare_ros.core.faces import min_area_rectangle
 from loadshare_ros.core.frames import frame_from_z
 
 COG_METHODS = ("mirrored", "support_box", "aabb")
@@ -90,8 +91,8 @@ def aabb_centre(points: np.ndarray) -> np.ndarray:
     return (lo + hi) / 2.0
 
 
-def min_area_rectangle(uv: np.ndarray) -> float:
-    """Orientation of the minimum-area rectangle enclosing 2-D points (rotating calipers).
+def footprint_yaw(uv: np.ndarray) -> float:
+    """Orientation of the minimum-area rectangle enclosing 2-D points.
 
     Args:
         uv: (N, 2) points.
@@ -104,14 +105,8 @@ def min_area_rectangle(uv: np.ndarray) -> float:
         hull = uv[ConvexHull(uv).vertices]
     except (QhullError, ValueError) as exc:
         raise CogError(f"the footprint spans no area: {exc}", len(uv)) from exc
-    edges = np.roll(hull, -1, axis=0) - hull
-    angles = np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2)
-    c, s = np.cos(angles), np.sin(angles)
-    # Hull points in the frame of each candidate edge: (angles, hull points).
-    a = hull[:, 0] * c[:, None] + hull[:, 1] * s[:, None]
-    b = -hull[:, 0] * s[:, None] + hull[:, 1] * c[:, None]
-    area = np.ptp(a, axis=1) * np.ptp(b, axis=1)
-    return float(angles[np.argmin(area)])
+    axes, _, _ = min_area_rectangle(hull)
+    return float(np.mod(np.arctan2(axes[0, 1], axes[0, 0]), np.pi / 2))
 
 
 def support_box(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray) -> SupportBox:
@@ -139,7 +134,7 @@ def support_box(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.nd
     height = float(np.quantile(h, 1.0 - TRIM))
     if height <= 0.0:
         raise CogError(f"the object lies below its support plane (top at {height:.3f} m)", len(p))
-    yaw = min_area_rectangle(local[:, :2])
+    yaw = footprint_yaw(local[:, :2])
     c, s = np.cos(yaw), np.sin(yaw)
     a = local[:, 0] * c + local[:, 1] * s
     b = -local[:, 0] * s + local[:, 1] * c

@@ -286,7 +286,7 @@ def _face(pts: np.ndarray, patch: np.ndarray, near: np.ndarray, distance: float,
         hull = hull[ConvexHull(hull).vertices]  # orientation only: the extent comes from all points
     except QhullError:
         return None, "degenerate"
-    axes2, lengths, mid = _min_area_rectangle(hull)
+    axes2, lengths, mid = min_area_rectangle(hull)
     # The calipers give the orientation; the extent along it is taken without the outermost
     # 0.5 % of the points per side, which sensor noise pushes out beyond the true edges.
     r = np.sort(ruv @ axes2.T, axis=0)
@@ -323,8 +323,9 @@ def _sag(uv: np.ndarray, h: np.ndarray) -> float:
     return float(quad.max() - quad.min())
 
 
-def _min_area_rectangle(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The minimum-area rectangle of a convex polygon (H, 2), one side along a hull edge.
+def min_area_rectangle(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The minimum-area rectangle of a convex polygon (H, 2), one side along a hull edge
+    (rotating calipers, every edge at once).
 
     Returns:
         (axes (2, 2) unit side directions, longer first; lengths (2,); centre (2,)).

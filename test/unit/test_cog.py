@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from loadshare_ros.core.cog import CogError, aabb_centre, estimate_cog, min_area_rectangle, support_box
+from loadshare_ros.core.cog import CogError, aabb_centre, estimate_cog, footprint_yaw, support_box
 
 FX, CX, CY, WIDTH, HEIGHT = 525.0, 319.5, 239.5, 640, 480
 
@@ -213,7 +213,7 @@ def test_min_area_rectangle_finds_a_rotated_rectangle():
     uv = rng.uniform([-0.2, -0.1], [0.2, 0.1], size=(500, 2))
     angle = 0.3
     rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-    assert min_area_rectangle(uv @ rot.T) == pytest.approx(angle, abs=0.02)
+    assert footprint_yaw(uv @ rot.T) == pytest.approx(angle, abs=0.02)
 
 
 def test_aabb_is_the_camera_axis_box_centre():
