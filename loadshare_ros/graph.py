@@ -27,6 +27,8 @@ import numpy as np
 
 from loadshare_ros.node_table import NODES, NodeEntry, share_dir
 
+SETTLE = 1.5  # [s] without a new output after the recording ended: the graph has decided
+
 
 def node_command(entry: NodeEntry, params_files: list[Path], ros_args: list[str]) -> list[str]:
     """The command line of one node, as ``ros2 run loadshare_ros <executable>`` would run it
@@ -180,8 +182,17 @@ def main(argv: list[str] | None = None) -> int:
             player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
                       "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
                       "-p", "wait_subscribers:=1", "-p", "progress:=false", *remaps]
-            procs.start("bag_player", player, quiet=not args.verbose)
+            player_proc = procs.start("bag_player", player, quiet=not args.verbose)
+        start = time.monotonic()
         done = observer.wait_for_decision(timeout=args.timeout, interrupted=interrupted)
+        if done and args.bag is not None:
+            # The decision of a recording is the graph's state once all of it has been seen: the
+            # human grasp is refined frame by frame and every planner replans.
+            while player_proc.poll() is None and not interrupted.is_set() and \
+                    time.monotonic() - start < args.timeout:
+                time.sleep(0.1)
+            left = args.timeout - (time.monotonic() - start)
+            observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), interrupted=interrupted)
         time.sleep(0.5)  # latched outputs matched later than the decision still arrive
         print(observer.summary())
         if args.report is not None and observer.has_ranking():

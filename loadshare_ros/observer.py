@@ -91,6 +91,17 @@ class Observer(Node):
             time.sleep(0.05)
         return False
 
+    def wait_until_quiet(self, quiet: float, timeout: float, interrupted: threading.Event) -> bool:
+        """Wait until no output has arrived for ``quiet`` seconds: the graph has settled."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not interrupted.is_set():
+            with self._lock:
+                last = max(self._received_at.values(), default=0.0)
+            if time.monotonic() - last >= quiet:
+                return True
+            time.sleep(0.05)
+        return False
+
     def has_ranking(self) -> bool:
         with self._lock:
             return "ranked_details" in self._latest
