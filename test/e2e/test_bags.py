@@ -1,0 +1,114 @@
+"""Every shipped recording with ground truth, through the whole graph: separate node processes
+over real DDS, the bag played by bag_player, the decision read back from the topics."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from loadshare_ros.core.frames import frame_from_z
+from loadshare_ros.core.loadshare import PostPlannerConfig, rank
+
+BAGS = sorted(p.name[: -len(".ground_truth.json")] for p in (ROOT / "bags").glob("*.ground_truth.json"))
+COG_BOUND = {"box": 0.02}  # in-plane CoG error bounds [m]; 0.04 for the table and the chair
+GRASP_BOUND = 0.03
+
+
+def run_graph(bag: str, out: Path) -> tuple[dict, str]:
+    proc = subprocess.run([sys.executable, "-m", "loadshare_ros.graph", "--bag", str(ROOT / "bags" / bag),
+                           "--rate", "0.3", "--timeout", "120", "--json", str(out / f"{bag}.json"),
+                           "--report", str(out / f"{bag}.png")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads((out / f"{bag}.json").read_text()), proc.stdout
+
+
+def true_costs(truth: dict, positions: np.ndarray) -> np.ndarray:
+    """The costs of grasps at ``positions`` computed from the true CoG and human grasp."""
+    config = PostPlannerConfig()
+    axes = frame_from_z(np.array(truth["support_plane"]["normal"]))
+    cog = np.array(truth["object"]["cog"])
+    human = (np.array(truth["human_grasp"]["point"]) - cog) @ axes
+    ranking = rank(human[None], (positions - cog) @ axes, config.wrenches(), [config.human()],
+                   config.robot())
+    return ranking.costs
+
+
+def check_trajectory(trajectory, bag: str, truth: dict) -> None:
+    """Joint limits, velocity limits and every frame above the true support plane, checked on
+    the robot model by joint name, independently of the executor's own checks."""
+    import pinocchio as pin
+    import yaml
+
+    from loadshare_ros.core.arm import ArmConfig, ArmModel
+
+    names, t, q = trajectory
+    t, q = np.array(t), np.array(q)
+    assert len(names) == q.shape[1] and np.all(np.diff(t) > 0)
+    cell = yaml.safe_load((ROOT / "bags" / f"{bag}.params.yaml").read_text())
+    arm = ArmModel(ArmConfig(base_pose=tuple(cell["/**/arm_executor"]["ros__parameters"]["base_pose"])))
+    model, data = arm.model, arm.model.createData()
+    joints = [model.joints[model.getJointId(n)] for n in names]
+    lower = np.array([model.lowerPositionLimit[j.idx_q] for j in joints])
+    upper = np.array([model.upperPositionLimit[j.idx_q] for j in joints])
+    assert np.all(q >= lower - 1e-6) and np.all(q <= upper + 1e-6)
+    velocity = np.abs(np.diff(q, axis=0) / np.diff(t)[:, None])
+    assert np.all(velocity <= np.array([model.velocityLimit[j.idx_v] for j in joints]) * 1.001)
+    base = arm.config.base_transform()
+    normal, offset = np.array(truth["support_plane"]["normal"]), truth["support_plane"]["offset"]
+    for row in q[::5]:
+        full = pin.neutral(model)
+        for j, value in zip(joints, row):
+            full[j.idx_q] = value
+        pin.framesForwardKinematics(model, data, full)
+        origins = np.array([base[:3, :3] @ f.translation + base[:3, 3] for f in data.oMf])
+        assert np.min(origins @ normal + offset) >= -0.005, "a link below the support plane"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("e2e")
+    return {bag: run_graph(bag, out) for bag in BAGS}
+
+
+@pytest.mark.parametrize("bag", BAGS)
+def test_graph_decides_within_the_perception_bounds(bag, results):
+    snap, stdout = results[bag]
+    truth = json.loads((ROOT / "bags" / f"{bag}.ground_truth.json").read_text())
+    normal = np.array(truth["support_plane"]["normal"])
+    d = np.array(snap["object_cog"]) - np.array(truth["object"]["cog"])
+    in_plane = np.linalg.norm(d - (d @ normal) * normal)
+    assert in_plane <= COG_BOUND.get(bag, 0.04), f"CoG in-plane error {in_plane:.3f} m"
+    grasp_err = np.linalg.norm(np.array(snap["human_grasp"]) - np.array(truth["human_grasp"]["point"]))
+    assert grasp_err <= GRASP_BOUND, f"human grasp error {grasp_err:.3f} m"
+
+    ranked = np.array(snap["ranked_grasps"][0])
+    selected = np.array(snap["selected_grasp"][0])
+    costs = true_costs(truth, np.vstack([ranked, selected]))
+    best, chosen = costs[:-1].min(), costs[-1]
+    assert chosen <= 1.1 * best, f"selected grasp's true cost {chosen:.2f} vs best {best:.2f}"
+
+    check_trajectory(snap["joint_trajectory"], bag, truth)
+    print(f"{bag}: CoG in-plane {in_plane * 100:.1f} cm, vertical {abs(d @ normal) * 100:.1f} cm, "
+          f"human grasp {grasp_err * 100:.1f} cm, chosen/best true cost {chosen / best:.3f}")
+
+
+def test_the_same_bag_gives_the_same_ranking_twice(results, tmp_path):
+    """The same grasps in the same order (compared by position: the pre-planner may list a face's
+    candidates from either end) and the same choice. The numbers agree to a few mm and a few %, not
+    to the bit: the camera topic is best effort at sensor QoS, and which frame a busy
+    node skips (it drops stale frames rather than queue them) differs from run to run."""
+    bag = "table_pose1"
+    again, _ = run_graph(bag, tmp_path)
+    first, _ = results[bag]
+    a, b = np.array(first["ranked_grasps"][0]), np.array(again["ranked_grasps"][0])
+    assert a.shape == b.shape
+    assert np.max(np.linalg.norm(a - b, axis=1)) < 0.01
+    np.testing.assert_allclose(np.array(again["ranked_costs"]), np.array(first["ranked_costs"]), rtol=0.05)
+    assert np.linalg.norm(np.array(again["selected_grasp"][0]) - np.array(first["selected_grasp"][0])) < 0.01
