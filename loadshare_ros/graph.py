@@ -28,6 +28,7 @@ import numpy as np
 from loadshare_ros.node_table import NODES, NodeEntry, share_dir
 
 SETTLE = 1.5  # [s] without a new output after the recording ended: the graph has decided
+STARTUP = 60.0  # [s] for every node to be discovered (about 1 s each on an idle machine)
 
 
 def node_command(entry: NodeEntry, params_files: list[Path], ros_args: list[str]) -> list[str]:
@@ -173,10 +174,13 @@ def main(argv: list[str] | None = None) -> int:
                                                            remaps if entry.reads_camera else []),
                             quiet=not args.verbose)
         spinner.start()
-        if not observer.wait_for_graph(nodes, timeout=30.0, interrupted=interrupted):
+        missing = observer.wait_for_graph(nodes, timeout=STARTUP, interrupted=interrupted)
+        if missing:
             if interrupted.is_set():
                 return 130
-            print("the nodes did not come up within 30 s", file=sys.stderr)
+            dead = {name: proc.returncode for name, proc in procs.procs if proc.poll() is not None}
+            print(f"not on the graph after {STARTUP:.0f} s: {sorted(missing)}"
+                  + (f"; exited: {dead}" if dead else ""), file=sys.stderr)
             return 2
         if args.bag is not None:
             player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",

@@ -71,16 +71,14 @@ class Observer(Node):
                                               {kv.key: kv.value for kv in status.values})
 
     def wait_for_graph(self, nodes: tuple[NodeEntry, ...], timeout: float,
-                       interrupted: threading.Event) -> bool:
-        """Wait until every one of ``nodes`` is on the graph."""
-        wanted = {n.executable for n in nodes}
+                       interrupted: threading.Event) -> set[str]:
+        """Wait until every one of ``nodes`` is on the graph; returns the ones still missing."""
+        missing = {n.executable for n in nodes}
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not interrupted.is_set():
-            present = {name for name, ns in self.get_node_names_and_namespaces() if ns == NAMESPACE}
-            if wanted <= present:
-                return True
+        while missing and time.monotonic() < deadline and not interrupted.is_set():
+            missing -= {name for name, ns in self.get_node_names_and_namespaces() if ns == NAMESPACE}
             time.sleep(0.1)
-        return False
+        return missing
 
     def wait_for_decision(self, timeout: float, interrupted: threading.Event) -> bool:
         deadline = time.monotonic() + timeout

@@ -2,7 +2,7 @@
 # The demo: plays bags/table_pose1 through the whole graph (five nodes, each in its own process),
 # prints the decision and writes demo_report.png (and demo_decision.json).
 #   ./scripts/run_demo.sh [loadshare_graph args]
-# The recording plays at 0.3x: cloud_filter does not keep up with 30 Hz on a 2-core machine yet
+# The recording plays at 0.2x: cloud_filter does not keep up with 30 Hz on a 2-core machine yet
 # (README, "What is not done"), and the detector needs the object-alone frames.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -10,5 +10,5 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 source "$here/env.sh"
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-42}
 cd "$root"
-python -m loadshare_ros.graph --bag bags/table_pose1 --rate 0.3 --timeout 90 \
+python -m loadshare_ros.graph --bag bags/table_pose1 --rate 0.2 --timeout 90 \
   --report demo_report.png --json demo_decision.json "$@"

@@ -22,7 +22,7 @@ GRASP_BOUND = 0.03
 
 def run_graph(bag: str, out: Path) -> tuple[dict, str]:
     proc = subprocess.run([sys.executable, "-m", "loadshare_ros.graph", "--bag", str(ROOT / "bags" / bag),
-                           "--rate", "0.3", "--timeout", "120", "--json", str(out / f"{bag}.json"),
+                           "--rate", "0.2", "--timeout", "120", "--json", str(out / f"{bag}.json"),
                            "--report", str(out / f"{bag}.png")],
                           cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
