@@ -84,10 +84,9 @@ PANDA_READY = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
 # on the floor at world (0.50, -0.55, 0), in front of the object on the side away from the human,
 # its y axis towards the object (yaw 42.3 deg) so that the home configuration (hand in front of
 # the base, along +x) is beside the object, not over it. Expressed in camera_depth_optical_frame.
-# From here (first frame, true support and human grasp, every ranked candidate) the selected
-# grasp is the best one for the box and table_pose1, and costs 2.95 (table_pose2, whose human
-# holds the +x side) and 1.9 (chair: its best grasps on the backrest's top, 0.83 m high, are out
-# of reach) times the best. The end-to-end set-up may place the base per scene.
+# From here the selected grasp is the best one for the box and table_pose1; no single base reaches
+# the best grasps of every scene, so each recording carries its cell's base pose beside it
+# (bags/<bag>.params.yaml: table_pose2 from the table's other end, the chair from a pedestal).
 DEFAULT_BASE_POSE = (0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398)
 
 
