@@ -88,11 +88,17 @@ def expected_ranking(cand_pos, human=HUMAN, config=None):
                 [config.human()], config.robot(), config.cog_sigma, config.human_clearance)
 
 
-def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node):
-    node_proc = start_node("qp_postplanner")
-    inputs = Inputs(ros_node)
-    out = Outputs(ros_node)
+def start_planner(ros_node, start_node):
+    """A running qp_postplanner, with the test's publishers of its inputs matched to it and
+    subscribers of its outputs."""
+    proc = start_node("qp_postplanner")
+    inputs, out = Inputs(ros_node), Outputs(ros_node)
     assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    return proc, inputs, out
+
+
+def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node):
+    node_proc, inputs, out = start_planner(ros_node, start_node)
     cand_pos, cand_quat = candidates()
     inputs.publish_all(cand_pos, cand_quat)
     assert spin_until(ros_node, lambda: out.ranked and out.costs and out.details and out.robot
@@ -125,10 +131,7 @@ def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node)
 
 
 def test_bad_inputs_are_reported_and_the_next_good_input_is_ranked(ros_node, start_node):
-    start_node("qp_postplanner")
-    inputs = Inputs(ros_node)
-    out = Outputs(ros_node)
-    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    _, inputs, out = start_planner(ros_node, start_node)
     cand_pos, cand_quat = candidates()
 
     inputs.publish_all(cand_pos, cand_quat, human=np.array([np.nan, 0.0, 1.0]))
@@ -157,12 +160,9 @@ def _set(ros_node, client, name, value: ParameterValue):
 
 
 def test_parameter_changes_are_validated_and_replan(ros_node, start_node):
-    start_node("qp_postplanner")
-    inputs = Inputs(ros_node)
-    out = Outputs(ros_node)
+    _, inputs, out = start_planner(ros_node, start_node)
     client = ros_node.create_client(SetParameters, "/loadshare/qp_postplanner/set_parameters")
     assert client.wait_for_service(timeout_sec=20)
-    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
     cand_pos, cand_quat = candidates()
     inputs.publish_all(cand_pos, cand_quat)
     assert spin_until(ros_node, lambda: out.costs)
@@ -192,10 +192,7 @@ def test_invalid_start_up_parameters_fail_loudly(start_node):
 
 def test_readme_listener_example_receives_the_ranking(ros_node, start_node):
     """examples/ranked_grasps_listener.py, as the README shows it, started after the ranking."""
-    start_node("qp_postplanner")
-    inputs = Inputs(ros_node)
-    out = Outputs(ros_node)
-    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    _, inputs, out = start_planner(ros_node, start_node)
     cand_pos, cand_quat = candidates()
     inputs.publish_all(cand_pos, cand_quat)
     assert spin_until(ros_node, lambda: out.costs)
@@ -212,10 +209,7 @@ def test_readme_listener_example_receives_the_ranking(ros_node, start_node):
 def test_a_killed_and_restarted_node_recovers_the_latched_inputs(ros_node, start_node):
     """The inputs are transient local: a post-planner killed mid-run and started again gets them
     back from their publishers and publishes the same ranking; late subscribers get it too."""
-    first = start_node("qp_postplanner")
-    inputs = Inputs(ros_node)
-    out = Outputs(ros_node)
-    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    first, inputs, out = start_planner(ros_node, start_node)
     cand_pos, cand_quat = candidates()
     inputs.publish_all(cand_pos, cand_quat)
     assert spin_until(ros_node, lambda: out.costs and out.ranked)
