@@ -148,7 +148,9 @@ def main(argv: list[str] | None = None) -> int:
 
     procs = Processes()
     params = [args.params_file, *cell_params(args.bag)]
-    rclpy.init(args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))]]
+    remaps = ["-r", f"/camera/depth/points:={args.camera_topic}"] if args.camera_topic else []
+    # composed: the parameter files and the remapping apply to every node of this process
+    rclpy.init(args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))], *remaps]
                if args.composed else None)
     observer = Observer(expect=wants(nodes))
     executor = MultiThreadedExecutor(num_threads=4)
@@ -163,7 +165,6 @@ def main(argv: list[str] | None = None) -> int:
     old_int = signal.signal(signal.SIGINT, on_sigint)
     old_term = signal.signal(signal.SIGTERM, on_sigint)
     try:
-        remaps = ["-r", f"/camera/depth/points:={args.camera_topic}"] if args.camera_topic else []
         if args.composed:
             composed = composed_nodes(nodes)
             for node in composed:

@@ -77,3 +77,14 @@ def test_graph_ctrl_c_stops_every_node():
     out, _ = graph.communicate(timeout=60)
     assert graph.returncode == 130, out
     assert_no_orphans(kids)
+
+
+def test_composed_graph_runs_the_nodes_in_one_process(ros_node):
+    graph = start_graph("--timeout", "60", "--nodes", "qp_postplanner", "--composed")
+    time.sleep(1.0)
+    assert not psutil.Process(graph.pid).children(recursive=True)  # no node process
+    scene = yaml.safe_load((ROOT / "config" / "example_scene.yaml").read_text())
+    publish_scene(ros_node, scene)
+    out, _ = graph.communicate(timeout=90)
+    assert graph.returncode == 0, out
+    assert f"ranked            : {len(scene['grasp_candidates'])} (best first)" in out
