@@ -49,14 +49,20 @@ def play(start_node, ros_node, bag, *params):
     return got, start_node("bag_player", *args)
 
 
-def test_delivers_every_message_in_order(start_node, ros_node):
-    """With ``reliable`` the player (and a reliable subscriber) lose nothing, whatever the load."""
-    _, expected = read_all(BOX)
-    got, proc = play(start_node, ros_node, BOX, "reliable:=true")
+SHIPPED = sorted(p for p in (ROOT / "bags").iterdir() if (p / "metadata.yaml").is_file())
+
+
+@pytest.mark.parametrize("bag", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_delivers_every_message_in_order(start_node, ros_node, bag):
+    """Every shipped bag: with ``reliable`` the player (and a reliable subscriber) lose nothing,
+    whatever the load."""
+    _, messages = read_all(bag)
+    expected = [data for topic, _, data in messages if topic == CLOUD_TOPIC]
+    got, proc = play(start_node, ros_node, bag, "reliable:=true")
     assert spin_until(ros_node, lambda: len(got.msgs) >= len(expected), 60), proc.output
     assert wait_exit(proc) == 0, proc.output
-    assert got.msgs == [data for _, _, data in expected]  # same bytes, same order
-    assert "done: published 30 messages" in proc.output
+    assert got.msgs == expected  # same bytes, same order
+    assert f"done: published {len(messages)} messages" in proc.output
 
 
 def test_recorded_best_effort_qos_in_order(start_node, ros_node):
