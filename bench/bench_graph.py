@@ -39,6 +39,7 @@ from loadshare_ros.core.rosbag import BagReader  # noqa: E402
 from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
+from loadshare_ros.nodes.conversions import stamp_ns  # noqa: E402
 
 
 def cdr_stamp_ns(data: bytes) -> int:
@@ -57,8 +58,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
     received: dict[int, float] = {}
     outputs: dict[str, float] = {}
     node.create_subscription(PointCloud2, "/loadshare/target_cloud",
-                             lambda m: received.setdefault(m.header.stamp.sec * 1_000_000_000
-                                                           + m.header.stamp.nanosec, time.perf_counter()),
+                             lambda m: received.setdefault(stamp_ns(m.header.stamp), time.perf_counter()),
                              SENSOR_QOS)
     for topic, msg_type in (("ranked_grasps", PoseArray), ("joint_trajectory", JointTrajectory)):
         node.create_subscription(msg_type, f"/loadshare/{topic}",

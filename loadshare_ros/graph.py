@@ -54,10 +54,9 @@ class Processes:
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
 
-    def start(self, name: str, cmd: list[str], env: dict[str, str] | None = None,
-              quiet: bool = True) -> subprocess.Popen:
+    def start(self, name: str, cmd: list[str], quiet: bool = True) -> subprocess.Popen:
         out = subprocess.DEVNULL if quiet else None
-        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=out, start_new_session=True)
+        proc = subprocess.Popen(cmd, stdout=out, stderr=out, start_new_session=True)
         self.procs.append((name, proc))
         return proc
 

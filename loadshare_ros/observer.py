@@ -16,22 +16,22 @@ from trajectory_msgs.msg import JointTrajectory
 
 from loadshare_ros.node_table import NAMESPACE, NodeEntry
 from loadshare_ros.nodes.common import LATCHED_QOS
-from loadshare_ros.nodes.conversions import point_to_array, pose_array_to_arrays, pose_stamped_to_arrays
+from loadshare_ros.nodes.conversions import point_to_array, pose_array_to_arrays, pose_to_arrays
 
-# topic -> (type, the node that publishes it)
+# topic -> type
 OUTPUTS = {
-    "support_plane": (PoseStamped, "cloud_filter"),
-    "object_cloud": (PointCloud2, "human_grasp_detector"),
-    "object_cog": (PointStamped, "human_grasp_detector"),
-    "human_grasp": (PointStamped, "human_grasp_detector"),
-    "grasp_candidates": (PoseArray, "ega_preplanner"),
-    "ranked_grasps": (PoseArray, "qp_postplanner"),
-    "ranked_costs": (Float64MultiArray, "qp_postplanner"),
-    "ranked_details": (Float64MultiArray, "qp_postplanner"),
-    "robot_wrench": (WrenchStamped, "qp_postplanner"),
-    "selected_grasp": (PoseStamped, "arm_executor"),
-    "joint_trajectory": (JointTrajectory, "arm_executor"),
-    "expected_wrench": (WrenchStamped, "arm_executor"),
+    "support_plane": PoseStamped,
+    "object_cloud": PointCloud2,
+    "object_cog": PointStamped,
+    "human_grasp": PointStamped,
+    "grasp_candidates": PoseArray,
+    "ranked_grasps": PoseArray,
+    "ranked_costs": Float64MultiArray,
+    "ranked_details": Float64MultiArray,
+    "robot_wrench": WrenchStamped,
+    "selected_grasp": PoseStamped,
+    "joint_trajectory": JointTrajectory,
+    "expected_wrench": WrenchStamped,
 }
 
 
@@ -50,7 +50,7 @@ class Observer(Node):
         self._latest: dict[str, object] = {}
         self._received_at: dict[str, float] = {}
         self.diagnostics: dict[str, tuple[int, str, dict[str, str]]] = {}
-        for topic, (msg_type, _) in OUTPUTS.items():
+        for topic, msg_type in OUTPUTS.items():
             self.create_subscription(msg_type, topic, self._keeper(topic), LATCHED_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
 
@@ -114,7 +114,7 @@ class Observer(Node):
             if topic in latest:
                 snap[topic] = point_to_array(latest[topic].point)
         if "support_plane" in latest:
-            snap["support_plane"] = pose_stamped_to_arrays(latest["support_plane"])
+            snap["support_plane"] = pose_to_arrays(latest["support_plane"].pose)
         for topic in ("grasp_candidates", "ranked_grasps"):
             if topic in latest:
                 snap[topic] = pose_array_to_arrays(latest[topic])
@@ -122,7 +122,7 @@ class Observer(Node):
             if topic in latest:
                 snap[topic] = np.asarray(latest[topic].data)
         if "selected_grasp" in latest:
-            snap["selected_grasp"] = pose_stamped_to_arrays(latest["selected_grasp"])
+            snap["selected_grasp"] = pose_to_arrays(latest["selected_grasp"].pose)
         if "joint_trajectory" in latest:
             traj = latest["joint_trajectory"]
             snap["joint_trajectory"] = (list(traj.joint_names),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import array
 
 import numpy as np
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
+from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Vector3, Wrench
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -44,10 +44,6 @@ def pose_array_from_arrays(header, positions: np.ndarray, quats: np.ndarray) -> 
     msg = PoseArray(header=header)
     msg.poses = [pose_from_arrays(p, q) for p, q in zip(positions, quats)]
     return msg
-
-
-def pose_stamped_to_arrays(msg: PoseStamped) -> tuple[np.ndarray, np.ndarray]:
-    return pose_to_arrays(msg.pose)
 
 
 def wrench_from_arrays(force: np.ndarray, torque: np.ndarray) -> Wrench:

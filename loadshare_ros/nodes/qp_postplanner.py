@@ -114,16 +114,14 @@ class QpPostPlanner(LoadshareNode):
 
     def _publish_ranking(self, header, cand_pos, cand_quat, ranking: Ranking | None,
                          axes: np.ndarray | None) -> None:
-        order = ranking.order if ranking is not None else np.zeros(0, dtype=int)
+        if ranking is None:  # nothing to rank: an empty ranking replaces the old one
+            order, details = np.zeros(0, dtype=int), np.zeros((0, len(DETAIL_COLUMNS)))
+        else:
+            order = ranking.order
+            details = np.column_stack([ranking.costs[order], ranking.robot_share[order],
+                                       ranking.internal_force[order], order])
         self._pub_ranked.publish(pose_array_from_arrays(header, cand_pos[order], cand_quat[order]))
-        costs = ranking.costs[order] if ranking is not None else np.zeros(0)
-        self._pub_costs.publish(float_array(costs, ("rank",)))
-        if ranking is None:
-            self._pub_details.publish(float_array(np.zeros((0, len(DETAIL_COLUMNS))),
-                                                  ("rank", ",".join(DETAIL_COLUMNS))))
-            return
-        details = np.column_stack([costs, ranking.robot_share[order], ranking.internal_force[order],
-                                   order])
+        self._pub_costs.publish(float_array(details[:, 0], ("rank",)))
         self._pub_details.publish(float_array(details, ("rank", ",".join(DETAIL_COLUMNS))))
         if not len(order):
             return
