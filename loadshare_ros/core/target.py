@@ -12,7 +12,8 @@ textbook chain:
 - the columns x, y, z are made contiguous once, every later pass runs on contiguous memory;
 - RANSAC scores every hypothesis at once on a random subsample and refines the best plane by
   least squares on its inliers;
-- the outlier filter and the clustering share one kd-tree.
+- the outlier filter and the clustering share one radius graph: the clustering's edges hold the
+  nearest neighbours of almost every point, the kd-tree is queried only for the sparse rest.
 """
 
 from __future__ import annotations
@@ -289,54 +290,95 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
     return np.append(normal, offset), inliers
 
 
-def knn(points: np.ndarray, k: int) -> tuple[cKDTree, np.ndarray, np.ndarray]:
-    """kd-tree and the k nearest neighbours of every point (itself first).
+@dataclasses.dataclass(frozen=True)
+class RadiusGraph:
+    """The pairs of points at most ``radius`` apart: the edges of Euclidean clustering, and the
+    nearest neighbours of the outlier filter for every point with enough of them that close.
+
+    Attributes:
+        tree: kd-tree of the points (float64 copy in ``tree.data``).
+        pairs: (P, 2) int point indices, i < j.
+        distance: (P,) float32 pair distances [m].
+        radius: the linking distance [m].
+    """
+
+    tree: cKDTree
+    pairs: np.ndarray
+    distance: np.ndarray
+    radius: float
+
+
+def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
+    """Every pair of (N, 3) points [m] at most ``radius`` [m] apart, with its distance."""
+    tree = cKDTree(points, leafsize=16, balanced_tree=False, compact_nodes=False)
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    delta = tree.data[pairs[:, 0]] - tree.data[pairs[:, 1]]
+    return RadiusGraph(tree, pairs, np.sqrt(np.einsum("ij,ij->i", delta, delta)).astype(np.float32), radius)
+
+
+def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
+    """Mean distance of every point to its k nearest neighbours, itself included (Open3D's).
+
+    A point with at least k - 1 neighbours within the graph's radius has its k - 1 nearest among
+    them (any other point is farther than the radius): they are read from the graph's edges,
+    sorted by (point, distance) in one pass. The other points (sparse ones: outliers, thin
+    parts) are queried in the kd-tree.
 
     Returns:
-        tree; distances (N, k) [m] (inf past the N points); indices (N, k) (N past them).
+        (N,) float64 [m].
     """
-    tree = cKDTree(points, leafsize=16, balanced_tree=False, compact_nodes=False)
-    dist, idx = tree.query(points, k=max(1, min(k, len(points))))
-    if dist.ndim == 1:
-        dist, idx = dist[:, None], idx[:, None]
-    return tree, dist, idx
+    n = graph.tree.n
+    rows = graph.pairs.T.reshape(-1)  # every edge from both ends
+    near = np.zeros(n)
+    if k > 1 and len(rows):
+        # (point, distance) in one int64: non-negative float32 bits sort as the floats
+        packed = rows.astype(np.int64) << 32
+        packed |= np.tile(graph.distance, 2).view(np.int32)
+        packed.sort()
+        degree = np.bincount(rows, minlength=n)
+        enough = np.flatnonzero(degree >= k - 1)
+        first = (np.cumsum(degree) - degree)[enough]
+        nearest = (packed[first[:, None] + np.arange(k - 1)] & 0xFFFFFFFF).astype(np.uint32)
+        near[enough] = nearest.view(np.float32).sum(axis=1, dtype=np.float64) / k
+        sparse = np.setdiff1d(np.arange(n), enough, assume_unique=True)
+    else:
+        sparse = np.arange(n)
+    if len(sparse):
+        dist, _ = graph.tree.query(graph.tree.data[sparse], k=min(k, n))
+        near[sparse] = dist.reshape(len(sparse), -1).mean(axis=1)
+    return near
 
 
-def outlier_mask(dist: np.ndarray, std_ratio: float) -> np.ndarray:
+def outlier_mask(mean_distance: np.ndarray, std_ratio: float) -> np.ndarray:
     """Statistical outlier removal (as Open3D's remove_statistical_outlier).
 
     Args:
-        dist: (N, k) distances to the k nearest neighbours, the point itself included [m].
+        mean_distance: (N,) mean distance of each point to its k nearest neighbours [m]
+            (``mean_knn_distance``).
         std_ratio: threshold in standard deviations above the mean of the mean distances.
     Returns:
         (N,) bool, True for the points kept (mean distance below mean + std_ratio * std).
     """
-    if len(dist) < 2:
-        return np.ones(len(dist), dtype=bool)
-    mean = dist.mean(axis=1)
-    return mean < mean.mean() + std_ratio * mean.std(ddof=1)
+    if len(mean_distance) < 2:
+        return np.ones(len(mean_distance), dtype=bool)
+    return mean_distance < mean_distance.mean() + std_ratio * mean_distance.std(ddof=1)
 
 
-def euclidean_clusters(points: np.ndarray, tolerance: float, min_points: int,
-                       keep: np.ndarray | None = None, tree: cKDTree | None = None) -> np.ndarray:
-    """Connected components of the graph joining points at most ``tolerance`` apart.
+def euclidean_clusters(graph: RadiusGraph, min_points: int, keep: np.ndarray | None = None) -> np.ndarray:
+    """Connected components of the radius graph (points joined when at most its radius apart).
 
     Args:
-        points: (N, 3) [m].
-        tolerance: linking distance [m].
+        graph: ``radius_graph`` of the N points at the clustering tolerance.
         min_points: clusters smaller than this get label -1.
         keep: (N,) bool, the points to cluster (others get -1); default all.
-        tree: a kd-tree of ``points``, reused when the caller has one.
     Returns:
         (N,) int labels: 0 for the largest cluster, 1 for the next... -1 for none.
     """
-    n = len(points)
+    n = graph.tree.n
     keep = np.ones(n, dtype=bool) if keep is None else keep
-    tree = cKDTree(points) if tree is None else tree
-    pairs = tree.query_pairs(tolerance, output_type="ndarray")
-    pairs = pairs[keep[pairs[:, 0]] & keep[pairs[:, 1]]]
-    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, comp = connected_components(graph.tocsr(), directed=False)
+    pairs = graph.pairs[keep[graph.pairs[:, 0]] & keep[graph.pairs[:, 1]]]
+    edges = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, comp = connected_components(edges.tocsr(), directed=False)
     comp = np.where(keep, comp, -1)
     sizes = np.bincount(comp[keep], minlength=1) if keep.any() else np.zeros(0, int)
     ranked = np.argsort(-sizes, kind="stable")
@@ -386,12 +428,11 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     if len(above) < config.cluster_min_points:
         raise TargetError("cluster", f"{len(above)} voxels above the support plane, fewer than "
                           f"cluster.min_points {config.cluster_min_points}", counts, timings)
-    neighbours = knn(above, config.outlier_neighbors)
-    keep = outlier_mask(neighbours[1], config.outlier_std_ratio)
+    graph = radius_graph(above, config.cluster_tolerance)
+    keep = outlier_mask(mean_knn_distance(graph, config.outlier_neighbors), config.outlier_std_ratio)
     counts["outliers_kept"] = int(keep.sum())
     lap("outliers")
-    labels = euclidean_clusters(above, config.cluster_tolerance, config.cluster_min_points, keep,
-                                neighbours[0])
+    labels = euclidean_clusters(graph, config.cluster_min_points, keep)
     points = above[labels == 0]
     counts["target"] = len(points)
     lap("cluster")

@@ -20,8 +20,9 @@ from loadshare_ros.core.target import (
     euclidean_clusters,
     extract_target,
     fit_plane,
-    knn,
+    mean_knn_distance,
     outlier_mask,
+    radius_graph,
     voxel_centroids,
     voxel_grid,
 )
@@ -140,8 +141,7 @@ def test_fit_plane_picks_the_support_not_the_larger_wall():
 
 def test_outlier_mask_is_open3d_statistical_outlier_removal():
     pts = np.vstack([RNG.normal(0, 0.05, (2000, 3)), RNG.uniform(-1, 1, (40, 3))]).astype(np.float32)
-    _, dist, _ = knn(pts, 20)
-    keep = outlier_mask(dist, 1.0)
+    keep = outlier_mask(mean_knn_distance(radius_graph(pts, 0.02), 20), 1.0)
     # brute force: mean distance to the 20 nearest (the point itself included), mean + 1 std
     full = np.linalg.norm(pts[:, None] - pts[None], axis=2)
     mean = np.sort(full, axis=1)[:, :20].mean(axis=1)
@@ -149,11 +149,25 @@ def test_outlier_mask_is_open3d_statistical_outlier_removal():
     assert keep[:2000].mean() > 0.95 and keep[2000:].mean() < 0.2
 
 
+def test_mean_knn_distance_from_the_graph_and_from_the_tree():
+    # a dense blob (neighbours read from the graph's edges) and sparse points (kd-tree queries)
+    pts = np.vstack([RNG.normal(0, 0.03, (1500, 3)), RNG.uniform(-1, 1, (50, 3))]).astype(np.float32)
+    full = np.sort(np.linalg.norm(pts[:, None].astype(float) - pts[None], axis=2), axis=1)
+    for radius, k in ((0.02, 10), (0.02, 1), (0.0, 10), (1e-6, 5)):
+        graph = radius_graph(pts, radius)
+        np.testing.assert_allclose(mean_knn_distance(graph, k), full[:, :k].mean(axis=1), atol=1e-7)
+    degree = np.bincount(radius_graph(pts, 0.02).pairs.reshape(-1), minlength=len(pts))
+    assert (degree >= 9).sum() > 500 and (degree < 9).sum() > 50  # both paths ran
+    few = pts[:4]  # k larger than the cloud: the mean over all of it
+    np.testing.assert_allclose(mean_knn_distance(radius_graph(few, 1.0), 10),
+                               np.linalg.norm(few[:, None] - few[None], axis=2).mean(axis=1), atol=1e-7)
+
+
 def test_open3d_outlier_removal_agrees():
     o3d = pytest.importorskip("open3d")
     pts = np.vstack([RNG.normal(0, 0.05, (3000, 3)), RNG.uniform(-1, 1, (60, 3))])
     _, ind = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).remove_statistical_outlier(20, 1.0)
-    keep = outlier_mask(knn(pts.astype(np.float32), 20)[1], 1.0)
+    keep = outlier_mask(mean_knn_distance(radius_graph(pts.astype(np.float32), 0.02), 20), 1.0)
     np.testing.assert_array_equal(np.flatnonzero(keep), np.sort(ind))
 
 
@@ -172,7 +186,7 @@ def test_euclidean_clusters_equal_radius_graph_components():
     pts = np.vstack(blobs + [chain, RNG.uniform(-1, 1, (100, 3))]).astype(np.float32)
     keep = RNG.random(len(pts)) > 0.02
     keep[1200:1217] = True  # the bridge stays
-    labels = euclidean_clusters(pts, 0.02, 30, keep, knn(pts, 20)[0])
+    labels = euclidean_clusters(radius_graph(pts, 0.02), 30, keep)
     idx, comp = _brute_clusters(pts, 0.02, keep)
     sizes = np.bincount(comp)
     assert np.all(labels[~keep] == -1)
@@ -183,7 +197,7 @@ def test_euclidean_clusters_equal_radius_graph_components():
     assert np.sum(labels == 0) == np.sort(sizes)[-1] > 700  # label 0 is the largest: the pair
     assert np.all(labels[idx[sizes[comp] < 30]] == -1)
     keep[1205] = False  # cut the bridge: three clusters
-    assert euclidean_clusters(pts, 0.02, 30, keep).max() == 2
+    assert euclidean_clusters(radius_graph(pts, 0.02), 30, keep).max() == 2
 
 
 def test_extract_target_on_a_synthetic_scene():
