@@ -150,7 +150,7 @@ def crop_cells(cols: list[np.ndarray], lo, hi, voxel_size: float) -> tuple[np.nd
     if not count:
         return np.full(len(inside), -1, dtype=np.int32), 0
     scale = np.float32(1.0 / voxel_size)
-    origins = [np.float32(np.where(inside, col, np.float32(np.inf)).min() - 0.5 * voxel_size) for col in cols]
+    origins = [np.float32(col.min(where=inside, initial=np.inf) - 0.5 * voxel_size) for col in cols]
     dims = [int((np.float32(high) - origin) * scale) + 2 for origin, high in zip(origins, hi)]
     key_type = np.int32 if np.prod([float(d) for d in dims]) < 2**31 else np.int64
     key = None
@@ -201,8 +201,9 @@ def voxel_centroids(cols: list[np.ndarray], key: np.ndarray) -> np.ndarray:
     voxels = int(np.count_nonzero(change))
     run_voxel = np.full(len(starts), voxels)  # the runs left out go to one extra bin
     run_voxel[order] = np.cumsum(change) - 1
-    point_voxel = np.repeat(run_voxel, np.diff(starts, append=n))
-    counts = np.bincount(point_voxel, minlength=voxels + 1)[:voxels]
+    lengths = np.diff(starts, append=n)
+    point_voxel = np.repeat(run_voxel, lengths)
+    counts = np.bincount(run_voxel, weights=lengths, minlength=voxels + 1)[:voxels]
     out = np.empty((voxels, 3), np.float32)
     for axis, col in enumerate(cols):  # NaN only in the extra bin
         out[:, axis] = np.bincount(point_voxel, weights=col, minlength=voxels + 1)[:voxels] / counts
