@@ -19,15 +19,19 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
-from loadshare_ros.node_table import NODES, NodeEntry, share_dir
+from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, NodeEntry, share_dir
 
 SETTLE = 1.5  # [s] without a new output after the recording ended: the graph has decided
+# [frames] a node may fall behind in a replay: 8 VGA clouds are 39 MB of the 64 MB shared-memory
+# segment of config/fastdds_shm.xml
+REPLAY_DEPTH = 8
 STARTUP = 60.0  # [s] for every node to be discovered (about 1 s each on an idle machine)
 
 
@@ -48,17 +52,48 @@ def cell_params(bag: Path | None) -> list[Path]:
     return [path] if path.is_file() else []
 
 
+def replay_overrides(camera_topic: str) -> list[str]:
+    """QoS override parameters of a lossless replay: the camera input and the target cloud become
+    reliable with a queue of ``REPLAY_DEPTH`` frames instead of the live camera's best effort,
+    depth 1. Every recorded frame is then processed whatever the machine's load, so the same
+    recording gives the same decision (a live camera drops the frames a busy node cannot take)."""
+    target = f"{NAMESPACE}/target_cloud"
+    args = []
+    for topic, entity in ((camera_topic, "subscription"), (target, "publisher"), (target, "subscription")):
+        for policy, value in (("reliability", "reliable"), ("history", "keep_last"), ("depth", REPLAY_DEPTH)):
+            args += ["-p", f"qos_overrides.{topic}.{entity}.{policy}:={value}"]
+    return args
+
+
 class Processes:
     """Child processes, each in its own process group, stopped together."""
 
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
+        self._errors: dict[str, tempfile.TemporaryFile] = {}
 
     def start(self, name: str, cmd: list[str], quiet: bool = True) -> subprocess.Popen:
-        out = subprocess.DEVNULL if quiet else None
-        proc = subprocess.Popen(cmd, stdout=out, stderr=out, start_new_session=True)
+        """Start ``cmd``; a quiet one's log is dropped, but its stderr is kept for ``exited``."""
+        if quiet:
+            self._errors[name] = tempfile.TemporaryFile()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL if quiet else None,
+                                stderr=self._errors.get(name), start_new_session=True)
         self.procs.append((name, proc))
         return proc
+
+    def exited(self, *ignore: str) -> dict[str, str]:
+        """The processes that have exited (but those in ``ignore``): name -> exit code and the
+        end of their stderr."""
+        out = {}
+        for name, proc in self.procs:
+            if name not in ignore and proc.poll() is not None:
+                log = self._errors.get(name)
+                tail = ""
+                if log is not None:
+                    log.seek(0)
+                    tail = log.read().decode(errors="replace")[-2000:]
+                out[name] = f"exit code {proc.returncode}" + (f"\n{tail}" if tail else "")
+        return out
 
     def stop(self, grace: float = 10.0) -> dict[str, int]:
         for _, proc in self.procs:
@@ -74,6 +109,9 @@ class Processes:
                 proc.wait()
             codes[name] = proc.returncode
         self.procs.clear()
+        for log in self._errors.values():
+            log.close()
+        self._errors.clear()
         return codes
 
 
@@ -132,6 +170,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--composed", action="store_true",
                         help="run every node in this process on a multi-threaded executor")
     parser.add_argument("--camera-topic", default=None, help="remap /camera/depth/points")
+    parser.add_argument("--live-qos", action="store_true",
+                        help="play the bag with the live camera's QoS (best effort, depth 1: a busy node "
+                        "drops frames) instead of a lossless replay")
     parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
                         default=[n.executable for n in NODES],
                         help="run only these nodes of the graph (the others' inputs come from elsewhere)")
@@ -147,9 +188,11 @@ def main(argv: list[str] | None = None) -> int:
 
     procs = Processes()
     params = [args.params_file, *cell_params(args.bag)]
-    remaps = ["-r", f"/camera/depth/points:={args.camera_topic}"] if args.camera_topic else []
-    # composed: the parameter files and the remapping apply to every node of this process
-    rclpy.init(args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))], *remaps]
+    remaps = ["-r", f"{CAMERA_TOPIC}:={args.camera_topic}"] if args.camera_topic else []
+    lossless = args.bag is not None and not args.live_qos
+    qos = replay_overrides(args.camera_topic or CAMERA_TOPIC) if lossless else []
+    # composed: the parameter files, the remapping and the QoS apply to every node of this process
+    rclpy.init(args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))], *remaps, *qos]
                if args.composed else None)
     observer = Observer(expect=wants(nodes))
     executor = MultiThreadedExecutor(num_threads=4)
@@ -171,32 +214,38 @@ def main(argv: list[str] | None = None) -> int:
         else:
             for entry in nodes:
                 procs.start(entry.executable, node_command(entry, params,
-                                                           remaps if entry.reads_camera else []),
+                                                           (remaps if entry.reads_camera else []) + qos),
                             quiet=not args.verbose)
         spinner.start()
-        missing = observer.wait_for_graph(nodes, timeout=STARTUP, interrupted=interrupted)
+
+        def stop() -> bool:  # Ctrl-C, or a node died (the player exits when the bag ends)
+            return interrupted.is_set() or bool(procs.exited("bag_player"))
+
+        missing = observer.wait_for_graph(nodes, timeout=STARTUP, stop=stop)
         if missing:
             if interrupted.is_set():
                 return 130
-            dead = {name: proc.returncode for name, proc in procs.procs if proc.poll() is not None}
-            print(f"not on the graph after {STARTUP:.0f} s: {sorted(missing)}"
-                  + (f"; exited: {dead}" if dead else ""), file=sys.stderr)
+            dead = procs.exited()
+            for name, why in dead.items():
+                print(f"{name} exited during start-up: {why}", file=sys.stderr)
+            if not dead:
+                print(f"not on the graph after {STARTUP:.0f} s: {sorted(missing)}", file=sys.stderr)
             return 2
         if args.bag is not None:
             player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
                       "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
-                      "-p", "wait_subscribers:=1", "-p", "progress:=false", *remaps]
+                      "-p", "wait_subscribers:=1", "-p", "progress:=false",
+                      "-p", f"reliable:={str(lossless).lower()}", *remaps]
             player_proc = procs.start("bag_player", player, quiet=not args.verbose)
         start = time.monotonic()
-        done = observer.wait_for_decision(timeout=args.timeout, interrupted=interrupted)
+        done = observer.wait_for_decision(timeout=args.timeout, stop=stop)
         if done and args.bag is not None:
             # The decision of a recording is the graph's state once all of it has been seen: the
             # human grasp is refined frame by frame and every planner replans.
-            while player_proc.poll() is None and not interrupted.is_set() and \
-                    time.monotonic() - start < args.timeout:
+            while player_proc.poll() is None and not stop() and time.monotonic() - start < args.timeout:
                 time.sleep(0.1)
             left = args.timeout - (time.monotonic() - start)
-            observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), interrupted=interrupted)
+            observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), stop=stop)
         time.sleep(0.5)  # latched outputs matched later than the decision still arrive
         print(observer.summary())
         if args.report is not None and observer.has_ranking():
@@ -209,6 +258,11 @@ def main(argv: list[str] | None = None) -> int:
             args.json.write_text(json.dumps(to_json(observer.snapshot()), indent=1))
         if interrupted.is_set():
             return 130
+        dead = procs.exited("bag_player")
+        for name, why in dead.items():
+            print(f"{name} stopped before the graph decided: {why}", file=sys.stderr)
+        if dead:
+            return 3
         if not done:
             print(f"no decision within {args.timeout:.0f} s", file=sys.stderr)
             return 1

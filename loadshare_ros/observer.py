@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -71,28 +72,29 @@ class Observer(Node):
                                               {kv.key: kv.value for kv in status.values})
 
     def wait_for_graph(self, nodes: tuple[NodeEntry, ...], timeout: float,
-                       interrupted: threading.Event) -> set[str]:
-        """Wait until every one of ``nodes`` is on the graph; returns the ones still missing."""
+                       stop: Callable[[], bool]) -> set[str]:
+        """Wait until every one of ``nodes`` is on the graph (or ``stop()``); returns the ones
+        still missing."""
         missing = {n.executable for n in nodes}
         deadline = time.monotonic() + timeout
-        while missing and time.monotonic() < deadline and not interrupted.is_set():
+        while missing and time.monotonic() < deadline and not stop():
             missing -= {name for name, ns in self.get_node_names_and_namespaces() if ns == NAMESPACE}
             time.sleep(0.1)
         return missing
 
-    def wait_for_decision(self, timeout: float, interrupted: threading.Event) -> bool:
+    def wait_for_decision(self, timeout: float, stop: Callable[[], bool]) -> bool:
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not interrupted.is_set():
+        while time.monotonic() < deadline and not stop():
             with self._lock:
                 if all(t in self._latest for t in self.expect):
                     return True
             time.sleep(0.05)
         return False
 
-    def wait_until_quiet(self, quiet: float, timeout: float, interrupted: threading.Event) -> bool:
+    def wait_until_quiet(self, quiet: float, timeout: float, stop: Callable[[], bool]) -> bool:
         """Wait until no output has arrived for ``quiet`` seconds: the graph has settled."""
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not interrupted.is_set():
+        while time.monotonic() < deadline and not stop():
             with self._lock:
                 last = max(self._received_at.values(), default=0.0)
             if time.monotonic() - last >= quiet:

@@ -23,7 +23,16 @@ from std_srvs.srv import Trigger
 from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
 from loadshare_ros.core.pointcloud import CloudLayoutError
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, SENSOR_QOS, WARN, LoadshareNode, run
+from loadshare_ros.nodes.common import (
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    SENSOR_OVERRIDES,
+    SENSOR_QOS,
+    WARN,
+    LoadshareNode,
+    run,
+)
 from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_from_arrays, stamp_ns
 
 CAMERA_TOPIC = "/camera/depth/points"
@@ -32,9 +41,11 @@ CAMERA_TOPIC = "/camera/depth/points"
 class CloudFilter(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("cloud_filter", CloudFilterConfig)
-        self._pub_target = self.create_publisher(PointCloud2, "target_cloud", SENSOR_QOS)
+        self._pub_target = self.create_publisher(PointCloud2, "target_cloud", SENSOR_QOS,
+                                                 qos_overriding_options=SENSOR_OVERRIDES)
         self._pub_plane = self.create_publisher(PoseStamped, "support_plane", LATCHED_QOS)
-        self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS)
+        self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS,
+                                 qos_overriding_options=SENSOR_OVERRIDES)
         self.create_service(Trigger, "~/reset", self._reset)
         self._last_frame: str | None = None
         self._last_stamp: int | None = None
@@ -70,11 +81,12 @@ class CloudFilter(LoadshareNode):
             self.diagnostics.report(ERROR, f"filter chain failed: {exc}", frame_id=msg.header.frame_id)
             return
         start = time.perf_counter()
-        self._pub_target.publish(cloud_from_points(msg.header, target.points))
         plane = PoseStamped(header=msg.header)
         rotation = frame_from_z(target.plane[:3], x_hint=(1.0, 0.0, 0.0))
         plane.pose = pose_from_arrays(target.foot, matrix_to_quat(rotation))
+        # the plane first: the detector then pairs each target with its own frame's plane
         self._pub_plane.publish(plane)
+        self._pub_target.publish(cloud_from_points(msg.header, target.points))
         publish_ms = 1000.0 * (time.perf_counter() - start)
         self.diagnostics.count("targets")
         self.diagnostics.report(

@@ -14,6 +14,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from loadshare_ros.core.params import param_specs
 from loadshare_ros.node_table import NAMESPACE
@@ -23,6 +24,10 @@ from loadshare_ros.node_table import NAMESPACE
 SENSOR_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                         reliability=qos_profile_sensor_data.reliability,
                         durability=qos_profile_sensor_data.durability)
+# The sensor-data entities take ROS 2's standard QoS override parameters
+# (qos_overrides.<topic>.<publisher|subscription>.<history|depth|reliability>, read at start-up):
+# a replay that must see every frame makes them reliable with a queue (``replay_overrides``).
+SENSOR_OVERRIDES = QoSOverridingOptions.with_default_policies()
 # Results: reliable and transient local, so late subscribers (RViz, other stacks, a restarted
 # node) receive the last value.
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,

@@ -19,7 +19,16 @@ from std_srvs.srv import Trigger
 
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.human_grasp import DetectorState, HumanGraspConfig, step
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, SENSOR_QOS, WARN, LoadshareNode, run
+from loadshare_ros.nodes.common import (
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    SENSOR_OVERRIDES,
+    SENSOR_QOS,
+    WARN,
+    LoadshareNode,
+    run,
+)
 from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_to_arrays, stamp_ns
 
 
@@ -38,7 +47,8 @@ class HumanGraspDetector(LoadshareNode):
         self._pub_cog = self.create_publisher(PointStamped, "object_cog", LATCHED_QOS)
         self._pub_grasp = self.create_publisher(PointStamped, "human_grasp", LATCHED_QOS)
         self.create_subscription(PoseStamped, "support_plane", self._on_plane, LATCHED_QOS)
-        self.create_subscription(PointCloud2, "target_cloud", self._on_cloud, SENSOR_QOS)
+        self.create_subscription(PointCloud2, "target_cloud", self._on_cloud, SENSOR_QOS,
+                                 qos_overriding_options=SENSOR_OVERRIDES)
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for target_cloud")
 

@@ -14,6 +14,7 @@ from conftest import ROOT
 
 from loadshare_ros.core.frames import frame_from_z
 from loadshare_ros.core.loadshare import PostPlannerConfig, rank
+from loadshare_ros.core.rosbag import BagReader
 
 BAGS = sorted(p.name[: -len(".ground_truth.json")] for p in (ROOT / "bags").glob("*.ground_truth.json"))
 COG_BOUND = {"box": 0.02}  # in-plane CoG error bounds [m]; 0.04 for the table and the chair
@@ -89,6 +90,9 @@ def test_graph_decides_within_the_perception_bounds(bag, results):
     assert grasp_err <= GRASP_BOUND, f"human grasp error {grasp_err:.3f} m"
 
     check_trajectory(snap["joint_trajectory"], bag, truth)
+    # the replay is lossless: cloud_filter processed every recorded frame
+    frames = BagReader(ROOT / "bags" / bag).info.message_count
+    assert snap["diagnostics"]["cloud_filter"][2]["count.clouds"] == str(frames)
     print(f"{bag}: CoG in-plane {in_plane * 100:.1f} cm, vertical {abs(d @ normal) * 100:.1f} cm, "
           f"human grasp {grasp_err * 100:.1f} cm")
 
@@ -112,19 +116,17 @@ def test_selected_grasp_shares_the_load_within_10_percent_of_the_best(bag, resul
     assert chosen <= 1.1 * best, f"selected grasp's true cost {chosen:.2f} vs best {best:.2f}"
 
 
-@pytest.mark.xfail(reason="not always: a frame the busy graph skips (sensor QoS drops stale frames) "
-                   "can move the human grasp by a few mm and add or remove a candidate at the "
-                   "human's clearance, e.g. 29 vs 30 ranked grasps", strict=False)
 def test_the_same_bag_gives_the_same_ranking_twice(results, tmp_path):
-    """The same grasps in the same order (compared by position: the pre-planner may list a face's
-    candidates from either end) and the same choice. The numbers agree to a few mm and a few %, not
-    to the bit: the camera topic is best effort at sensor QoS, and which frame a busy
-    node skips (it drops stale frames rather than queue them) differs from run to run."""
+    """The same grasps in the same order, the same costs and the same choice: the replay is
+    lossless (every frame reaches every node whatever the machine's load) and every stage is
+    deterministic, so a second run repeats the first."""
     bag = "table_pose1"
     again, _ = run_graph(bag, tmp_path)
     first, _ = results[bag]
     a, b = np.array(first["ranked_grasps"][0]), np.array(again["ranked_grasps"][0])
     assert a.shape == b.shape
-    assert np.max(np.linalg.norm(a - b, axis=1)) < 0.01
-    np.testing.assert_allclose(np.array(again["ranked_costs"]), np.array(first["ranked_costs"]), rtol=0.05)
-    assert np.linalg.norm(np.array(again["selected_grasp"][0]) - np.array(first["selected_grasp"][0])) < 0.01
+    np.testing.assert_allclose(b, a, atol=1e-6)
+    np.testing.assert_allclose(np.array(again["ranked_costs"]), np.array(first["ranked_costs"]), rtol=1e-9)
+    np.testing.assert_allclose(np.array(again["selected_grasp"][0]), np.array(first["selected_grasp"][0]),
+                               atol=1e-6)
+

@@ -1,5 +1,6 @@
-"""loadshare_graph: the node table shared with the launch file, and clean shutdown of every
-process on success, on timeout and on Ctrl-C (no orphans)."""
+"""loadshare_graph: the node table shared with the launch file, clean shutdown of every process
+on success, on timeout, on Ctrl-C and when a node dies (no orphans), and the lossless replay's
+QoS."""
 
 from __future__ import annotations
 
@@ -11,10 +12,12 @@ import time
 
 import psutil
 import yaml
-from conftest import ROOT
+from conftest import ROOT, spin_until
 
 from loadshare_ros.demo import publish_scene
-from loadshare_ros.node_table import NODES, launch_nodes
+from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, launch_nodes
+
+TARGET = f"{NAMESPACE}/target_cloud"
 
 
 def test_launch_file_starts_the_node_table():
@@ -88,3 +91,56 @@ def test_composed_graph_runs_the_nodes_in_one_process(ros_node):
     out, _ = graph.communicate(timeout=90)
     assert graph.returncode == 0, out
     assert f"ranked            : {len(scene['grasp_candidates'])} (best first)" in out
+
+
+def test_graph_stops_when_a_node_dies(ros_node):
+    graph = start_graph("--timeout", "120")
+    kids = children_when_up(graph)
+    assert spin_until(ros_node, lambda: len([n for n, ns in ros_node.get_node_names_and_namespaces()
+                                             if ns == NAMESPACE]) >= len(NODES), timeout=60)
+    time.sleep(5.0)  # the graph's own discovery of them, usually: then it is waiting for a decision
+    victim = next(p for p in kids if "loadshare_ros.nodes.ega_preplanner" in " ".join(p.cmdline()))
+    victim.kill()
+    out, _ = graph.communicate(timeout=60)
+    # 3 while it waits for the decision; 2 if its own discovery of the nodes was not done yet
+    expected = {3: "ega_preplanner stopped before the graph decided: exit code -9",
+                2: "ega_preplanner exited during start-up: exit code -9"}
+    assert expected.get(graph.returncode, "no such exit code") in out, out
+    assert_no_orphans(kids)
+
+
+def test_replay_makes_the_per_frame_topics_reliable_with_a_queue(start_node, ros_node):
+    """What loadshare_graph --bag passes to the nodes, checked on the running nodes' endpoints,
+    and the README's example lists the same overrides."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.qos import ReliabilityPolicy
+
+    from loadshare_ros.graph import REPLAY_DEPTH, replay_overrides
+
+    overrides = replay_overrides(CAMERA_TOPIC)
+    start_node("cloud_filter", *overrides)
+    start_node("human_grasp_detector", *overrides)
+    endpoints = {
+        ("sub", CAMERA_TOPIC): lambda: ros_node.get_subscriptions_info_by_topic(CAMERA_TOPIC),
+        ("pub", TARGET): lambda: ros_node.get_publishers_info_by_topic(TARGET),
+        ("sub", TARGET): lambda: [i for i in ros_node.get_subscriptions_info_by_topic(TARGET)
+                                  if i.node_name == "human_grasp_detector"],
+    }
+    assert spin_until(ros_node, lambda: all(get() for get in endpoints.values()), timeout=30)
+    for key, get in endpoints.items():
+        (info,) = get()
+        assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE, key
+    # the queue's depth is not discovered (it is the reader's and writer's own): ask the nodes
+    depths = {"cloud_filter": [f"qos_overrides.{CAMERA_TOPIC}.subscription.depth",
+                               f"qos_overrides.{TARGET}.publisher.depth"],
+              "human_grasp_detector": [f"qos_overrides.{TARGET}.subscription.depth"]}
+    for node, names in depths.items():
+        client = ros_node.create_client(GetParameters, f"{NAMESPACE}/{node}/get_parameters")
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(GetParameters.Request(names=names))
+        assert spin_until(ros_node, future.done)
+        assert [v.integer_value for v in future.result().values] == [REPLAY_DEPTH] * len(names), node
+    readme = (ROOT / "README.md").read_text()
+    for name in overrides[1::2]:
+        if ".reliability:=" in name or ".depth:=" in name:
+            assert name in readme, name
