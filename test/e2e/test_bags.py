@@ -97,14 +97,7 @@ def test_graph_decides_within_the_perception_bounds(bag, results):
           f"human grasp {grasp_err * 100:.1f} cm")
 
 
-# The chair's candidate set changes from run to run (which faces the pre-planner fits on the latched
-# frame, which candidates the human's sphere removes), and no single base pose of its cell reaches
-# the best grasp of every set: within 10% in some runs, 15-60% above in others. Issue 7 stays open.
-CHAIR_REACH = pytest.mark.xfail(reason="the chair's best grasp is not always reachable from its cell's "
-                                "base pose", strict=False)
-
-
-@pytest.mark.parametrize("bag", [pytest.param(b, marks=CHAIR_REACH) if b == "chair" else b for b in BAGS])
+@pytest.mark.parametrize("bag", BAGS)
 def test_selected_grasp_shares_the_load_within_10_percent_of_the_best(bag, results):
     snap, _ = results[bag]
     truth = json.loads((ROOT / "bags" / f"{bag}.ground_truth.json").read_text())
