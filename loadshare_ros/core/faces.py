@@ -13,6 +13,10 @@ rectangle, bends (the quadric fitted to it sags by more than ``plane_distance``,
 with a radius under 0.5 m: spheres, cylinders) or is the support plane.
 
 Frames: everything in the cloud's frame (camera optical frame: the camera at the origin).
+
+Layout: internally the points are (3, N) rows x, y, z (``as_rows``). Numpy applies a (3,)
+vector to (N, 3) points (``pts - centre``, reductions over the points, gathers of points) one
+3-element row at a time, up to ten times slower than a scalar to a (N,) row.
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ _ANCHORS = 384  # points whose local planes are RANSAC hypotheses
 _MIN_RADIUS = 0.5  # [m] a patch whose quadric bends tighter than this radius is curved
 _FIT_POINTS = 800
 _TRIM = 0.005  # fraction of a face's points beyond each side of its rectangle
+_EYE3 = np.eye(3)  # the constants of the small per-face helpers, built once: they cost as much
+_RIDGE = 1e-9 * np.eye(6)  # as the helpers' arithmetic (the ridge keeps _sag's solve regular)
 
 
 class FaceError(ValueError):
@@ -75,13 +81,22 @@ class Face:
 
     def local(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) coordinates of points (N, 3) along (axes[0], axes[1], normal) from the centre."""
-        return (np.asarray(points, dtype=float) - self.centre) @ np.vstack([self.axes, self.normal]).T
+        return self.local_rows(as_rows(points)).T
+
+    def local_rows(self, rows: np.ndarray) -> np.ndarray:
+        """``local`` on (3, N) rows x, y, z: (3, N) rows along axes[0], axes[1], normal."""
+        return np.array([*self.axes, self.normal]) @ (rows - self.centre[:, None])
 
     def corners(self) -> np.ndarray:
         """(4, 3) rectangle corners, counter-clockwise seen from outside [m]."""
         half = self.axes * (self.lengths[:, None] / 2)
         return self.centre + np.array([-half[0] - half[1], half[0] - half[1], half[0] + half[1],
                                        -half[0] + half[1]])
+
+
+def as_rows(points: np.ndarray) -> np.ndarray:
+    """(3, N) float64 C-contiguous rows x, y, z of (N, 3) points (see the module docstring)."""
+    return np.array(np.asarray(points).reshape(-1, 3).T, dtype=float, order="C")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,28 +138,30 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
     Raises:
         FaceError: fewer than ``min_points`` finite points (above the support).
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    keep = np.all(np.isfinite(pts), axis=1)
+    xyz = as_rows(points)
+    keep = np.isfinite(xyz).all(axis=0)
     if support is not None:
         s_point, s_normal = (np.asarray(v, dtype=float).reshape(3) for v in support)
         support = (s_point, s_normal / np.linalg.norm(s_normal))
-        keep &= (pts - s_point) @ support[1] > -plane_distance
+        keep &= support[1] @ (xyz - s_point[:, None]) > -plane_distance
     index = np.flatnonzero(keep)
-    pts = pts[index]
-    if len(pts) < max(min_points, 3):
-        raise FaceError(f"too few points for face fitting (need {max(min_points, 3)})", len(pts))
+    pts = xyz.take(index, axis=1)  # take: five times faster than fancy indexing along axis 1
+    n_pts = pts.shape[1]
+    if n_pts < max(min_points, 3):
+        raise FaceError(f"too few points for face fitting (need {max(min_points, 3)})", n_pts)
     rng = np.random.default_rng(seed)
-    anchors = rng.choice(len(pts), min(len(pts), _ANCHORS), replace=False)
-    dist, nbrs = cKDTree(pts, balanced_tree=False, compact_nodes=False).query(
-        pts[anchors], k=min(_NEIGHBOURS, len(pts)))
+    anchors = rng.choice(n_pts, min(n_pts, _ANCHORS), replace=False)
+    dist, nbrs = cKDTree(pts.T, balanced_tree=False, compact_nodes=False).query(
+        pts.T[anchors], k=min(_NEIGHBOURS, n_pts))
     spacing = float(np.median(dist[:, 1]))
     # Cells of twice the point spacing keep a patch connected through sensor noise and holes
     # of one missing point, yet separate parts a few centimetres apart.
     cell = max(2.0 * spacing, 0.5 * plane_distance)
-    local = pts[nbrs] - pts[nbrs].mean(axis=1, keepdims=True)
-    anchor_normals = np.linalg.eigh(np.einsum("nki,nkj->nij", local, local))[1][:, :, 0]
+    local = pts.take(nbrs, axis=1)  # (3, anchors, neighbours)
+    local -= local.mean(axis=2, keepdims=True)
+    anchor_normals = np.linalg.eigh(np.einsum("ink,jnk->nij", local, local))[1][:, :, 0].T  # (3, anchors)
 
-    remaining = np.ones(len(pts), dtype=bool)
+    remaining = np.ones(n_pts, dtype=bool)
     rejected = dict.fromkeys(FACE_REJECTIONS, 0)
     faces: list[Face] = []
     planes = 0
@@ -152,14 +169,16 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
         plane = _ransac_plane(pts, remaining, anchors, anchor_normals, plane_distance, iterations, rng)
         if plane is None:
             break
-        dist = np.abs((pts - plane[0]) @ plane[1])
+        dist = np.abs(plane[1] @ (pts - plane[0][:, None]))
         inliers = np.flatnonzero(remaining & (dist <= plane_distance))
         if len(inliers) < min_points:
             break
         planes += 1
         remaining[inliers] = False
-        near = np.flatnonzero(dist <= 2 * plane_distance)  # assigned or not: the faces' bands
-        todo = [(patch, False) for patch in _patches(pts[inliers], plane, cell)]
+        near_index = np.flatnonzero(dist <= 2 * plane_distance)  # assigned or not: the faces' bands
+        near = (near_index, pts.take(near_index, axis=1))  # gathered once for all the plane's patches
+        plane_pts = pts.take(inliers, axis=1)
+        todo = [(patch, False) for patch in _patches(plane_pts, plane, cell)]
         while todo:
             patch, opened = todo.pop()
             if len(patch) < min_points:
@@ -174,7 +193,8 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
                 # An adjacent face crossing the band draws a thin line of points that can join
                 # two faces into one sparse (or, fitted as one, bent) patch: split once more
                 # with that line opened away.
-                todo += [(patch[p], True) for p in _patches(pts[inliers[patch]], plane, cell, opening=True)]
+                todo += [(patch[p], True) for p in _patches(plane_pts.take(patch, axis=1), plane, cell,
+                                                            opening=True)]
             else:
                 rejected[reason] += 1
     faces.sort(key=lambda f: -f.lengths[0] * f.lengths[1])
@@ -183,115 +203,135 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
 
 def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, anchor_normals: np.ndarray,
                   distance: float, iterations: int, rng: np.random.Generator):
-    """The best of ``iterations`` plane hypotheses on the remaining points: (point, normal) or None.
+    """The best of ``iterations`` plane hypotheses on the remaining points of the (3, N) pts:
+    (point, normal) or None.
 
     Half the hypotheses are global triplets (large faces), half a remaining anchor point with
     its local PCA normal (small faces such as a table's edge, which triplets almost never hit).
     """
     idx = np.flatnonzero(remaining)
-    tri = idx[rng.integers(0, len(idx), (iterations // 2, 3))]
-    p0 = pts[tri[:, 0]]
-    normals = np.cross(pts[tri[:, 1]] - p0, pts[tri[:, 2]] - p0)
-    norm = np.linalg.norm(normals, axis=1)
+    tri = pts.take(idx[rng.integers(0, len(idx), (iterations // 2, 3))], axis=1)  # (3, hypotheses, 3)
+    p0 = tri[:, :, 0]
+    normals = cross3(tri[:, :, 1] - p0, tri[:, :, 2] - p0)
+    norm = np.sqrt(np.einsum("ij,ij->j", normals, normals))
     ok = norm > 1e-9
-    p0, normals = p0[ok], normals[ok] / norm[ok, None]
+    p0, normals = p0[:, ok], normals[:, ok] / norm[ok]
     live = np.flatnonzero(remaining[anchors])
     live = live[rng.permutation(len(live))[:iterations - iterations // 2]]
-    p0, normals = np.vstack([p0, pts[anchors[live]]]), np.vstack([normals, anchor_normals[live]])
-    if not len(p0):
+    p0 = np.hstack([p0, pts.take(anchors[live], axis=1)])
+    normals = np.hstack([normals, anchor_normals.take(live, axis=1)])
+    if not p0.shape[1]:
         return None
-    rem = pts[idx]
-    score_pts = rem[rng.integers(0, len(idx), min(len(idx), _SCORE_POINTS))]  # a sample suffices
-    dist = np.abs(score_pts @ normals.T - np.sum(p0 * normals, axis=1))
-    best = int(np.argmax(np.count_nonzero(dist <= distance, axis=0)))
-    plane = (p0[best], normals[best])
+    rem = pts.take(idx, axis=1)
+    score_pts = rem.take(rng.integers(0, len(idx), min(len(idx), _SCORE_POINTS)), axis=1)  # a sample suffices
+    # (hypotheses, samples) distances in place: fresh temporaries of this size cost more than the sums
+    dist = normals.T @ score_pts
+    dist -= np.einsum("ij,ij->j", p0, normals)[:, None]
+    best = int(np.argmax(np.count_nonzero(np.abs(dist, out=dist) <= distance, axis=1)))
+    plane = (p0[:, best], normals[:, best])
     for _ in range(2):  # PCA refinement on the inliers of the remaining points
-        near = rem[np.abs((rem - plane[0]) @ plane[1]) <= distance]
-        if len(near) < 3:
+        near = rem.compress(np.abs(plane[1] @ (rem - plane[0][:, None])) <= distance, axis=1)
+        if near.shape[1] < 3:
             break
         plane = _pca_plane(near)
     return plane
 
 
 def _pca_plane(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(centroid (3,), unit normal (3,)) of the total-least-squares plane of (N, 3) points."""
-    centre = pts.mean(axis=0)
-    d = pts - centre
-    _, vecs = np.linalg.eigh(d.T @ d)
+    """(centroid (3,), unit normal (3,)) of the total-least-squares plane of (3, N) points."""
+    centre = pts.sum(axis=1) / pts.shape[1]
+    d = pts - centre[:, None]
+    _, vecs = np.linalg.eigh(d @ d.T)
     return centre, vecs[:, 0]
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two (3,) vectors (np.cross costs ten times more on single vectors)."""
+    """Cross product of two (3,) vectors or (3, K) columns (np.cross costs ten times more)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _plane_basis(normal: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal in-plane axes of a unit normal."""
-    helper = np.eye(3)[np.argmin(np.abs(normal))]
+    helper = _EYE3[np.argmin(np.abs(normal))]
     u = cross3(normal, helper)
-    u /= np.linalg.norm(u)
-    return np.vstack([u, cross3(normal, u)])
+    u /= np.sqrt(u @ u)
+    return np.array([u, cross3(normal, u)])
 
 
 def _patches(pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float,
              opening: bool = False) -> list[np.ndarray]:
-    """Indices (into pts) of each 8-connected patch of the points on a grid in the plane.
+    """Indices (into the (3, N) pts) of each 8-connected patch of the points on a grid in the plane.
 
     With ``opening`` the grid is first opened by a 3 x 3 square: structures thinner than three
     cells (bridges between faces) disappear, with their points.
     """
-    uv = (pts - plane[0]) @ _plane_basis(plane[1]).T
-    ij = np.floor((uv - uv.min(axis=0)) / cell).astype(np.int64) + 1
-    grid = np.zeros(ij.max(axis=0) + 2, dtype=bool)
-    grid[ij[:, 0], ij[:, 1]] = True
+    uv = _plane_basis(plane[1]) @ (pts - plane[0][:, None])
+    ij = np.floor((uv - uv.min(axis=1, keepdims=True)) / cell).astype(np.int64) + 1
+    grid = np.zeros(ij.max(axis=1) + 2, dtype=bool)  # an empty border: see _dilate
+    grid[ij[0], ij[1]] = True
     if opening:
-        grid = ndimage.binary_opening(grid, structure=np.ones((3, 3)))
+        grid = _dilate(~_dilate(~grid))
     labels, n = ndimage.label(grid, structure=np.ones((3, 3)))
-    point_label = labels[ij[:, 0], ij[:, 1]]  # 0: dropped by the opening
+    point_label = labels[ij[0], ij[1]]  # 0: dropped by the opening
     order = np.argsort(point_label, kind="stable")
     bounds = np.searchsorted(point_label[order], np.arange(1, n + 2))
     return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
 
 
-def _face(pts: np.ndarray, patch: np.ndarray, near: np.ndarray, distance: float, cell: float,
-          min_fill: float, support, viewpoint) -> tuple[Face | None, str]:
-    """The face of one patch (indices into pts), or (None, rejection reason); ``near``: indices
-    of the points within twice ``distance`` of the RANSAC plane the patch came from."""
+def _dilate(grid: np.ndarray) -> np.ndarray:
+    """3 x 3 binary dilation of a 2-D grid (as ``ndimage.binary_dilation``, outside = False, and
+    its complement gives the erosion wherever the grid's border is empty), by shifted ORs: a
+    tenth of ndimage's cost on these small grids."""
+    rows = grid.copy()
+    rows[1:] |= grid[:-1]
+    rows[:-1] |= grid[1:]
+    out = rows.copy()
+    out[:, 1:] |= rows[:, :-1]
+    out[:, :-1] |= rows[:, 1:]
+    return out
+
+
+def _face(pts: np.ndarray, patch: np.ndarray, near: tuple[np.ndarray, np.ndarray], distance: float,
+          cell: float, min_fill: float, support, viewpoint) -> tuple[Face | None, str]:
+    """The face of one patch (indices into the (3, N) pts), or (None, rejection reason); ``near``:
+    (indices, (3, M) points) of the points within twice ``distance`` of the patch's RANSAC plane."""
     # The plane and its bending from at most _FIT_POINTS evenly strided points: as exact for
     # a face, and the cost no longer grows with its size.
-    sub = pts[patch[::max(1, len(patch) // _FIT_POINTS)]]
+    sub = pts.take(patch[::max(1, len(patch) // _FIT_POINTS)], axis=1)
     centre, normal = _pca_plane(sub)
     basis = _plane_basis(normal)
-    uv = (pts[patch] - centre) @ basis.T
-    h = (sub - centre) @ normal
-    sag = _sag((sub - centre) @ basis.T, h)
-    if sag > distance or float(np.ptp(uv, axis=0).max()) ** 2 / (8 * sag + 1e-12) < _MIN_RADIUS:
+    c = centre[:, None]
+    uv = basis @ (pts.take(patch, axis=1) - c)
+    h = normal @ (sub - c)
+    sag = _sag(basis @ (sub - c), h)
+    lo, hi = uv.min(axis=1), uv.max(axis=1)
+    if sag > distance or float((hi - lo).max()) ** 2 / (8 * sag + 1e-12) < _MIN_RADIUS:
         return None, "curved"
     # The band over the patch, from the whole cloud: points that earlier planes took at the
     # shared edges belong to this face's extent too.
-    lo = uv.min(axis=0)
-    ij = np.floor((uv - lo) / cell).astype(np.int64)
-    grid = np.zeros(ij.max(axis=0) + 1, dtype=bool)
-    grid[ij[:, 0], ij[:, 1]] = True
-    grid = ndimage.binary_dilation(np.pad(grid, 1), structure=np.ones((3, 3)))
-    band = near[np.abs((pts[near] - centre) @ normal) <= distance]
-    buv = (pts[band] - centre) @ basis.T
-    bij = np.floor((buv - lo) / cell).astype(np.int64) + 1
-    inside = np.all((bij >= 0) & (bij < grid.shape), axis=1)
-    inside[inside] = grid[bij[inside, 0], bij[inside, 1]]
-    region, ruv = band[inside], buv[inside]
+    ij = np.floor((uv - lo[:, None]) / cell).astype(np.int64) + 1
+    grid = np.zeros(ij.max(axis=1) + 2, dtype=bool)  # one empty cell around the patch
+    grid[ij[0], ij[1]] = True
+    grid = _dilate(grid)
+    near_index, near_pts = near
+    in_band = np.abs(normal @ (near_pts - c)) <= distance
+    band = near_index[in_band]
+    buv = basis @ (near_pts.compress(in_band, axis=1) - c)
+    bij = np.floor((buv - lo[:, None]) / cell).astype(np.int64) + 1
+    inside = (bij >= 0).all(axis=0) & (bij[0] < grid.shape[0]) & (bij[1] < grid.shape[1])
+    inside[inside] = grid[bij[0, inside], bij[1, inside]]
+    region, ruv = band[inside], buv.compress(inside, axis=1)
     try:
-        hull = ruv[::max(1, len(ruv) // _FIT_POINTS)]
+        hull = ruv[:, ::max(1, ruv.shape[1] // _FIT_POINTS)].T
         hull = hull[ConvexHull(hull).vertices]  # orientation only: the extent comes from all points
     except QhullError:
         return None, "degenerate"
     axes2, lengths, mid = min_area_rectangle(hull)
     # The calipers give the orientation; the extent along it is taken without the outermost
     # 0.5 % of the points per side, which sensor noise pushes out beyond the true edges.
-    r = np.sort(ruv @ axes2.T, axis=0)
-    k = int(_TRIM * (len(r) - 1))
-    lo_r, hi_r = r[k], r[len(r) - 1 - k]
+    r = np.sort(axes2 @ ruv, axis=1)
+    k = int(_TRIM * (r.shape[1] - 1))
+    lo_r, hi_r = r[:, k], r[:, r.shape[1] - 1 - k]
     lengths, mid = hi_r - lo_r, ((lo_r + hi_r) / 2) @ axes2
     if lengths[1] < 1e-6:
         return None, "degenerate"
@@ -309,17 +349,18 @@ def _face(pts: np.ndarray, patch: np.ndarray, near: np.ndarray, distance: float,
     axes = axes2 @ basis
     if np.dot(cross3(axes[0], axes[1]), normal) < 0:
         axes[1] = -axes[1]
-    return Face(face_centre, normal, axes, lengths, fill, float(np.sqrt(np.mean(h * h))), region), ""
+    return Face(face_centre, normal, axes, lengths, fill, float(np.sqrt(h @ h / len(h))), region), ""
 
 
 def _sag(uv: np.ndarray, h: np.ndarray) -> float:
-    """Peak-to-peak height [m] of the quadratic part of a least-squares quadric h(u, v)."""
+    """Peak-to-peak height [m] of the quadratic part of a least-squares quadric h(u, v) of
+    (2, N) points uv and (N,) heights h."""
     scale = max(float(np.abs(uv).max()), 1e-9)
-    u, v = uv[:, 0] / scale, uv[:, 1] / scale
-    design = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
+    u, v = uv / scale
+    design = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v])  # (6, N)
     # normal equations: a 6 x 6 solve is ten times faster than lstsq's SVD of (N, 6)
-    coef = np.linalg.solve(design.T @ design + 1e-9 * np.eye(6), design.T @ h)
-    quad = design[:, 3:] @ coef[3:]
+    coef = np.linalg.solve(design @ design.T + _RIDGE, design @ h)
+    quad = coef[3:] @ design[3:]
     return float(quad.max() - quad.min())
 
 
@@ -330,24 +371,28 @@ def min_area_rectangle(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     Returns:
         (axes (2, 2) unit side directions, longer first; lengths (2,); centre (2,)).
     """
-    edges = np.roll(hull, -1, axis=0) - hull
-    edges = edges[np.linalg.norm(edges, axis=1) > 1e-12]
-    d = edges / np.linalg.norm(edges, axis=1, keepdims=True)
-    perp = np.column_stack([-d[:, 1], d[:, 0]])
-    pu, pv = hull @ d.T, hull @ perp.T  # (H, E): every hull vertex on every caliper pair
-    lu, lv = np.ptp(pu, axis=0), np.ptp(pv, axis=0)
-    k = int(np.argmin(lu * lv))
-    mid = d[k] * (pu[:, k].max() + pu[:, k].min()) / 2 + perp[k] * (pv[:, k].max() + pv[:, k].min()) / 2
-    if lu[k] >= lv[k]:
-        return np.vstack([d[k], perp[k]]), np.array([lu[k], lv[k]]), mid
-    return np.vstack([perp[k], d[k]]), np.array([lv[k], lu[k]]), mid
+    edges = np.diff(hull, axis=0, append=hull[:1])
+    norm = np.linalg.norm(edges, axis=1)
+    keep = norm > 1e-12
+    d = edges[keep] / norm[keep, None]
+    e = len(d)
+    calipers = np.concatenate([d, np.stack([-d[:, 1], d[:, 0]], axis=1)])  # (2E, 2): d, then perp
+    proj = hull @ calipers.T  # (H, 2E): every hull vertex on every caliper pair
+    top, bottom = proj.max(axis=0), proj.min(axis=0)
+    span = top - bottom
+    k = int(np.argmin(span[:e] * span[e:]))
+    lu, lv = span[k], span[e + k]
+    mid = d[k] * (top[k] + bottom[k]) / 2 + calipers[e + k] * (top[e + k] + bottom[e + k]) / 2
+    if lu >= lv:
+        return calipers[[k, e + k]], np.array([lu, lv]), mid
+    return calipers[[e + k, k]], np.array([lv, lu]), mid
 
 
 def _fill(uv: np.ndarray, mid: np.ndarray, axes: np.ndarray, lengths: np.ndarray, cell: float) -> float:
-    """Fraction of the rectangle's cells (size ``cell``) that hold at least one of the points."""
+    """Fraction of the rectangle's cells (size ``cell``) that hold at least one of the (2, N) points."""
     shape = np.maximum(np.ceil(lengths / cell).astype(np.int64), 1)
-    r = (uv - mid) @ axes.T + lengths / 2
-    ij = np.clip(np.floor(r / lengths * shape).astype(np.int64), 0, shape - 1)
+    r = axes @ (uv - mid[:, None]) + (lengths / 2)[:, None]
+    ij = np.clip(np.floor(r / lengths[:, None] * shape[:, None]).astype(np.int64), 0, (shape - 1)[:, None])
     grid = np.zeros(shape, dtype=bool)
-    grid[ij[:, 0], ij[:, 1]] = True
+    grid[ij[0], ij[1]] = True
     return float(grid.mean())

@@ -33,13 +33,16 @@ import dataclasses
 
 import numpy as np
 
-from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, cross3, fit_faces
+from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, as_rows, cross3, fit_faces
 from loadshare_ros.core.frames import matrix_to_quat
 from loadshare_ros.core.params import check_ranges, param
 
 # Rejection reasons of a (face, closing side) pair, then of single candidates.
 SIDE_REJECTIONS = ("too_wide", "too_narrow", "no_depth")
 CANDIDATE_REJECTIONS = ("support_collision", "human_collision", "object_collision")
+
+# (8, 3) the corners of a box as indices (0: min, 1: max) per axis.
+_CORNERS = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
 
 
 class GraspError(ValueError):
@@ -194,7 +197,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                         c.face_max_planes, c.face_iterations, (s_point, s_normal), viewpoint)
     except FaceError as exc:
         raise GraspError(str(exc), exc.n_points) from exc
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = as_rows(points)
     rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
     rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
     thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
@@ -202,7 +205,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     edges: list[Face] = []
     for face in fit.faces:
         if face.lengths[1] >= c.gripper_palm_width:
-            edges += _edge_faces(face, face.local(pts), big + edges, thin, c)
+            edges += _edge_faces(face, face.local_rows(pts), big + edges, thin, c)
     # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
     # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
     faces = list(big) + [f for f in fit.faces if f.lengths[1] <= thin and not any(
@@ -215,13 +218,14 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                    c.gripper_clearance + c.gripper_finger_thickness) + margin
     out_pos, out_rot, out_face, out_open = [], [], [], []
     for fi, face in enumerate(faces):
-        loc = face.local(pts)  # once per face; non-finite rows fail every comparison below
+        loc = face.local_rows(pts)  # once per face; non-finite points fail every comparison below
         depth = _depth_behind(face, loc, c.face_plane_distance, s_point, s_normal)
         # Obstacles: the points outside the face's region that the swept hand can reach.
-        reach = ((loc[:, 2] > reach_z[0]) & (loc[:, 2] < reach_z[1])
-                 & np.all(np.abs(loc[:, :2]) < face.lengths / 2 + reach_xy, axis=1))
+        half = face.lengths / 2 + reach_xy
+        reach = ((loc[2] > reach_z[0]) & (loc[2] < reach_z[1])
+                 & (np.abs(loc[0]) < half[0]) & (np.abs(loc[1]) < half[1]))
         reach[face.indices] = False
-        obstacles = loc[reach]
+        obstacles = loc.compress(reach, axis=1)
         to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
         for j in (0, 1):
             width, length = face.lengths[j], face.lengths[1 - j]
@@ -240,7 +244,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
             n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
             offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
             positions = face.centre + offsets[:, None] * rot[:, 0]
-            reason = _collisions(rot, face.centre, offsets, width, obstacles @ (to_face @ rot), s_point,
+            reason = _collisions(rot, face.centre, offsets, width, (to_face @ rot).T @ obstacles, s_point,
                                  s_normal, human, c, margin)
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
                 rejected_cands[name] += int(np.count_nonzero(reason == k))
@@ -281,19 +285,21 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
         obstacles of the edge's own grasps).
     """
     c, d = config, config.face_plane_distance
-    behind = (-loc[:, 2] > d / 2) & (-loc[:, 2] <= c.gripper_max_opening)
+    depth = -loc[2]
+    behind = (depth > d / 2) & (depth <= c.gripper_max_opening)
     found = []
     for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
         a = 1 - b
-        along = np.abs(loc[:, a]) <= face.lengths[a] / 2
+        along = np.abs(loc[a]) <= face.lengths[a] / 2
         for sign in (-1.0, 1.0):
-            band = np.flatnonzero(behind & along & (np.abs(loc[:, b] - sign * face.lengths[b] / 2) <= 2 * d))
+            band = np.flatnonzero(behind & along & (np.abs(loc[b] - sign * face.lengths[b] / 2) <= 2 * d))
             if len(band) < max(c.face_min_points // 2, 3):
                 continue
-            slot = np.floor((loc[band, a] + face.lengths[a] / 2) / 0.02).astype(np.int64)
+            slot = np.floor((loc[a, band] + face.lengths[a] / 2) / 0.02).astype(np.int64)
             deepest = np.zeros(slot.max() + 1)
-            np.maximum.at(deepest, slot, -loc[band, 2])
-            thickness = float(np.median(deepest[deepest > 0]))
+            np.maximum.at(deepest, slot, depth[band])
+            filled = np.sort(deepest[deepest > 0])
+            thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
             fill = np.count_nonzero(deepest > 0) / len(deepest)
             if not 1.5 * d <= thickness <= thin or fill < c.face_min_fill:
                 continue
@@ -302,7 +308,7 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
             lengths = np.array([face.lengths[a], thickness])
             if lengths[1] > lengths[0]:
                 axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
-            region = band[-loc[band, 2] <= thickness + d]  # deeper points (a flush leg) stay obstacles
+            region = band[depth[band] <= thickness + d]  # deeper points (a flush leg) stay obstacles
             edge = Face(face.centre + normal * face.lengths[b] / 2 - face.normal * thickness / 2,
                         normal, axes, lengths, fill, 0.0, region)
             if not any(_same_place(edge, f, d) for f in known + found):
@@ -316,10 +322,11 @@ def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndar
     for a face looking up, its height above the support (the object stands on it).
 
     Args:
-        loc: (N, 3) the object's points in the face frame (``Face.local``).
+        loc: (3, N) the object's points in the face frame (``Face.local_rows``).
     """
-    over = np.all(np.abs(loc[:, :2]) <= face.lengths / 2 + distance, axis=1)
-    depth = float(max(0.0, -loc[over, 2].min())) if np.any(over) else 0.0
+    half = face.lengths / 2 + distance
+    over = (np.abs(loc[0]) <= half[0]) & (np.abs(loc[1]) <= half[1])
+    depth = float(max(0.0, -loc[2, over].min())) if over.any() else 0.0
     if np.dot(face.normal, s_normal) > np.cos(np.radians(30.0)):
         depth = max(depth, float(np.dot(face.centre - s_point, s_normal)))
     return depth
@@ -339,8 +346,8 @@ def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, width:
         centre: (3,) the face's centre; candidate k sits at centre + offsets[k] * x [m].
         offsets: (K,) candidate offsets along x [m].
         width: the face's side along y [m].
-        obstacles: (M, 3) object points outside the grasped face's region, in the frame of
-            ``rot`` at ``centre`` [m].
+        obstacles: (3, M) object points outside the grasped face's region, in the frame of
+            ``rot`` at ``centre`` (rows x, y, z) [m].
         margin: the boxes grow by this much against the obstacle points [m].
     Returns:
         (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``.
@@ -351,8 +358,7 @@ def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, width:
     boxes[0, 1, 2] = -config.face_plane_distance
     reason = np.zeros(len(offsets), dtype=int)
     # Support: the lowest corner of every box (a box's height is linear in its corners).
-    corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
-    local = boxes[:, corners, [0, 1, 2]]  # (B, 8, 3)
+    local = boxes[:, _CORNERS, [0, 1, 2]]  # (B, 8, 3)
     base = (centre - s_point) @ s_normal + local @ (rot.T @ s_normal)  # (B, 8)
     low = base.min(axis=(0, 1)) + offsets * (rot[:, 0] @ s_normal)  # x-offset shifts every corner
     reason[low < config.support_margin] = 1
@@ -363,15 +369,17 @@ def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, width:
         lo, hi = boxes[:, 0] + shift, boxes[:, 1] + shift  # (K, B, 3)
         gap = np.linalg.norm(h - np.clip(h, lo, hi), axis=2).min(axis=1)
         reason[(reason == 0) & (gap < config.human_radius)] = 2
-    if len(obstacles):
-        q = obstacles
+    if obstacles.shape[1]:
+        x, y, z = obstacles
         # A cloud sampled every `margin` shows a surface up to that far short of its true end.
         grown = boxes + np.array([[-margin], [margin]])[None]
         grown[0, 1, 2] = boxes[0, 1, 2]
+        lo, hi = grown[:, 0], grown[:, 1]  # (B, 3)
+        # (B, M): the obstacles within each box's y and z extent, every box at once
+        inside = (y > lo[:, 1:2]) & (y < hi[:, 1:2]) & (z > lo[:, 2:3]) & (z < hi[:, 2:3])
         hit = np.zeros(len(offsets), dtype=bool)
-        for lo, hi in grown:  # four boxes: a loop over the hand's parts, not over points
-            inside = np.all((q[:, 1:] > lo[1:]) & (q[:, 1:] < hi[1:]), axis=1)
-            xs = np.sort(q[inside, 0])
-            hit |= np.searchsorted(xs, offsets + hi[0]) > np.searchsorted(xs, offsets + lo[0], side="right")
+        for box_lo, box_hi, box_inside in zip(lo[:, 0], hi[:, 0], inside):  # a loop over the hand's parts
+            xs = np.sort(x[box_inside])
+            hit |= np.searchsorted(xs, offsets + box_hi) > np.searchsorted(xs, offsets + box_lo, side="right")
         reason[(reason == 0) & hit] = 3
     return reason

@@ -182,3 +182,30 @@ def test_real_grabber_frame_box():
     assert abs(np.dot(side.normal, front.normal)) < 0.15
     assert 0.40 < side.lengths[0] < 0.60 and 0.22 < side.lengths[1] < 0.28
     np.testing.assert_allclose(front.lengths, (0.28, 0.20), atol=0.03)
+
+
+def test_dilate_and_opening_equal_ndimage():
+    """The shifted-OR dilation (and the opening built from it) give ndimage's grids exactly, on
+    grids with an empty border as the face fitting builds them."""
+    from scipy import ndimage
+
+    from loadshare_ros.core.faces import _dilate
+
+    rng = np.random.default_rng(3)
+    square = np.ones((3, 3))
+    for shape in [(3, 3), (5, 9), (17, 12), (40, 31)]:
+        for density in (0.2, 0.6, 0.9):
+            grid = np.zeros(shape, dtype=bool)
+            grid[1:-1, 1:-1] = rng.random((shape[0] - 2, shape[1] - 2)) < density
+            np.testing.assert_array_equal(_dilate(grid), ndimage.binary_dilation(grid, structure=square))
+            np.testing.assert_array_equal(_dilate(~_dilate(~grid)),
+                                          ndimage.binary_opening(grid, structure=square))
+
+
+def test_local_rows_equal_local():
+    result, *_ = fit("box")
+    pts = sim_object("box")[1].points
+    for f in result.faces:
+        expected = (pts.astype(float) - f.centre) @ np.vstack([f.axes, f.normal]).T
+        np.testing.assert_allclose(f.local(pts), expected, atol=1e-12)
+        np.testing.assert_allclose(f.local_rows(pts.T.astype(float)), expected.T, atol=1e-12)

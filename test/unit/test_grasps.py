@@ -192,3 +192,48 @@ def test_faces_larger_than_any_opening_give_no_candidates():
     result, *_ = plan("box", small_hand)
     assert len(result) == 0 and len(result.faces) == 3
     assert result.rejected_sides["too_wide"] == 6
+
+
+def test_collision_check_equals_a_per_candidate_check():
+    """The vectorised check (interval searches along x shared by all candidates of a side) gives
+    the same first failing reason as testing every candidate's boxes against every point."""
+    from loadshare_ros.core.grasps import _collisions
+
+    rng = np.random.default_rng(4)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    rot = q * np.sign(np.linalg.det(q))
+    centre = np.array([0.1, -0.05, 1.2])
+    offsets = (np.arange(15) - 7) * 0.03
+    width, margin = 0.06, 0.004
+    s_normal = rot @ np.array([0.3, 0.0, -1.0]) / np.hypot(0.3, 1.0)  # tilted: some candidates too low
+    s_point = centre - 0.09 * s_normal
+    human = centre + rot @ np.array([0.26, 0.0, -0.1])
+    obstacles = rng.uniform([-0.4, -0.12, -0.25], [0.4, 0.12, 0.06], size=(12, 3))
+    # probes of the margins: beside the -y finger of candidate 9 within the margin (a hit), and
+    # on candidate 4's palm within the face band (not a hit: the palm rests on the face)
+    inner = width / 2 + CONFIG.gripper_clearance
+    obstacles[0] = [offsets[9] + CONFIG.gripper_finger_width / 2 + margin / 2, -inner - 0.01, 0.0]
+    obstacles[1] = [offsets[4], 0.0, -CONFIG.face_plane_distance + margin / 2]
+    reason = _collisions(rot, centre, offsets, width, obstacles.T, s_point, s_normal, human, CONFIG, margin)
+
+    boxes = hand_boxes(CONFIG, width, swept=CONFIG.approach_clearance)
+    boxes[0, 1, 2] = -CONFIG.face_plane_distance
+    grown = boxes + np.array([[-margin], [margin]])[None]
+    grown[0, 1, 2] = boxes[0, 1, 2]
+    expected = []
+    for off in offsets:
+        shift = np.array([off, 0.0, 0.0])
+        corners = np.array([[b[i, 0], b[j, 1], b[k, 2]] for b in boxes for i in (0, 1) for j in (0, 1)
+                            for k in (0, 1)]) + shift
+        h = rot.T @ (human - centre) - shift
+        local = obstacles - shift
+        if ((centre + corners @ rot.T - s_point) @ s_normal).min() < CONFIG.support_margin:
+            expected.append(1)
+        elif min(np.linalg.norm(h - np.clip(h, lo, hi)) for lo, hi in boxes) < CONFIG.human_radius:
+            expected.append(2)
+        elif any(np.any(np.all((local > lo) & (local < hi), axis=1)) for lo, hi in grown):
+            expected.append(3)
+        else:
+            expected.append(0)
+    np.testing.assert_array_equal(reason, expected)
+    assert set(expected) == {0, 1, 2, 3}, expected  # every branch exercised
