@@ -298,7 +298,7 @@ class RadiusGraph:
 
     Attributes:
         tree: kd-tree of the points (float64 copy in ``tree.data``).
-        pairs: (P, 2) int point indices, i < j.
+        pairs: (2, P) int point indices, row 0 < row 1.
         distance: (P,) float32 pair distances [m].
         radius: the linking distance [m].
     """
@@ -312,9 +312,15 @@ class RadiusGraph:
 def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
     """Every pair of (N, 3) points [m] at most ``radius`` [m] apart, with its distance."""
     tree = cKDTree(points, leafsize=16, balanced_tree=False, compact_nodes=False)
-    pairs = tree.query_pairs(radius, output_type="ndarray")
-    delta = tree.data[pairs[:, 0]] - tree.data[pairs[:, 1]]
-    return RadiusGraph(tree, pairs, np.sqrt(np.einsum("ij,ij->i", delta, delta)).astype(np.float32), radius)
+    pairs = np.ascontiguousarray(tree.query_pairs(radius, output_type="ndarray").T)
+    # by coordinate rows: numpy gathers and subtracts (P, 3) rows one short row at a time
+    squared = np.zeros(pairs.shape[1])
+    for col in tree.data.T:
+        col = np.ascontiguousarray(col)
+        delta = col.take(pairs[0])
+        delta -= col.take(pairs[1])
+        squared += np.square(delta, out=delta)
+    return RadiusGraph(tree, pairs, np.sqrt(squared).astype(np.float32), radius)
 
 
 def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
@@ -329,7 +335,7 @@ def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
         (N,) float64 [m].
     """
     n = graph.tree.n
-    rows = graph.pairs.T.reshape(-1)  # every edge from both ends
+    rows = graph.pairs.reshape(-1)  # every edge from both ends
     near = np.zeros(n)
     if k > 1 and len(rows):
         # (point, distance) in one int64: non-negative float32 bits sort as the floats
@@ -341,7 +347,7 @@ def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
         first = (np.cumsum(degree) - degree)[enough]
         nearest = (packed[first[:, None] + np.arange(k - 1)] & 0xFFFFFFFF).astype(np.uint32)
         near[enough] = nearest.view(np.float32).sum(axis=1, dtype=np.float64) / k
-        sparse = np.setdiff1d(np.arange(n), enough, assume_unique=True)
+        sparse = np.flatnonzero(degree < k - 1)
     else:
         sparse = np.arange(n)
     if len(sparse):
@@ -377,8 +383,9 @@ def euclidean_clusters(graph: RadiusGraph, min_points: int, keep: np.ndarray | N
     """
     n = graph.tree.n
     keep = np.ones(n, dtype=bool) if keep is None else keep
-    pairs = graph.pairs[keep[graph.pairs[:, 0]] & keep[graph.pairs[:, 1]]]
-    edges = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    first, second = graph.pairs
+    both = keep.take(first) & keep.take(second)
+    edges = coo_matrix((np.ones(int(both.sum()), dtype=np.int8), (first[both], second[both])), shape=(n, n))
     _, comp = connected_components(edges.tocsr(), directed=False)
     comp = np.where(keep, comp, -1)
     sizes = np.bincount(comp[keep], minlength=1) if keep.any() else np.zeros(0, int)
