@@ -6,6 +6,11 @@ statistical outlier removal -> Euclidean clustering -> the largest cluster is th
 Speed (a VGA Kinect frame at 30 Hz, one core) comes from choices that keep the result of the
 textbook chain:
 
+- the support plane is found before the voxel grid, on a sample of the cropped points drawn
+  with probability growing as the squared range: a depth camera's points thin out as 1/range^2,
+  so the sample is uniform over the surfaces, as the voxels are. The grid is then computed only
+  where a voxel can lie above the plane (``voxels_above``), on the same grid, so the voxels above
+  the plane are exactly the textbook's; most of the floor or table below is never voxelized;
 - the voxel grid first merges consecutive pixels of an image row that fall in the same voxel
   (run-length encoding along the raster order: a 1 cm voxel spans several pixels of a row), so
   only the runs — about a quarter of the points — are sorted; the centroids are the same;
@@ -27,6 +32,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from loadshare_ros.core.params import check_ranges, param
+
+PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
 
 
 class TargetError(ValueError):
@@ -97,9 +104,11 @@ class Target:
             the support, towards the camera side (d > 0 for a camera at the origin).
         foot: (3,) the foot of the target's centroid on the plane [m].
         clusters: number of clusters of at least ``cluster.min_points``.
-        counts: points after each stage: ``input``, ``crop`` (points in the box), ``voxel``,
-            ``plane_inliers`` and ``above_plane`` (voxels), ``outliers_kept``, ``target``.
-        timings: milliseconds per stage (``crop``, ``voxel``, ``plane``, ``outliers``, ``cluster``,
+        counts: points after each stage: ``input``, ``crop`` (points in the box),
+            ``plane_inliers`` (points within plane.distance of it), ``band`` (points that can
+            belong to a voxel above it: voxelized), ``voxel`` (their voxels), ``above_plane``,
+            ``outliers_kept``, ``target`` (voxels).
+        timings: milliseconds per stage (``crop``, ``plane``, ``voxel``, ``outliers``, ``cluster``,
             ``total``).
     """
 
@@ -130,38 +139,78 @@ def in_box(cols: list[np.ndarray], lo, hi) -> np.ndarray:
     return inside
 
 
-def crop_cells(cols: list[np.ndarray], lo, hi, voxel_size: float) -> tuple[np.ndarray, int]:
-    """Crop box and voxel indices: the voxel key of every point, -1 outside the box.
+@dataclasses.dataclass(frozen=True)
+class VoxelGrid:
+    """Open3D's voxel grid (voxel_down_sample) over a crop box: anchored half a voxel below the
+    smallest coordinates of the points inside, so both give the same voxels.
 
-    A point is inside when lo <= p < hi; NaN, +-inf and huge values never are. The grid is
-    Open3D's (voxel_down_sample): anchored half a voxel below the smallest coordinates of the
-    points inside, so both give the same voxels.
+    Attributes:
+        origins: (3,) float32 grid origin [m].
+        dims: (3,) cells per axis, up to the box's upper corner.
+        voxel_size: cell edge [m].
+    """
+
+    origins: tuple
+    dims: tuple
+    voxel_size: float
+
+    @classmethod
+    def over(cls, cols: list[np.ndarray], inside: np.ndarray, hi, voxel_size: float) -> VoxelGrid:
+        """The grid of the points ``inside`` (at least one) of a box whose upper corner is hi."""
+        origins = tuple(np.float32(col.min(where=inside, initial=np.inf) - 0.5 * voxel_size)
+                        for col in cols)
+        scale = np.float32(1.0 / voxel_size)
+        return cls(origins, tuple(int((np.float32(high) - o) * scale) + 2 for o, high in zip(origins, hi)),
+                   voxel_size)
+
+    def keys(self, cols: list[np.ndarray]) -> np.ndarray:
+        """(N,) int32 (int64 for grids of 2^31 cells or more) voxel keys of points in the box;
+        points outside get meaningless keys."""
+        key_type = np.int32 if np.prod([float(d) for d in self.dims]) < 2**31 else np.int64
+        scale = np.float32(1.0 / self.voxel_size)
+        key = None
+        for col, origin, dim in zip(cols, self.origins, self.dims):
+            cell = col - origin
+            cell *= scale
+            with np.errstate(invalid="ignore"):  # NaN, inf outside the box cast to garbage
+                q = cell.astype(key_type)
+            key = q if key is None else key * dim + q
+        return key
+
+
+def crop_cells(cols: list[np.ndarray], lo, hi, voxel_size: float) -> tuple[np.ndarray, int]:
+    """Crop box and voxel indices: the voxel key (``VoxelGrid``) of every point, -1 outside.
+
+    A point is inside when lo <= p < hi; NaN, +-inf and huge values never are.
 
     Args:
         cols: ``columns(xyz)`` of N points [m] (raster order for an organized cloud).
         lo, hi: (3,) box corners [m].
         voxel_size: voxel edge [m].
     Returns:
-        key: (N,) int32 (int64 for grids of 2^31 cells or more) voxel keys, -1 outside the
-        box; the number of points inside.
+        key: (N,) voxel keys, -1 outside the box; the number of points inside.
     """
     inside = in_box(cols, lo, hi)
     count = int(np.count_nonzero(inside))
     if not count:
         return np.full(len(inside), -1, dtype=np.int32), 0
-    scale = np.float32(1.0 / voxel_size)
-    origins = [np.float32(col.min(where=inside, initial=np.inf) - 0.5 * voxel_size) for col in cols]
-    dims = [int((np.float32(high) - origin) * scale) + 2 for origin, high in zip(origins, hi)]
-    key_type = np.int32 if np.prod([float(d) for d in dims]) < 2**31 else np.int64
-    key = None
-    for col, origin, dim in zip(cols, origins, dims):
-        cell = col - origin
-        cell *= scale
-        with np.errstate(invalid="ignore"):  # NaN, inf cast to garbage: overwritten below
-            q = cell.astype(key_type)
-        key = q if key is None else key * dim + q
+    key = VoxelGrid.over(cols, inside, hi, voxel_size).keys(cols)
     key[~inside] = -1
     return key, count
+
+
+def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
+                   rng: np.random.Generator) -> np.ndarray:
+    """(M, 3) float32 points inside, M <= size, drawn with probability proportional to their
+    squared range: uniform over the surfaces a depth camera at the origin sees (its points thin
+    out as 1/range^2), as a voxel grid's centroids are. All of them when there are few."""
+    index = np.flatnonzero(inside)
+    if len(index) > size:
+        # rejection sampling; fewer than size when a few points lie much farther than the rest
+        drawn = index.take(rng.integers(0, len(index), 4 * size))
+        squared = sum(np.square(col.take(drawn).astype(np.float64)) for col in cols)
+        index = drawn[rng.random(len(drawn)) * squared.max() <= squared][:size]
+    return np.stack([col.take(index) for col in cols], axis=1)
 
 
 def voxel_centroids(cols: list[np.ndarray], key: np.ndarray) -> np.ndarray:
@@ -291,6 +340,41 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
     return np.append(normal, offset), inliers
 
 
+def heights(cols: list[np.ndarray], plane: np.ndarray) -> np.ndarray:
+    """(N,) float32 signed distances [m] of ``columns`` points to a plane (n, d): n . p + d."""
+    normal = plane[:3].astype(np.float32)
+    height = cols[0] * normal[0]
+    height += cols[1] * normal[1]
+    height += cols[2] * normal[2]
+    height += np.float32(plane[3])
+    return height
+
+
+def voxels_above(cols: list[np.ndarray], inside: np.ndarray, height: np.ndarray, plane: np.ndarray,
+                 grid: VoxelGrid, distance: float) -> tuple[np.ndarray, int, int]:
+    """The voxels of the points inside whose centroid lies at least ``distance`` above the plane:
+    the same as voxelizing every point inside and keeping those, at a fraction of the cost.
+
+    A voxel's points span at most ``voxel_size * (|nx| + |ny| + |nz|)`` along the normal, so
+    all the points of such a voxel lie at least ``distance`` minus that span above the plane, and
+    a voxel with a point lower than that has its centroid below ``distance``: only the points of
+    that band are voxelized.
+
+    Args:
+        cols: ``columns`` of N points [m]; inside: (N,) bool, the points to voxelize.
+        height: (N,) ``heights`` of the points; plane: (4,) (n, d) with unit n.
+        grid: the voxel grid of the points inside; distance: least height of a centroid [m].
+    Returns:
+        (V, 3) float32 centroids above; the number of points voxelized; the number of voxels.
+    """
+    span = grid.voxel_size * float(np.abs(plane[:3]).sum())
+    band = np.flatnonzero(inside & (height >= np.float32(distance - span)))
+    band_cols = [col.take(band) for col in cols]
+    voxels = voxel_centroids(band_cols, grid.keys(band_cols))
+    return (voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= distance],
+            len(band), len(voxels))
+
+
 @dataclasses.dataclass(frozen=True)
 class RadiusGraph:
     """The pairs of points at most ``radius`` apart: the edges of Euclidean clustering, and the
@@ -416,23 +500,27 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
         timings[stage] = 1000.0 * (clock[-1] - clock[-2])
 
     cols = columns(xyz)
-    key, counts["crop"] = crop_cells(cols, config.crop_min, config.crop_max, config.voxel_size)
+    inside = in_box(cols, config.crop_min, config.crop_max)
+    counts["crop"] = int(np.count_nonzero(inside))
     lap("crop")
     if counts["crop"] < 3:
         raise TargetError("crop", f"{counts['crop']} finite points in the crop box "
                           f"{config.crop_min}..{config.crop_max}", counts, timings)
-    voxels = voxel_centroids(cols, key)
-    counts["voxel"] = len(voxels)
-    lap("voxel")
+    rng = np.random.default_rng(seed)
     try:
-        plane, inliers = fit_plane(voxels, config.plane_distance, config.plane_iterations,
-                                   np.random.default_rng(seed), config.plane_up, config.plane_max_angle)
+        plane, _ = fit_plane(surface_sample(cols, inside, PLANE_SAMPLE, rng), config.plane_distance,
+                             config.plane_iterations, rng, config.plane_up, config.plane_max_angle)
     except ValueError as exc:
         raise TargetError("plane", f"no support plane: {exc}", counts, timings) from None
-    # the support and what lies beneath it (seen past its edge) cannot be the target
-    above = voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= config.plane_distance]
-    counts["plane_inliers"], counts["above_plane"] = int(inliers.sum()), len(above)
+    height = heights(cols, plane)
+    counts["plane_inliers"] = int(np.count_nonzero(inside & (np.abs(height) < config.plane_distance)))
     lap("plane")
+    grid = VoxelGrid.over(cols, inside, config.crop_max, config.voxel_size)
+    # the support and what lies beneath it (seen past its edge) cannot be the target
+    above, counts["band"], counts["voxel"] = voxels_above(cols, inside, height, plane, grid,
+                                                          config.plane_distance)
+    counts["above_plane"] = len(above)
+    lap("voxel")
     if len(above) < config.cluster_min_points:
         raise TargetError("cluster", f"{len(above)} voxels above the support plane, fewer than "
                           f"cluster.min_points {config.cluster_min_points}", counts, timings)

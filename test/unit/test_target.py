@@ -15,16 +15,20 @@ from loadshare_ros.core.pcd import read_pcd
 from loadshare_ros.core.target import (
     CloudFilterConfig,
     TargetError,
+    VoxelGrid,
     columns,
     crop_cells,
     euclidean_clusters,
     extract_target,
     fit_plane,
+    heights,
+    in_box,
     mean_knn_distance,
     outlier_mask,
     radius_graph,
     voxel_centroids,
     voxel_grid,
+    voxels_above,
 )
 
 RNG = np.random.default_rng(11)
@@ -212,8 +216,10 @@ def test_extract_target_on_a_synthetic_scene():
     assert set(target.timings) == {"crop", "voxel", "plane", "outliers", "cluster", "total"}
     in_box = np.all((pts >= CONFIG.crop_min) & (pts < CONFIG.crop_max), axis=1)
     assert target.counts["crop"] == in_box.sum()
-    voxels = target.counts["voxel"]
-    assert 0.25 * voxels < target.counts["plane_inliers"] <= voxels - target.counts["above_plane"]
+    counts = target.counts
+    assert 0.25 * counts["crop"] < counts["plane_inliers"] < counts["crop"]  # the floor, not the wall
+    # the band: every point a voxel above the plane can hold, far fewer than the cropped ones
+    assert counts["above_plane"] <= counts["voxel"] <= counts["band"] < 0.8 * counts["crop"]
     again = extract_target(pts, CONFIG)
     np.testing.assert_array_equal(again.points, target.points)  # seeded: reproducible
 
@@ -229,7 +235,7 @@ def test_extract_target_errors():
     wall = _scene()[0][6000:15000]  # only a wall in view: no support plane
     with pytest.raises(TargetError, match="no support plane") as info:
         extract_target(wall, CONFIG)
-    assert info.value.stage == "plane" and info.value.counts["voxel"] > 0
+    assert info.value.stage == "plane" and info.value.counts["crop"] > 0
     floor = _scene()[0][:6000]  # a floor and nothing on it
     with pytest.raises(TargetError, match="above the support plane") as info:
         extract_target(floor, CONFIG)
@@ -304,3 +310,27 @@ def test_mosd_test35_target_is_one_object(clouds):
     target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), config)
     objects = _labels_of(cloud, target.points) // 10
     assert np.bincount(objects).max() >= 0.9 * len(objects)
+
+
+@pytest.mark.parametrize("name", ["milk_cartoon_all_small_clorox.pcd", "frame_20121214T142256.332395.pcd"])
+def test_voxels_above_equal_the_whole_grid_above_the_plane(clouds, name):
+    """Voxelizing only the band that can hold a voxel above the plane gives the voxels above it
+    that voxelizing every cropped point gives, for the plane found and for tilted ones."""
+    xyz = clouds[name].xyz(finite=False).reshape(480, 640, 3)
+    config = dataclasses.replace(CONFIG, crop_max=(1.5, 1.5, 2.0))
+    cols = columns(xyz)
+    key, _ = crop_cells(cols, config.crop_min, config.crop_max, config.voxel_size)
+    every = voxel_centroids(cols, key)
+    inside = in_box(cols, config.crop_min, config.crop_max)
+    grid = VoxelGrid.over(cols, inside, config.crop_max, config.voxel_size)
+    found = extract_target(xyz, config).plane
+    for tilt in (0.0, 0.2, 0.5):
+        normal = found[:3] + tilt * np.array([1.0, 0.0, 0.0])
+        normal /= np.linalg.norm(normal)
+        plane = np.append(normal, found[3])
+        above, band, voxels = voxels_above(cols, inside, heights(cols, plane), plane, grid,
+                                           config.plane_distance)
+        expected = every[every @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= config.plane_distance]
+        assert len(above) == len(expected) > 100
+        np.testing.assert_allclose(np.unique(above, axis=0), np.unique(expected, axis=0), atol=1e-6)
+        assert band < 0.8 * inside.sum() and voxels < len(every)
