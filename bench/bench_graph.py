@@ -7,7 +7,7 @@ from the first frame in which the hand is on the object (ground truth) to ``rank
 to ``joint_trajectory``. Targets (issue 7): cloud_filter keeps up with 30 Hz without dropping;
 ranking and trajectory within 300 ms of the grasp being stable.
 
-    python bench/bench_graph.py [--bag bags/table_pose1] [--repeat 3]
+    python bench/bench_graph.py [--bag bags/table_pose1] [--repeat 3] [--nodes cloud_filter ...]
 """
 
 from __future__ import annotations
@@ -48,10 +48,11 @@ def cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: float) -> dict:
+def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: float,
+             nodes: tuple = NODES) -> dict:
     procs = Processes()
     params = [ROOT / "config" / "loadshare.yaml", *cell_params(bag)]
-    for entry in NODES:
+    for entry in nodes:
         procs.start(entry.executable, node_command(entry, params, []))
     node = rclpy.create_node("bench_graph")
     pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
@@ -69,7 +70,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
     spinner.start()
     try:
         deadline = time.monotonic() + 60
-        wanted = {n.executable for n in NODES}
+        wanted = {n.executable for n in nodes}
         while time.monotonic() < deadline and (pub.get_subscription_count() == 0 or not wanted <= {
                 name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
             time.sleep(0.1)
@@ -83,12 +84,13 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
             sent[cdr_stamp_ns(data)] = time.perf_counter()
             pub.publish(data)  # the recorded bytes, as bag_player sends them
         touch_time = sent[cdr_stamp_ns(frames[touch])]
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + (30 if "arm_executor" in wanted else 0)
         while time.monotonic() < deadline and len(outputs) < 2:
             time.sleep(0.05)
         time.sleep(0.5)
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
-        return {"latency_ms": latency * 1e3, "dropped": len(sent) - len(latency), "sent": len(sent),
+        missed = [i for i, s in enumerate(sent) if s not in received]
+        return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
         executor.shutdown()
@@ -102,7 +104,10 @@ def main() -> None:
     parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "table_pose1")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--rate", type=float, default=1.0)
+    parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
+                        default=[n.executable for n in NODES], help="start only these nodes")
     args = parser.parse_args()
+    nodes = tuple(n for n in NODES if n.executable in args.nodes)
     truth = json.loads(args.bag.with_name(args.bag.name + ".ground_truth.json").read_text())
     frames = [data for _, _, data in BagReader(args.bag).messages([CAMERA_TOPIC])]
     touch = int(truth["frames"]["touch"])
@@ -110,7 +115,7 @@ def main() -> None:
     runs = []
     try:
         for _ in range(args.repeat):
-            runs.append(run_once(args.bag, frames, touch, args.rate, settle=2.0))
+            runs.append(run_once(args.bag, frames, touch, args.rate, settle=2.0, nodes=nodes))
     finally:
         rclpy.try_shutdown()
     latency = np.concatenate([r["latency_ms"] for r in runs])
@@ -119,6 +124,7 @@ def main() -> None:
     print(f"{args.bag.name}: {len(frames)} VGA frames at {30 * args.rate:.0f} Hz, {args.repeat} runs")
     print(f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
           f"dropped {dropped} of {sent}")
+    print("frames dropped per run (index in the bag): " + "; ".join(str(r["missed"]) for r in runs))
     for key in ("ranked_grasps_ms", "joint_trajectory_ms"):
         values = [r[key] for r in runs if key in r]
         label = key[:-3]
