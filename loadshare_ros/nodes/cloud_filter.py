@@ -1,10 +1,11 @@
 """cloud_filter: the target object and its support plane from the depth camera's cloud.
 
-Input: /camera/depth/points (sensor_msgs/PointCloud2, any layout; sensor QoS, depth 1, so a
-frame that arrives while one is being processed replaces the waiting one: stale frames are
-dropped, never queued). Outputs: target_cloud (x y z float32, unorganized, sensor QoS),
-support_plane (PoseStamped, latched: position = foot of the target's centroid on the plane,
-z axis = plane normal, up, towards the camera), /diagnostics with per-stage timings.
+Input: /camera/depth/points (sensor_msgs/PointCloud2, any layout, read from its serialized
+bytes without copying the points; sensor QoS, depth 1, so a frame that arrives while one is
+being processed replaces the waiting one: stale frames are dropped, never queued). Outputs:
+target_cloud (x y z float32, unorganized, sensor QoS), support_plane (PoseStamped, latched:
+position = foot of the target's centroid on the plane, z axis = plane normal, up, towards the
+camera), /diagnostics with per-stage timings.
 
 Every output carries the header of its input cloud. A cloud that cannot be read (layout
 errors) is an ERROR, one without a target (empty, all NaN, no plane, no cluster) a WARN; a
@@ -33,7 +34,14 @@ from loadshare_ros.nodes.common import (
     LoadshareNode,
     run,
 )
-from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_from_arrays, stamp_ns
+from loadshare_ros.nodes.conversions import (
+    RawCloud,
+    cloud_from_cdr,
+    cloud_from_points,
+    cloud_to_xyz,
+    pose_from_arrays,
+    stamp_ns,
+)
 
 CAMERA_TOPIC = "/camera/depth/points"
 
@@ -44,7 +52,8 @@ class CloudFilter(LoadshareNode):
         self._pub_target = self.create_publisher(PointCloud2, "target_cloud", SENSOR_QOS,
                                                  qos_overriding_options=SENSOR_OVERRIDES)
         self._pub_plane = self.create_publisher(PoseStamped, "support_plane", LATCHED_QOS)
-        self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS,
+        # raw: the serialized bytes, read without copying the points (conversions.cloud_from_cdr)
+        self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS, raw=True,
                                  qos_overriding_options=SENSOR_OVERRIDES)
         self.create_service(Trigger, "~/reset", self._reset)
         self._last_frame: str | None = None
@@ -57,16 +66,18 @@ class CloudFilter(LoadshareNode):
         self.diagnostics.report(OK, "reset")
         return response
 
-    def _on_cloud(self, msg: PointCloud2) -> None:
+    def _on_cloud(self, data: bytes) -> None:
         self.diagnostics.count("clouds")
-        self._check_sequence(msg)
         start = time.perf_counter()
+        msg = None
         try:
+            msg = cloud_from_cdr(data)
+            self._check_sequence(msg)
             xyz = cloud_to_xyz(msg)
         except CloudLayoutError as exc:
             self.diagnostics.count("bad_layout")
             self.diagnostics.report(ERROR, f"unreadable cloud ({type(exc).__name__}): {exc}",
-                                    frame_id=msg.header.frame_id)
+                                    frame_id=msg.header.frame_id if msg is not None else "")
             return
         convert_ms = 1000.0 * (time.perf_counter() - start)
         try:
@@ -95,7 +106,7 @@ class CloudFilter(LoadshareNode):
             normal=" ".join(f"{v:.4f}" for v in target.plane[:3]), plane_offset=float(target.plane[3]),
             **{"ms.convert": convert_ms, "ms.publish": publish_ms}, **_flat(target.counts, target.timings))
 
-    def _check_sequence(self, msg: PointCloud2) -> None:
+    def _check_sequence(self, msg: RawCloud) -> None:
         frame, stamp = msg.header.frame_id, stamp_ns(msg.header.stamp)
         if self._last_frame is not None and frame != self._last_frame:
             self.diagnostics.count("frame_changes")

@@ -3,13 +3,24 @@
 from __future__ import annotations
 
 import array
+import struct
+from typing import NamedTuple
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Vector3, Wrench
 from sensor_msgs.msg import PointCloud2, PointField
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
-from loadshare_ros.core.pointcloud import CloudBuffer, Field, cloud_view, openni_buffer, xyz_buffer, xyz_view
+from loadshare_ros.core.pointcloud import (
+    CloudBuffer,
+    CloudLayoutError,
+    Field,
+    cloud_view,
+    openni_buffer,
+    xyz_buffer,
+    xyz_view,
+)
 
 
 def point_to_array(p: Point) -> np.ndarray:
@@ -69,12 +80,12 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def cloud_fields(msg: PointCloud2) -> tuple[Field, ...]:
+def cloud_fields(msg: PointCloud2 | RawCloud) -> tuple[Field, ...]:
     """The fields of a PointCloud2 as plain ``Field`` values."""
     return tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
 
 
-def cloud_to_array(msg: PointCloud2, require: tuple[str, ...] = ("x", "y", "z")) -> np.ndarray:
+def cloud_to_array(msg: PointCloud2 | RawCloud, require: tuple[str, ...] = ("x", "y", "z")) -> np.ndarray:
     """Zero-copy (height, width) structured view of a PointCloud2's data, any layout.
 
     Raises:
@@ -84,7 +95,75 @@ def cloud_to_array(msg: PointCloud2, require: tuple[str, ...] = ("x", "y", "z"))
                       msg.is_bigendian, msg.data, require)
 
 
-def cloud_to_xyz(msg: PointCloud2) -> np.ndarray:
+class SerializedCloudError(CloudLayoutError):
+    """Serialized PointCloud2 bytes that end early or do not start with a CDR header."""
+
+
+class RawCloud(NamedTuple):
+    """A PointCloud2 read from its serialized bytes: the message's attributes, ``data`` a view of
+    the bytes (no copy). Reads like the message for ``cloud_to_array``."""
+
+    header: Header
+    height: int
+    width: int
+    fields: tuple[Field, ...]
+    is_bigendian: bool
+    point_step: int
+    row_step: int
+    data: memoryview
+    is_dense: bool
+
+
+def cloud_from_cdr(data: bytes) -> RawCloud:
+    """The PointCloud2 of serialized bytes (a ``raw=True`` subscription's), without copying the
+    point data: rclpy's deserialization copies the data into a new array, 3-5 ms for a VGA cloud.
+
+    The CDR layout: a 4-byte encapsulation header (0x0001 little-endian, 0x0000 big-endian), then
+    the fields in order, each primitive aligned to its size from the end of that header; strings
+    and sequences are a uint32 length followed by their elements (strings NUL-terminated).
+
+    Raises:
+        SerializedCloudError: not a CDR buffer, or the bytes end before the message does.
+    """
+    view = memoryview(data).cast("B")
+    if len(view) < 4 or view[0] != 0 or view[1] not in (0, 1):
+        raise SerializedCloudError(f"not a CDR-encapsulated message (first bytes {bytes(view[:4])!r})")
+    order = "<" if view[1] == 1 else ">"
+    pos = 4
+
+    def read(fmt: str, size: int):
+        nonlocal pos
+        pos += -(pos - 4) % size  # alignment counts from the end of the encapsulation header
+        if pos + size > len(view):
+            raise SerializedCloudError(f"serialized PointCloud2 ends at byte {len(view)}, inside a "
+                                       f"field at byte {pos}")
+        value = struct.unpack_from(order + fmt, view, pos)[0]
+        pos += size
+        return value
+
+    def chunk(length: int) -> memoryview:
+        nonlocal pos
+        if pos + length > len(view):
+            raise SerializedCloudError(f"serialized PointCloud2 ends at byte {len(view)}, inside "
+                                       f"{length} bytes at byte {pos}")
+        pos += length
+        return view[pos - length:pos]
+
+    def string() -> str:
+        return bytes(chunk(read("I", 4))).rstrip(b"\0").decode(errors="replace")
+
+    stamp = Time(sec=read("i", 4), nanosec=read("I", 4))
+    header = Header(stamp=stamp, frame_id=string())
+    height, width = read("I", 4), read("I", 4)
+    fields = tuple(Field(string(), read("I", 4), read("B", 1), read("I", 4)) for _ in range(read("I", 4)))
+    is_bigendian = bool(read("B", 1))
+    point_step, row_step = read("I", 4), read("I", 4)
+    points = chunk(read("I", 4))
+    return RawCloud(header, height, width, fields, is_bigendian, point_step, row_step, points,
+                    bool(read("B", 1)))
+
+
+def cloud_to_xyz(msg: PointCloud2 | RawCloud) -> np.ndarray:
     """(height, width, 3) float32 coordinates [m] of a PointCloud2 (zero-copy where possible).
 
     Raises:
