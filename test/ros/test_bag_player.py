@@ -152,7 +152,8 @@ def test_truncated_mcap_plays_what_is_readable(start_node, ros_node, tmp_path, m
     mcap = tmp_path / "bag" / "bag.mcap"
     raw = mcap.read_bytes()
     mcap.write_bytes(raw[: int(len(raw) * 0.6)])
-    got, proc = play(start_node, ros_node, tmp_path / "bag")
+    # reliable: the count received must be the count published, whatever the machine's load
+    got, proc = play(start_node, ros_node, tmp_path / "bag", "reliable:=true")
     spin_until(ros_node, lambda: proc.proc.poll() is not None, 60)
     spin_until(ros_node, lambda: False, 0.3)
     code = wait_exit(proc)
