@@ -23,6 +23,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -55,8 +56,10 @@ def cell_params(bag: Path | None) -> list[Path]:
 def replay_overrides(camera_topic: str) -> list[str]:
     """QoS override parameters of a lossless replay: the camera input and the target cloud become
     reliable with a queue of ``REPLAY_DEPTH`` frames instead of the live camera's best effort,
-    depth 1. Every recorded frame is then processed whatever the machine's load, so the same
-    recording gives the same decision (a live camera drops the frames a busy node cannot take)."""
+    depth 1. As long as no node falls more than that behind (``replay_loss`` tells), every
+    recorded frame is processed whatever the machine's load, so the same recording gives the same
+    decision (a live camera drops the frames a busy node cannot take). The player must publish
+    reliable: a reliable reader does not match a best-effort writer."""
     target = f"{NAMESPACE}/target_cloud"
     args = []
     for topic, entity in ((camera_topic, "subscription"), (target, "publisher"), (target, "subscription")):
@@ -65,12 +68,25 @@ def replay_overrides(camera_topic: str) -> list[str]:
     return args
 
 
+def replay_loss(cloud_filter: tuple | None, bag: Path) -> str | None:
+    """Why a lossless replay lost frames, from cloud_filter's last diagnostic (level, message,
+    values): a node fell more than ``REPLAY_DEPTH`` frames behind. None if it did not."""
+    from loadshare_ros.core.rosbag import BagReader
+
+    clouds = sum(t.count for t in BagReader(bag).info.topics if t.name == CAMERA_TOPIC)
+    seen = int((cloud_filter or (0, "", {}))[2].get("count.clouds", 0))
+    if seen >= clouds:
+        return None
+    return (f"warning: cloud_filter processed {seen} of the recording's {clouds} clouds: a node fell "
+            f"more than {REPLAY_DEPTH} frames behind, so this replay may not repeat; lower --rate")
+
+
 class Processes:
     """Child processes, each in its own process group, stopped together."""
 
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
-        self._errors: dict[str, tempfile.TemporaryFile] = {}
+        self._errors: dict[str, IO[bytes]] = {}
 
     def start(self, name: str, cmd: list[str], quiet: bool = True) -> subprocess.Popen:
         """Start ``cmd``; a quiet one's log is dropped, but its stderr is kept for ``exited``."""
@@ -199,7 +215,15 @@ def main(argv: list[str] | None = None) -> int:
     executor.add_node(observer)
     composed = []
     interrupted = threading.Event()
-    spinner = threading.Thread(target=executor.spin, daemon=True)
+    failure: list[BaseException] = []
+
+    def spin() -> None:  # a composed node's callback that raises ends the executor: report it
+        try:
+            executor.spin()
+        except Exception as exc:
+            failure.append(exc)
+
+    spinner = threading.Thread(target=spin, daemon=True)
 
     def on_sigint(signum, frame):  # Ctrl-C or SIGTERM: stop waiting, clean up below
         interrupted.set()
@@ -218,14 +242,20 @@ def main(argv: list[str] | None = None) -> int:
                             quiet=not args.verbose)
         spinner.start()
 
-        def stop() -> bool:  # Ctrl-C, or a node died (the player exits when the bag ends)
-            return interrupted.is_set() or bool(procs.exited("bag_player"))
+        def stopped() -> dict[str, str]:  # the nodes that died (the player exits when the bag ends)
+            dead = procs.exited("bag_player")
+            if failure:
+                dead["the composed graph"] = f"a callback raised {failure[0]!r}"
+            return dead
+
+        def stop() -> bool:
+            return interrupted.is_set() or bool(stopped())
 
         missing = observer.wait_for_graph(nodes, timeout=STARTUP, stop=stop)
         if missing:
             if interrupted.is_set():
                 return 130
-            dead = procs.exited()
+            dead = stopped()
             for name, why in dead.items():
                 print(f"{name} exited during start-up: {why}", file=sys.stderr)
             if not dead:
@@ -258,11 +288,15 @@ def main(argv: list[str] | None = None) -> int:
             args.json.write_text(json.dumps(to_json(observer.snapshot()), indent=1))
         if interrupted.is_set():
             return 130
-        dead = procs.exited("bag_player")
+        dead = stopped()
         for name, why in dead.items():
             print(f"{name} stopped before the graph decided: {why}", file=sys.stderr)
         if dead:
             return 3
+        if lossless:
+            warning = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag)
+            if warning:
+                print(warning, file=sys.stderr)
         if not done:
             print(f"no decision within {args.timeout:.0f} s", file=sys.stderr)
             return 1

@@ -201,15 +201,23 @@ def crop_cells(cols: list[np.ndarray], lo, hi, voxel_size: float) -> tuple[np.nd
 
 def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
                    rng: np.random.Generator) -> np.ndarray:
-    """(M, 3) float32 points inside, M <= size, drawn with probability proportional to their
-    squared range: uniform over the surfaces a depth camera at the origin sees (its points thin
-    out as 1/range^2), as a voxel grid's centroids are. All of them when there are few."""
+    """(size, 3) float32 points inside (all of them when there are fewer), drawn with probability
+    growing as their squared range from the origin, the camera of a cloud in its optical frame
+    (as ``crop.*`` and ``plane.up`` assume): a depth camera's points thin out as 1/range^2, so
+    the sample spreads over the surfaces more evenly than the pixels do, closer to what the voxel
+    grid's centroids would give (the incidence angle's thinning is not undone).
+
+    The weights are capped at the 90th percentile of a uniform pre-sample: a few points far
+    beyond the rest (a large crop box, stray returns) cannot take over the sample.
+    """
     index = np.flatnonzero(inside)
-    if len(index) > size:
-        # rejection sampling; fewer than size when a few points lie much farther than the rest
-        drawn = index.take(rng.integers(0, len(index), 4 * size))
-        squared = sum(np.square(col.take(drawn).astype(np.float64)) for col in cols)
-        index = drawn[rng.random(len(drawn)) * squared.max() <= squared][:size]
+    if len(index) <= size:
+        return np.stack([col.take(index) for col in cols], axis=1)
+    drawn = index.take(rng.integers(0, len(index), 4 * size))
+    weight = sum(np.square(col.take(drawn).astype(np.float64)) for col in cols)
+    np.minimum(weight, np.percentile(weight, 90), out=weight)
+    total = weight.sum()
+    index = drawn.take(rng.choice(len(drawn), size, p=weight / total if total > 0 else None))
     return np.stack([col.take(index) for col in cols], axis=1)
 
 
@@ -384,13 +392,11 @@ class RadiusGraph:
         tree: kd-tree of the points (float64 copy in ``tree.data``).
         pairs: (2, P) int point indices, row 0 < row 1.
         distance: (P,) float32 pair distances [m].
-        radius: the linking distance [m].
     """
 
     tree: cKDTree
     pairs: np.ndarray
     distance: np.ndarray
-    radius: float
 
 
 def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
@@ -404,7 +410,7 @@ def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
         delta = col.take(pairs[0])
         delta -= col.take(pairs[1])
         squared += np.square(delta, out=delta)
-    return RadiusGraph(tree, pairs, np.sqrt(squared).astype(np.float32), radius)
+    return RadiusGraph(tree, pairs, np.sqrt(squared).astype(np.float32))
 
 
 def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
@@ -467,6 +473,8 @@ def euclidean_clusters(graph: RadiusGraph, min_points: int, keep: np.ndarray | N
     """
     n = graph.tree.n
     keep = np.ones(n, dtype=bool) if keep is None else keep
+    if not keep.any():  # e.g. the outlier filter on points all at one distance keeps none
+        return np.full(n, -1)
     first, second = graph.pairs
     both = keep.take(first) & keep.take(second)
     edges = coo_matrix((np.ones(int(both.sum()), dtype=np.int8), (first[both], second[both])), shape=(n, n))

@@ -150,14 +150,15 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node = None
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+        except (ValueError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            # the config dataclass, or rclpy's range check, rejected the start-up parameters
+            print(f"[FATAL] invalid parameters: {exc}", file=sys.stderr)
+            return 1
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
-        # the config dataclass, or rclpy's range check, rejected the start-up parameters
-        print(f"[FATAL] invalid parameters: {exc}", file=sys.stderr)
-        return 1
     finally:
         if node is not None:
             node.destroy_node()

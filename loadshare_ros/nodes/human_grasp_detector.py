@@ -1,9 +1,10 @@
 """human_grasp_detector: latches the object, estimates its centre of gravity, finds the human grasp.
 
 Inputs: target_cloud (PointCloud2, sensor data QoS) and support_plane (PoseStamped, latched),
-both from cloud_filter. Outputs (reliable, transient local, headers from the cloud): object_cloud
-(x y z float32, the object alone), object_cog and human_grasp (PointStamped), /diagnostics.
-``~/reset`` (std_srvs/Trigger) forgets the object and the grasp. The state machine is
+both from cloud_filter; each cloud is paired with the plane of the same stamp. Outputs
+(reliable, transient local, headers from the cloud): object_cloud (x y z float32, the object
+alone), object_cog and human_grasp (PointStamped), /diagnostics. ``~/reset``
+(std_srvs/Trigger) forgets the object and the grasp. The state machine is
 ``loadshare_ros.core.human_grasp``.
 """
 
@@ -14,6 +15,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 
@@ -31,6 +33,12 @@ from loadshare_ros.nodes.common import (
 )
 from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_to_arrays, stamp_ns
 
+# support_plane: latched, with a queue as deep as a replay's target queue (graph.REPLAY_DEPTH),
+# so that a lagging detector still receives the plane of every frame it has to process
+PLANE_HISTORY = 16
+PLANE_QOS = QoSProfile(depth=PLANE_HISTORY, history=HistoryPolicy.KEEP_LAST,
+                       reliability=LATCHED_QOS.reliability, durability=LATCHED_QOS.durability)
+
 
 def point_stamped(header, p: np.ndarray) -> PointStamped:
     return PointStamped(header=header, point=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])))
@@ -42,11 +50,14 @@ class HumanGraspDetector(LoadshareNode):
         self._state = DetectorState()
         self._plane: tuple[np.ndarray, np.ndarray] | None = None
         self._plane_frame = ""
+        # the last planes by stamp: a target cloud is paired with its own frame's plane (cloud_filter
+        # publishes it first), the latest one when that is gone
+        self._planes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._last: tuple[str, int] | None = None  # frame_id and stamp of the last good cloud
         self._pub_cloud = self.create_publisher(PointCloud2, "object_cloud", LATCHED_QOS)
         self._pub_cog = self.create_publisher(PointStamped, "object_cog", LATCHED_QOS)
         self._pub_grasp = self.create_publisher(PointStamped, "human_grasp", LATCHED_QOS)
-        self.create_subscription(PoseStamped, "support_plane", self._on_plane, LATCHED_QOS)
+        self.create_subscription(PoseStamped, "support_plane", self._on_plane, PLANE_QOS)
         self.create_subscription(PointCloud2, "target_cloud", self._on_cloud, SENSOR_QOS,
                                  qos_overriding_options=SENSOR_OVERRIDES)
         self.create_service(Trigger, "~/reset", self._reset)
@@ -76,6 +87,9 @@ class HumanGraspDetector(LoadshareNode):
             self.diagnostics.report(ERROR, f"support_plane ignored: non-finite position {position}")
             return
         self._plane, self._plane_frame = (position, normal), msg.header.frame_id
+        self._planes[stamp_ns(msg.header.stamp)] = self._plane
+        while len(self._planes) > PLANE_HISTORY:
+            del self._planes[next(iter(self._planes))]
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         start = time.perf_counter()
@@ -88,7 +102,8 @@ class HumanGraspDetector(LoadshareNode):
             self.diagnostics.report(WARN, "target_cloud stamp went backwards: frame dropped",
                                     stamp_ns=stamp, last_stamp_ns=self._last[1])
             return
-        plane = self._plane
+        self.diagnostics.count("clouds")
+        plane = self._planes.get(stamp, self._plane)
         if plane is not None and self._plane_frame != header.frame_id:
             self.diagnostics.report(WARN, f"support_plane is in {self._plane_frame!r}, the cloud in "
                                     f"{header.frame_id!r}: plane not used")

@@ -15,6 +15,7 @@ from conftest import ROOT
 from loadshare_ros.core.frames import frame_from_z
 from loadshare_ros.core.loadshare import PostPlannerConfig, rank
 from loadshare_ros.core.rosbag import BagReader
+from loadshare_ros.node_table import CAMERA_TOPIC
 
 BAGS = sorted(p.name[: -len(".ground_truth.json")] for p in (ROOT / "bags").glob("*.ground_truth.json"))
 COG_BOUND = {"box": 0.02}  # in-plane CoG error bounds [m]; 0.04 for the table and the chair
@@ -90,9 +91,11 @@ def test_graph_decides_within_the_perception_bounds(bag, results):
     assert grasp_err <= GRASP_BOUND, f"human grasp error {grasp_err:.3f} m"
 
     check_trajectory(snap["joint_trajectory"], bag, truth)
-    # the replay is lossless: cloud_filter processed every recorded frame
-    frames = BagReader(ROOT / "bags" / bag).info.message_count
-    assert snap["diagnostics"]["cloud_filter"][2]["count.clouds"] == str(frames)
+    # the replay is lossless: cloud_filter processed every recorded cloud, the detector every target
+    clouds = sum(t.count for t in BagReader(ROOT / "bags" / bag).info.topics if t.name == CAMERA_TOPIC)
+    cloud_filter, detector = (snap["diagnostics"][n][2] for n in ("cloud_filter", "human_grasp_detector"))
+    assert cloud_filter["count.clouds"] == str(clouds) and clouds > 0
+    assert detector["count.clouds"] == cloud_filter["count.targets"]
     print(f"{bag}: CoG in-plane {in_plane * 100:.1f} cm, vertical {abs(d @ normal) * 100:.1f} cm, "
           f"human grasp {grasp_err * 100:.1f} cm")
 

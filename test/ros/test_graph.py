@@ -144,3 +144,38 @@ def test_replay_makes_the_per_frame_topics_reliable_with_a_queue(start_node, ros
     for name in overrides[1::2]:
         if ".reliability:=" in name or ".depth:=" in name:
             assert name in readme, name
+
+
+BROKEN_GRAPH = """
+import sys
+import loadshare_ros.graph as graph
+from rclpy.node import Node
+
+class Broken(Node):  # on the graph as the post-planner, then its timer callback raises
+    def __init__(self):
+        super().__init__("qp_postplanner", namespace="/loadshare")
+        self.create_timer(3.0, self.fail)
+
+    def fail(self):
+        raise RuntimeError("a bug in a callback")
+
+graph.composed_nodes = lambda entries: [Broken()]
+sys.exit(graph.main(["--composed", "--nodes", "qp_postplanner", "--timeout", "60"]))
+"""
+
+
+def test_composed_graph_stops_when_a_callback_raises():
+    proc = subprocess.run([sys.executable, "-c", BROKEN_GRAPH], cwd=ROOT, capture_output=True, text=True,
+                          timeout=90)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode in (2, 3), out  # during start-up or while waiting for the decision
+    assert "the composed graph" in out and "a bug in a callback" in out
+
+
+def test_replay_loss_compares_cloud_filter_with_the_recording():
+    from loadshare_ros.graph import replay_loss
+
+    bag = ROOT / "bags" / "table_pose1"
+    assert replay_loss((0, "ok", {"count.clouds": "30"}), bag) is None
+    assert "processed 29 of the recording's 30 clouds" in replay_loss((0, "ok", {"count.clouds": "29"}), bag)
+    assert "processed 0 of" in replay_loss(None, bag)

@@ -26,6 +26,7 @@ from loadshare_ros.core.target import (
     mean_knn_distance,
     outlier_mask,
     radius_graph,
+    surface_sample,
     voxel_centroids,
     voxel_grid,
     voxels_above,
@@ -334,3 +335,61 @@ def test_voxels_above_equal_the_whole_grid_above_the_plane(clouds, name):
         assert len(above) == len(expected) > 100
         np.testing.assert_allclose(np.unique(above, axis=0), np.unique(expected, axis=0), atol=1e-6)
         assert band < 0.8 * inside.sum() and voxels < len(every)
+
+
+def test_surface_sample_is_not_taken_over_by_far_points(clouds):
+    """A crop box of +-100 m and a few hundred points pushed 20-60x farther along their rays: the
+    sample keeps its size, the far points stay a small part of it, the plane stays the table."""
+    xyz = clouds["milk_cartoon_all_small_clorox.pcd"].xyz(finite=False).reshape(-1, 3).copy()
+    reference = extract_target(xyz.reshape(480, 640, 3), CONFIG)
+    finite = np.flatnonzero(np.isfinite(xyz).all(axis=1))
+    far = RNG.choice(finite, 300, replace=False)
+    xyz[far] *= RNG.uniform(20, 60, (300, 1)).astype(np.float32)
+    config = dataclasses.replace(CONFIG, crop_min=(-100.0, -100.0, 0.3), crop_max=(100.0, 100.0, 100.0))
+    cols = columns(xyz)
+    inside = in_box(cols, config.crop_min, config.crop_max)
+    sample = surface_sample(cols, inside, 4096, np.random.default_rng(0))
+    assert sample.shape == (4096, 3)
+    assert np.mean(np.linalg.norm(sample, axis=1) > 5.0) < 0.05
+    target = extract_target(xyz.reshape(480, 640, 3), config)
+    assert abs(target.plane[:3] @ reference.plane[:3]) > np.cos(np.radians(1.0))
+    assert abs(target.plane[3] - reference.plane[3]) < 0.005
+    assert abs(len(target.points) - len(reference.points)) < 0.05 * len(reference.points)
+
+
+def test_surface_sample_spreads_over_the_floor_more_evenly_than_the_pixels():
+    # a camera 1 m above a floor, looking 30 deg down: its pixels crowd the near floor
+    f, pitch = 525.0, np.radians(30.0)
+    u, v = np.meshgrid(np.arange(640) - 319.5, np.arange(480) - 239.5)
+    rays = np.stack([u / f, v / f, np.ones_like(u)], axis=-1)
+    up = np.array([0.0, -np.cos(pitch), -np.sin(pitch)])
+    with np.errstate(divide="ignore"):
+        t = 1.0 / -(rays @ up)  # floor: up . p = -1
+    floor = np.where((t > 0)[..., None], rays * t[..., None], np.nan).astype(np.float32)
+    cols = columns(floor)
+    inside = in_box(cols, CONFIG.crop_min, CONFIG.crop_max)
+    ahead = np.array([0.0, -np.sin(pitch), np.cos(pitch)])  # along the floor, away from the camera
+    reach = floor.reshape(-1, 3)[inside] @ ahead
+    middle = 0.5 * (reach.min() + reach.max())
+    weighted = surface_sample(cols, inside, 4096, np.random.default_rng(1)) @ ahead
+    assert np.mean(reach > middle) < 0.3  # the far half of the floor: a quarter of the pixels
+    assert np.mean(weighted > middle) > 1.5 * np.mean(reach > middle)
+
+
+def test_tiny_and_degenerate_clouds_raise_target_errors_only():
+    """Random clouds of a few points on and above a floor, with any min_points: a TargetError
+    or a target, never another exception (two points at one distance once emptied the clusters)."""
+    rng = np.random.default_rng(7)
+    floor = np.column_stack([rng.uniform(-0.5, 0.5, 400), np.full(400, 0.8), rng.uniform(1, 2, 400)])
+    for trial in range(300):
+        above = rng.uniform([-0.3, 0.5, 1.2], [0.3, 0.78, 1.8], (rng.integers(0, 6), 3))
+        pts = np.vstack([floor, above]).astype(np.float32)
+        config = dataclasses.replace(CONFIG, cluster_min_points=int(rng.integers(1, 4)),
+                                     outlier_neighbors=int(rng.integers(2, 6)))
+        try:
+            extract_target(pts, config, seed=trial)
+        except TargetError:
+            pass
+    two = np.vstack([floor, [[0.0, 0.7, 1.5], [0.0, 0.68, 1.5]]]).astype(np.float32)
+    with pytest.raises(TargetError, match="no cluster"):
+        extract_target(two, dataclasses.replace(CONFIG, cluster_min_points=2))
