@@ -93,6 +93,38 @@ def frames(bag_frames: int) -> list[tuple[str, np.ndarray, CloudFilterConfig]]:
     return out
 
 
+def real_table() -> None:
+    """What the chain finds on each real cloud with the default parameters (the README's table):
+    the support plane, the share of the cropped points on it, the target; with mOSD's labels
+    (1-9 table, 20 and up objects) the share of table points among the plane's inliers and of the
+    most common object among the target's points."""
+    from scipy.spatial import cKDTree
+
+    config = CloudFilterConfig()
+    for path in sorted(REAL.glob("*.pcd")):
+        cloud = read_pcd(path)
+        xyz = cloud.xyz(finite=False)
+        try:
+            target = extract_target(xyz.reshape(cloud.height, cloud.width, 3), config)
+        except TargetError as exc:
+            print(f"{path.stem:34s} no target: {exc}")
+            continue
+        inside = np.all((xyz >= config.crop_min) & (xyz < config.crop_max), axis=1)
+        on_plane = inside & (np.abs(xyz @ target.plane[:3] + target.plane[3]) < config.plane_distance)
+        extent = 100 * (target.points.max(axis=0) - target.points.min(axis=0))
+        line = (f"{path.stem:34s} plane ({', '.join(f'{v:.2f}' for v in target.plane[:3])}), "
+                f"{target.plane[3]:.2f} m; {100 * on_plane.sum() / inside.sum():.0f}% on it; target "
+                f"{len(target.points)} voxels, {' x '.join(f'{v:.0f}' for v in extent)} cm")
+        if "label" in (cloud.data.dtype.names or ()):
+            label = cloud.data.reshape(-1)["label"]
+            finite = np.isfinite(xyz).all(axis=1)
+            objects = label[finite][cKDTree(xyz[finite]).query(target.points)[1]] // 10
+            table, counts = (label >= 1) & (label <= 9), np.bincount(objects)
+            line += (f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
+                     f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}")
+        print(line)
+
+
 def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:
     try:
         ours = extract_target(xyz, config).points
@@ -119,6 +151,7 @@ def main() -> int:
     import open3d as o3d
 
     o3d.utility.random.seed(0)  # a reproducible baseline (its RANSAC draws change its clusters)
+    real_table()
     data = frames(args.bag_frames)
     agree = [compare(*f) for f in data]
     # CPU time of this (single-threaded) process: the cost on one core, whatever the other
@@ -139,7 +172,8 @@ def main() -> int:
                 per_frame[chain].append(cpu[chain][-1])
         print(f"{name:42s} ours median {np.median(per_frame['ours']):6.2f} ms   Open3D median "
               f"{np.median(per_frame['open3d']):6.2f} ms (CPU)")
-    print(f"clusters agree on {sum(agree)}/{len(agree)} frames")
+    print(f"largest clusters agree (point count within 10%, bounding-box centre within 1 cm) on "
+          f"{sum(agree)}/{len(agree)} frames")
     for chain, label in (("ours", "ours:  "), ("open3d", "Open3D:")):
         print(f"{label} median {np.median(cpu[chain]):6.2f} ms, p95 {np.percentile(cpu[chain], 95):6.2f} ms "
               f"CPU per VGA frame; wall median {np.median(wall[chain]):6.2f} ms, p95 "

@@ -201,23 +201,23 @@ def crop_cells(cols: list[np.ndarray], lo, hi, voxel_size: float) -> tuple[np.nd
 
 def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
                    rng: np.random.Generator) -> np.ndarray:
-    """(size, 3) float32 points inside (all of them when there are fewer), drawn with probability
-    growing as their squared range from the origin, the camera of a cloud in its optical frame
-    (as ``crop.*`` and ``plane.up`` assume): a depth camera's points thin out as 1/range^2, so
-    the sample spreads over the surfaces more evenly than the pixels do, closer to what the voxel
-    grid's centroids would give (the incidence angle's thinning is not undone).
+    """(M, 3) float32 points inside, M <= size (all of them when there are fewer), drawn with
+    probability growing as their squared range from the origin, the camera of a cloud in its
+    optical frame (as ``crop.*`` and ``plane.up`` assume): a depth camera's points thin out as
+    1/range^2, so the sample spreads over the surfaces more evenly than the pixels do, closer to
+    what the voxel grid's centroids would give (the incidence angle's thinning is not undone).
 
-    The weights are capped at the 90th percentile of a uniform pre-sample: a few points far
-    beyond the rest (a large crop box, stray returns) cannot take over the sample.
+    Rejection sampling from a uniform pre-sample of 4 x size points, with the weights capped at
+    its 90th percentile: a few points far beyond the rest (a large crop box, stray returns) cannot
+    take the sample over, and at least 10% of the pre-sample (0.4 x size points) is accepted.
     """
     index = np.flatnonzero(inside)
     if len(index) <= size:
         return np.stack([col.take(index) for col in cols], axis=1)
     drawn = index.take(rng.integers(0, len(index), 4 * size))
-    weight = sum(np.square(col.take(drawn).astype(np.float64)) for col in cols)
-    np.minimum(weight, np.percentile(weight, 90), out=weight)
-    total = weight.sum()
-    index = drawn.take(rng.choice(len(drawn), size, p=weight / total if total > 0 else None))
+    weight = sum(np.square(col.take(drawn)) for col in cols)
+    cap = np.partition(weight, int(0.9 * len(weight)))[int(0.9 * len(weight))]
+    index = drawn[rng.random(len(drawn), dtype=np.float32) * cap <= weight][:size]
     return np.stack([col.take(index) for col in cols], axis=1)
 
 
