@@ -73,8 +73,10 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
         if sel_rank is not None:
             bars[sel_rank].set_hatch("//")
             bars[sel_rank].set_edgecolor("b")
+            left = sel_rank < len(details) / 2  # the label grows away from the nearer edge
             ax.annotate("chosen (best reachable)", (sel_rank, details[sel_rank, 0]),
-                        xytext=(0, 18), textcoords="offset points", ha="center", color="b",
+                        xytext=(-6 if left else 6, 18), textcoords="offset points",
+                        ha="left" if left else "right", color="b",
                         arrowprops=dict(arrowstyle="->", color="b"))
         ax.set_xlabel("rank")
     ax.set_ylabel("total cost  |f1|² + ω1²|τ1|² + ε²|f2|² + ε²ω2²|τ2|²")
