@@ -7,10 +7,11 @@ Speed (a VGA Kinect frame at 30 Hz, one core) comes from choices that keep the r
 textbook chain:
 
 - the support plane is found before the voxel grid, on a sample of the cropped points drawn
-  with probability growing as the squared range: a depth camera's points thin out as 1/range^2,
-  so the sample is uniform over the surfaces, as the voxels are. The grid is then computed only
-  where a voxel can lie above the plane (``voxels_above``), on the same grid, so the voxels above
-  the plane are exactly the textbook's; most of the floor or table below is never voxelized;
+  with probability growing as the squared range (``surface_sample``: a depth camera's points
+  thin out as 1/range^2), close to but not bit-equal to a plane fitted to the voxels. The grid is
+  then computed only where a voxel can lie above that plane (``voxels_above``), on the same grid:
+  for a given plane the voxels above it are exactly the whole grid's, and most of the floor or
+  table below is never voxelized;
 - the voxel grid first merges consecutive pixels of an image row that fall in the same voxel
   (run-length encoding along the raster order: a 1 cm voxel spans several pixels of a row), so
   only the runs — about a quarter of the points — are sorted; the centroids are the same;
