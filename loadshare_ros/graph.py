@@ -3,8 +3,9 @@ decision, print a summary and write a report.
 
 Each node of ``node_table.NODES`` runs in its own process, as ``ros2 run`` would start it (or,
 with ``--composed``, all in this process on a multi-threaded executor), with the parameter file.
-Every child process is stopped on success, on timeout and on Ctrl-C: each gets SIGINT, then
-SIGKILL after a grace period, by process group, so none is orphaned.
+Every child process is stopped on success, on timeout, on Ctrl-C and when one of them dies: each
+gets SIGINT, then SIGKILL after a grace period, by process group, so none is orphaned. A bag is
+replayed losslessly (``replay_overrides``) unless ``--live-qos``.
 
     loadshare_graph [--bag bags/table_pose1] [--report out.png] [--timeout 120] [--composed]
 """
