@@ -213,12 +213,11 @@ def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
     take the sample over, and at least 10% of the pre-sample (0.4 x size points) is accepted.
     """
     index = np.flatnonzero(inside)
-    if len(index) <= size:
-        return np.stack([col.take(index) for col in cols], axis=1)
-    drawn = index.take(rng.integers(0, len(index), 4 * size))
-    weight = sum(np.square(col.take(drawn)) for col in cols)
-    cap = np.partition(weight, int(0.9 * len(weight)))[int(0.9 * len(weight))]
-    index = drawn[rng.random(len(drawn), dtype=np.float32) * cap <= weight][:size]
+    if len(index) > size:
+        drawn = index.take(rng.integers(0, len(index), 4 * size))
+        weight = sum(np.square(col.take(drawn)) for col in cols)
+        cap = np.partition(weight, int(0.9 * len(weight)))[int(0.9 * len(weight))]
+        index = drawn[rng.random(len(drawn), dtype=np.float32) * cap <= weight][:size]
     return np.stack([col.take(index) for col in cols], axis=1)
 
 
