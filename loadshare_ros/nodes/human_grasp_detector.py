@@ -33,7 +33,7 @@ from loadshare_ros.nodes.common import (
 )
 from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_to_arrays, stamp_ns
 
-# support_plane: latched, with a queue as deep as a replay's target queue (graph.REPLAY_DEPTH),
+# support_plane: latched, with a queue deeper than a replay's target queue (graph.REPLAY_DEPTH),
 # so that a lagging detector still receives the plane of every frame it has to process
 PLANE_HISTORY = 16
 PLANE_QOS = QoSProfile(depth=PLANE_HISTORY, history=HistoryPolicy.KEEP_LAST,
