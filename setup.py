@@ -2,7 +2,7 @@
 
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "loadshare_ros"
 
@@ -30,8 +30,11 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml") + glob("config/*.rviz")),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
     ],
+    # the fixed-radius neighbour kernels of cloud_filter (core/target.py): plain C on Python's API
+    ext_modules=[Extension(f"{PACKAGE}.core._neighbours", [f"{PACKAGE}/core/_neighbours.c"],
+                           extra_compile_args=["-O3", "-std=c99"])],
     install_requires=["setuptools"],
-    zip_safe=True,
+    zip_safe=False,
     maintainer="loadshare_ros maintainers",
     maintainer_email="maintainers@loadshare.invalid",
     description="Grasp planning for load sharing in human-robot collaborative lifting.",

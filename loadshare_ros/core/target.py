@@ -19,7 +19,10 @@ textbook chain:
 - RANSAC scores every hypothesis at once on a random subsample and refines the best plane by
   least squares on its inliers;
 - the outlier filter and the clustering share one radius graph: the clustering's edges hold the
-  nearest neighbours of almost every point, the kd-tree is queried only for the sparse rest.
+  nearest neighbours of almost every point, a kd-tree is queried only for the sparse rest. The
+  graph's pairs, each point's nearest edges and the components come from small C kernels
+  (``_neighbours.c``: a hash grid one radius wide over the voxel centroids, a union-find), which
+  give the same graph as a kd-tree's pair query in a tenth of its time.
 """
 
 from __future__ import annotations
@@ -28,10 +31,9 @@ import dataclasses
 import time
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from loadshare_ros.core import _neighbours
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
@@ -389,60 +391,49 @@ class RadiusGraph:
     nearest neighbours of the outlier filter for every point with enough of them that close.
 
     Attributes:
-        tree: kd-tree of the points (float64 copy in ``tree.data``).
-        pairs: (2, P) int point indices, row 0 < row 1.
+        points: (N, 3) float32 [m].
+        pairs: (2, P) int32 point indices, row 0 < row 1.
         distance: (P,) float32 pair distances [m].
     """
 
-    tree: cKDTree
+    points: np.ndarray
     pairs: np.ndarray
     distance: np.ndarray
 
 
 def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
-    """Every pair of (N, 3) points [m] at most ``radius`` [m] apart, with its distance."""
-    tree = cKDTree(points, leafsize=16, balanced_tree=False, compact_nodes=False)
-    pairs = np.ascontiguousarray(tree.query_pairs(radius, output_type="ndarray").T)
-    # by coordinate rows: numpy gathers and subtracts (P, 3) rows one short row at a time
-    squared = np.zeros(pairs.shape[1])
-    for col in tree.data.T:
-        col = np.ascontiguousarray(col)
-        delta = col.take(pairs[0])
-        delta -= col.take(pairs[1])
-        squared += np.square(delta, out=delta)
-    return RadiusGraph(tree, pairs, np.sqrt(squared).astype(np.float32))
+    """Every pair of (N, 3) finite points [m] at most ``radius`` [m] apart, with its distance
+    (computed in float64 from the float32 coordinates).
+
+    Raises:
+        ValueError: non-finite points, or points spanning more than 2^21 radii on an axis.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    first, second, distance = _neighbours.radius_pairs(points, float(radius))
+    pairs = np.stack([np.frombuffer(first, np.int32), np.frombuffer(second, np.int32)])
+    return RadiusGraph(points, pairs, np.frombuffer(distance, np.float32))
 
 
 def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
     """Mean distance of every point to its k nearest neighbours, itself included (Open3D's).
 
     A point with at least k - 1 neighbours within the graph's radius has its k - 1 nearest among
-    them (any other point is farther than the radius): they are read from the graph's edges,
-    sorted by (point, distance) in one pass. The other points (sparse ones: outliers, thin
-    parts) are queried in the kd-tree.
+    them (any other point is farther than the radius): they are kept while its edges are read.
+    The other points (sparse ones: outliers, thin parts) are queried in a kd-tree.
 
     Returns:
         (N,) float64 [m].
     """
-    n = graph.tree.n
-    rows = graph.pairs.reshape(-1)  # every edge from both ends
-    near = np.zeros(n)
-    if k > 1 and len(rows):
-        # (point, distance) in one int64: non-negative float32 bits sort as the floats
-        packed = rows.astype(np.int64) << 32
-        packed |= np.tile(graph.distance, 2).view(np.int32)
-        packed.sort()
-        degree = np.bincount(rows, minlength=n)
-        enough = np.flatnonzero(degree >= k - 1)
-        first = (np.cumsum(degree) - degree)[enough]
-        nearest = (packed[first[:, None] + np.arange(k - 1)] & 0xFFFFFFFF).astype(np.uint32)
-        near[enough] = nearest.view(np.float32).sum(axis=1, dtype=np.float64) / k
-        sparse = np.flatnonzero(degree < k - 1)
-    else:
-        sparse = np.arange(n)
+    n = len(graph.points)
+    if k < 2 or n < 2:  # only the point itself
+        return np.zeros(n)
+    sums, degree = _neighbours.nearest_sums(n, graph.pairs[0], graph.pairs[1], graph.distance, k - 1)
+    near = np.frombuffer(sums) / k
+    sparse = np.flatnonzero(np.frombuffer(degree, np.int32) < k - 1)
     if len(sparse):
-        dist, _ = graph.tree.query(graph.tree.data[sparse], k=min(k, n))
-        near[sparse] = dist.reshape(len(sparse), -1).mean(axis=1)
+        tree = cKDTree(graph.points, balanced_tree=False, compact_nodes=False)
+        dist, _ = tree.query(graph.points[sparse], k=min(k, n))
+        near[sparse] = dist.mean(axis=1)
     return near
 
 
@@ -469,18 +460,13 @@ def euclidean_clusters(graph: RadiusGraph, min_points: int, keep: np.ndarray | N
         min_points: clusters smaller than this get label -1.
         keep: (N,) bool, the points to cluster (others get -1); default all.
     Returns:
-        (N,) int labels: 0 for the largest cluster, 1 for the next... -1 for none.
+        (N,) int labels: 0 for the largest cluster, 1 for the next... -1 for none; clusters of
+        one size rank by their lowest point index.
     """
-    n = graph.tree.n
-    keep = np.ones(n, dtype=bool) if keep is None else keep
-    if not keep.any():  # e.g. the outlier filter on points all at one distance keeps none
-        return np.full(n, -1)
-    first, second = graph.pairs
-    both = keep.take(first) & keep.take(second)
-    edges = coo_matrix((np.ones(int(both.sum()), dtype=np.int8), (first[both], second[both])), shape=(n, n))
-    _, comp = connected_components(edges.tocsr(), directed=False)
-    comp = np.where(keep, comp, -1)
-    sizes = np.bincount(comp[keep], minlength=1) if keep.any() else np.zeros(0, int)
+    n = len(graph.points)
+    keep = np.ones(n, dtype=bool) if keep is None else np.ascontiguousarray(keep, dtype=bool)
+    comp = np.frombuffer(_neighbours.components(graph.pairs[0], graph.pairs[1], keep), np.int32)
+    sizes = np.bincount(comp[keep], minlength=1)
     ranked = np.argsort(-sizes, kind="stable")
     rank = np.full(len(sizes), -1)
     big = sizes[ranked] >= min_points

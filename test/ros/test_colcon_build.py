@@ -39,7 +39,7 @@ def ros2_run_path(env: dict[str, str], executable: str) -> Path:
 def test_colcon_build_and_ros2_run_qp_postplanner(tmp_path, ros_node):
     src = tmp_path / "src" / "loadshare_ros"
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "build", "install",
-                                                              "log", "__pycache__", "bags"))
+                                                              "log", "__pycache__", "bags", "*.so"))
     build = subprocess.run([str(COLCON), "--log-base", str(tmp_path / "log"), "build",
                             "--base-paths", str(tmp_path / "src"), "--build-base", str(tmp_path / "build"),
                             "--install-base", str(tmp_path / "install")],
@@ -47,6 +47,11 @@ def test_colcon_build_and_ros2_run_qp_postplanner(tmp_path, ros_node):
     assert build.returncode == 0, build.stdout + build.stderr
 
     env = installed_env(tmp_path / "install")
+    # colcon compiled cloud_filter's C kernels (the copy of the source tree has none built)
+    kernel = subprocess.run([sys.executable, "-c", "import loadshare_ros.core._neighbours as m; "
+                             "print(m.__file__)"], env=env, capture_output=True, text=True, cwd="/")
+    assert kernel.returncode == 0, kernel.stderr
+    assert Path(kernel.stdout.strip()).is_relative_to(tmp_path / "install")
     exe = ros2_run_path(env, "qp_postplanner")
     assert exe == tmp_path / "install" / "loadshare_ros" / "lib" / "loadshare_ros" / "qp_postplanner"
     params = tmp_path / "install" / "loadshare_ros" / "share" / "loadshare_ros" / "config" / "loadshare.yaml"

@@ -144,6 +144,68 @@ def test_fit_plane_picks_the_support_not_the_larger_wall():
         fit_plane(pts[:2], 0.015, 10, np.random.default_rng(0))
 
 
+def _tree_pairs(pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    pairs = cKDTree(pts.astype(np.float64)).query_pairs(radius, output_type="ndarray")
+    pairs = pairs[np.lexsort(pairs.T[::-1])]
+    return pairs, np.linalg.norm(pts[pairs[:, 0]].astype(float) - pts[pairs[:, 1]], axis=1)
+
+
+@pytest.mark.parametrize("scene", ["uniform", "lattice", "blobs", "duplicates", "far", "one", "none"])
+def test_radius_graph_equals_the_kd_tree_pairs(scene):
+    # the C hash grid against scipy's kd-tree: the same pairs (first < second), the same distances
+    pts = {
+        "uniform": RNG.uniform(-0.5, 0.3, (3000, 3)),
+        "lattice": np.stack(np.meshgrid(*[np.arange(-10, 10) * 0.0101] * 3), -1).reshape(-1, 3)
+        + RNG.normal(0, 1e-3, (8000, 3)),  # voxel centroids: cells one radius wide hold several
+        "blobs": np.vstack([RNG.normal(c, 0.01, (700, 3)) for c in ((0, 0, 1), (0.05, 0, 1), (2, -3, 9))]),
+        "duplicates": np.repeat(RNG.uniform(0, 0.05, (200, 3)), 3, axis=0),
+        "far": np.array([[-90.0, 0, 0], [90.0, 0, 0], [90.01, 0, 0], [0, 0, 0]]),
+        "one": np.zeros((1, 3)),
+        "none": np.zeros((0, 3)),
+    }[scene].astype(np.float32)
+    graph = radius_graph(pts, 0.02)
+    assert graph.pairs.shape[0] == 2 and graph.pairs.dtype == np.int32
+    order = np.lexsort(graph.pairs[::-1])
+    want, distance = _tree_pairs(pts, 0.02)
+    np.testing.assert_array_equal(graph.pairs.T[order], want)
+    np.testing.assert_allclose(graph.distance[order], distance, atol=1e-7)
+    if scene != "none":
+        assert len(want) or scene == "one"
+
+
+def test_radius_graph_includes_pairs_at_the_radius():
+    pts = np.array([[0, 0, 0], [0.5, 0, 0], [0, 0, 0.75]], np.float32)  # exact in binary
+    graph = radius_graph(pts, 0.5)
+    assert graph.pairs.T.tolist() == [[0, 1]] and graph.distance.tolist() == [0.5]
+
+
+def test_radius_graph_rejects_what_its_grid_cannot_hold():
+    pts = RNG.uniform(0, 1, (100, 3)).astype(np.float32)
+    bad = pts.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        radius_graph(bad, 0.02)
+    with pytest.raises(ValueError, match="radius must be > 0"):
+        radius_graph(pts, 0.0)
+    with pytest.raises(ValueError, match="2\\^21"):
+        radius_graph(np.array([[0, 0, 0], [100, 0, 0]], np.float32), 1e-5)
+
+
+def test_neighbour_kernels_check_their_edges():
+    from loadshare_ros.core import _neighbours
+
+    first, second = np.array([0, 1], np.int32), np.array([1, 5], np.int32)
+    dist = np.ones(2, np.float32)
+    with pytest.raises(IndexError):
+        _neighbours.nearest_sums(3, first, second, dist, 2)
+    with pytest.raises(IndexError):
+        _neighbours.components(first, second, np.ones(3, bool))
+    with pytest.raises(ValueError):
+        _neighbours.components(first, second[:1], np.ones(6, bool))
+    with pytest.raises(ValueError):
+        _neighbours.nearest_sums(6, first, second, dist[:1], 2)
+
+
 def test_outlier_mask_is_open3d_statistical_outlier_removal():
     pts = np.vstack([RNG.normal(0, 0.05, (2000, 3)), RNG.uniform(-1, 1, (40, 3))]).astype(np.float32)
     keep = outlier_mask(mean_knn_distance(radius_graph(pts, 0.02), 20), 1.0)
@@ -158,7 +220,7 @@ def test_mean_knn_distance_from_the_graph_and_from_the_tree():
     # a dense blob (neighbours read from the graph's edges) and sparse points (kd-tree queries)
     pts = np.vstack([RNG.normal(0, 0.03, (1500, 3)), RNG.uniform(-1, 1, (50, 3))]).astype(np.float32)
     full = np.sort(np.linalg.norm(pts[:, None].astype(float) - pts[None], axis=2), axis=1)
-    for radius, k in ((0.02, 10), (0.02, 1), (0.0, 10), (1e-6, 5)):
+    for radius, k in ((0.02, 10), (0.02, 1), (1e-6, 10), (1e-6, 5)):
         graph = radius_graph(pts, radius)
         np.testing.assert_allclose(mean_knn_distance(graph, k), full[:, :k].mean(axis=1), atol=1e-7)
     degree = np.bincount(radius_graph(pts, 0.02).pairs.reshape(-1), minlength=len(pts))
@@ -203,6 +265,15 @@ def test_euclidean_clusters_equal_radius_graph_components():
     assert np.all(labels[idx[sizes[comp] < 30]] == -1)
     keep[1205] = False  # cut the bridge: three clusters
     assert euclidean_clusters(radius_graph(pts, 0.02), 30, keep).max() == 2
+
+
+def test_euclidean_clusters_of_one_size_rank_by_their_lowest_point():
+    blob = RNG.normal(0, 0.005, (60, 3))
+    pts = np.vstack([blob + (1, 0, 0), blob, blob + (0, 1, 0)]).astype(np.float32)
+    order = RNG.permutation(len(pts))  # the cluster holding point 0 first, whatever the order
+    labels = euclidean_clusters(radius_graph(pts[order], 0.02), 30)
+    firsts = [np.flatnonzero(labels == label)[0] for label in range(3)]
+    assert labels[0] == 0 and set(labels) == {0, 1, 2} and firsts == sorted(firsts)
 
 
 def test_extract_target_on_a_synthetic_scene():

@@ -1,0 +1,317 @@
+/* The fixed-radius neighbour kernels of cloud_filter (core/target.py wraps and documents them).
+ *
+ * Why C: after the voxel grid, the radius search shared by the outlier filter and the clustering
+ * was the chain's largest cost (scipy's kd-tree pair query, ~4 ms of ~18 ms on a VGA frame), and
+ * the selection of each point's nearest neighbours and the connected components took as much
+ * again in numpy (sorts of every edge). The points are voxel centroids, at most one per voxel,
+ * so a hash grid of cells one radius wide holds a handful of points per cell: every pair is found
+ * by scanning each cell against itself and its 13 forward neighbours, once.
+ *
+ * Only Python's C API and its buffer protocol: no numpy headers, nothing to configure at build.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* cell coordinates are packed in 21 bits each, offset by one so a neighbour at -1 stays >= 0 */
+#define AXIS_BITS 21
+#define AXIS_CELLS ((int64_t)1 << AXIS_BITS)
+
+typedef struct {
+    int32_t *first, *second;
+    float *distance;
+    Py_ssize_t size, capacity;
+} Pairs;
+
+/* Room for ``more`` pairs: candidates are written unconditionally and kept by advancing size,
+ * which costs less than a mispredicted branch per candidate. */
+static int pairs_reserve(Pairs *p, Py_ssize_t more) {
+    if (p->size + more <= p->capacity) return 0;
+    Py_ssize_t cap = p->capacity ? 2 * p->capacity : 4096;
+    while (cap < p->size + more) cap *= 2;
+    int32_t *f = realloc(p->first, cap * sizeof(int32_t));
+    if (f) p->first = f;
+    int32_t *s = realloc(p->second, cap * sizeof(int32_t));
+    if (s) p->second = s;
+    float *x = realloc(p->distance, cap * sizeof(float));
+    if (x) p->distance = x;
+    if (!f || !s || !x) return -1;
+    p->capacity = cap;
+    return 0;
+}
+
+static uint64_t slot_of(int64_t key, int bits) {
+    return ((uint64_t)key * 0x9E3779B97F4A7C15ull) >> (64 - bits);
+}
+
+/* The slot of cell ``key`` in the hash table, or -1 if no point is in it. */
+static Py_ssize_t find_slot(const int64_t *keys, const int32_t *cell_of_slot, int bits, int64_t key) {
+    uint64_t mask = ((uint64_t)1 << bits) - 1;
+    for (uint64_t s = slot_of(key, bits);; s = (s + 1) & mask) {
+        if (cell_of_slot[s] < 0) return -1;
+        if (keys[s] == key) return (Py_ssize_t)s;
+    }
+}
+
+/* radius_pairs(points, radius) -> (first, second, distance): float32 (N, 3) C-contiguous points;
+ * every pair at most radius apart, first < second, as bytes of int32, int32 and float32. */
+static PyObject *radius_pairs(PyObject *self, PyObject *args) {
+    Py_buffer buf;
+    double radius;
+    if (!PyArg_ParseTuple(args, "y*d", &buf, &radius)) return NULL;
+    const float *xyz = buf.buf;
+    Py_ssize_t n = buf.len / (3 * (Py_ssize_t)sizeof(float));
+    PyObject *result = NULL;
+    int64_t *keys = NULL;
+    int32_t *cell_of_slot = NULL, *slot = NULL, *start = NULL, *index = NULL;
+    double *sorted = NULL;
+    Pairs out = {0};
+    if (!(radius > 0.0) || n >= INT32_MAX) {
+        PyErr_SetString(PyExc_ValueError, "radius must be > 0 and the points fewer than 2^31");
+        goto done;
+    }
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (Py_ssize_t i = 0; i < n; i++)
+        for (int a = 0; a < 3; a++) {
+            double v = xyz[3 * i + a];
+            if (!isfinite(v)) {
+                PyErr_SetString(PyExc_ValueError, "points must be finite");
+                goto done;
+            }
+            if (v < lo[a]) lo[a] = v;
+            if (v > hi[a]) hi[a] = v;
+        }
+    for (int a = 0; a < 3 && n; a++)
+        if ((hi[a] - lo[a]) / radius >= (double)(AXIS_CELLS - 3)) {
+            PyErr_SetString(PyExc_ValueError, "the points span more than 2^21 - 3 radii on an axis");
+            goto done;
+        }
+    int bits = 4;
+    while (((Py_ssize_t)1 << bits) < 2 * n) bits++;
+    Py_ssize_t slots = (Py_ssize_t)1 << bits, cells = 0, m = n ? n : 1;
+    keys = malloc(slots * sizeof(int64_t));
+    cell_of_slot = malloc(slots * sizeof(int32_t));
+    slot = malloc(m * sizeof(int32_t));
+    start = malloc((m + 1) * sizeof(int32_t));
+    index = malloc(m * sizeof(int32_t));
+    sorted = malloc(3 * m * sizeof(double));
+    if (!keys || !cell_of_slot || !slot || !start || !index || !sorted) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    /* hash the cells, count their points, then copy the points in cell order (a counting sort):
+     * the pair scan then reads each cell's coordinates contiguously */
+    memset(cell_of_slot, 0xff, slots * sizeof(int32_t));
+    memset(start, 0, (m + 1) * sizeof(int32_t));
+    uint64_t mask = (uint64_t)slots - 1;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        int64_t key = 0;
+        for (int a = 2; a >= 0; a--)
+            key = (key << AXIS_BITS) | ((int64_t)floor((xyz[3 * i + a] - lo[a]) / radius) + 1);
+        uint64_t s = slot_of(key, bits);
+        while (cell_of_slot[s] >= 0 && keys[s] != key) s = (s + 1) & mask;
+        if (cell_of_slot[s] < 0) {
+            keys[s] = key;
+            cell_of_slot[s] = (int32_t)cells++;
+        }
+        slot[i] = (int32_t)s;
+        start[cell_of_slot[s] + 1]++;
+    }
+    for (Py_ssize_t c = 0; c < cells; c++) start[c + 1] += start[c];
+    for (Py_ssize_t i = 0; i < n; i++) { /* in index order within each cell */
+        int32_t at = start[cell_of_slot[slot[i]]]++;
+        index[at] = (int32_t)i;
+        for (int a = 0; a < 3; a++) sorted[3 * at + a] = xyz[3 * i + a];
+    }
+    /* the fills moved each cell's start to the next one's (start[cells] = n was not filled) */
+    for (Py_ssize_t c = cells - 1; c > 0; c--) start[c] = start[c - 1];
+    start[0] = 0;
+    double r2 = radius * radius;
+    for (Py_ssize_t s = 0; s < slots; s++) {
+        int32_t c = cell_of_slot[s];
+        if (c < 0) continue;
+        for (int dz = 0; dz <= 1; dz++)
+            for (int dy = (dz ? -1 : 0); dy <= 1; dy++)
+                for (int dx = (dz || dy ? -1 : 0); dx <= 1; dx++) { /* itself and 13 forward */
+                    int same = !dx && !dy && !dz;
+                    int64_t key = keys[s] + dx + ((int64_t)dy << AXIS_BITS) + ((int64_t)dz << (2 * AXIS_BITS));
+                    Py_ssize_t t = same ? s : find_slot(keys, cell_of_slot, bits, key);
+                    if (t < 0) continue;
+                    int32_t c2 = cell_of_slot[t];
+                    Py_ssize_t a0 = start[c], a1 = start[c + 1], b1 = start[c2 + 1];
+                    if (pairs_reserve(&out, (a1 - a0) * (b1 - start[c2])) < 0) {
+                        PyErr_NoMemory();
+                        goto done;
+                    }
+                    for (Py_ssize_t a = a0; a < a1; a++) {
+                        const double *p = sorted + 3 * a;
+                        for (Py_ssize_t b = same ? a + 1 : start[c2]; b < b1; b++) {
+                            const double *q = sorted + 3 * b;
+                            double ex = p[0] - q[0], ey = p[1] - q[1], ez = p[2] - q[2];
+                            double d2 = ex * ex + ey * ey + ez * ez;
+                            int32_t i = index[a], j = index[b];
+                            out.first[out.size] = i < j ? i : j;
+                            out.second[out.size] = i < j ? j : i;
+                            out.distance[out.size] = (float)sqrt(d2);
+                            out.size += d2 <= r2;
+                        }
+                    }
+                }
+    }
+    static const char none[1]; /* y# of a NULL pointer would give None, not b"" */
+    result = Py_BuildValue("(y#y#y#)", out.size ? (char *)out.first : none, out.size * (Py_ssize_t)sizeof(int32_t),
+                           out.size ? (char *)out.second : none, out.size * (Py_ssize_t)sizeof(int32_t),
+                           out.size ? (char *)out.distance : none, out.size * (Py_ssize_t)sizeof(float));
+done:
+    free(keys);
+    free(cell_of_slot);
+    free(slot);
+    free(start);
+    free(index);
+    free(sorted);
+    free(out.first);
+    free(out.second);
+    free(out.distance);
+    PyBuffer_Release(&buf);
+    return result;
+}
+
+static int check_edges(Py_ssize_t n, const Py_buffer *first, const Py_buffer *second, Py_ssize_t edges) {
+    if (first->len != second->len || (Py_ssize_t)(edges * sizeof(int32_t)) != first->len) {
+        PyErr_SetString(PyExc_ValueError, "first and second must be int32 buffers of one length");
+        return -1;
+    }
+    const int32_t *a = first->buf, *b = second->buf;
+    for (Py_ssize_t e = 0; e < edges; e++)
+        if (a[e] < 0 || a[e] >= n || b[e] < 0 || b[e] >= n) {
+            PyErr_SetString(PyExc_IndexError, "edge index out of range");
+            return -1;
+        }
+    return 0;
+}
+
+/* nearest_sums(n, first, second, distance, m) -> (sums, degree): for each of the n points the sum
+ * of the m smallest distances of its edges (float64 bytes) and its number of edges (int32 bytes);
+ * the sum is that of the degree smallest where degree < m. */
+static PyObject *nearest_sums(PyObject *self, PyObject *args) {
+    Py_ssize_t n, m;
+    Py_buffer first, second, dist;
+    if (!PyArg_ParseTuple(args, "ny*y*y*n", &n, &first, &second, &dist, &m)) return NULL;
+    PyObject *result = NULL, *sums = NULL, *degree = NULL;
+    float *best = NULL;
+    Py_ssize_t edges = first.len / (Py_ssize_t)sizeof(int32_t);
+    if (n < 0 || m < 1 || check_edges(n, &first, &second, edges) < 0) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "n must be >= 0 and m >= 1");
+        goto done;
+    }
+    if (dist.len != edges * (Py_ssize_t)sizeof(float)) {
+        PyErr_SetString(PyExc_ValueError, "distance must be a float32 buffer, one per edge");
+        goto done;
+    }
+    sums = PyBytes_FromStringAndSize(NULL, n * sizeof(double));
+    degree = PyBytes_FromStringAndSize(NULL, n * sizeof(int32_t));
+    best = malloc((n ? n : 1) * m * sizeof(float)); /* each point's m smallest, ascending */
+    if (!sums || !degree || !best) {
+        if (!PyErr_Occurred()) PyErr_NoMemory();
+        goto done;
+    }
+    int32_t *deg = (int32_t *)PyBytes_AS_STRING(degree);
+    double *sum = (double *)PyBytes_AS_STRING(sums);
+    memset(deg, 0, n * sizeof(int32_t));
+    for (Py_ssize_t i = 0; i < n * m; i++) best[i] = INFINITY;
+    const int32_t *ends[2] = {first.buf, second.buf};
+    const float *d = dist.buf;
+    for (Py_ssize_t e = 0; e < edges; e++)
+        for (int side = 0; side < 2; side++) {
+            int32_t p = ends[side][e];
+            float *row = best + (Py_ssize_t)p * m, x = d[e];
+            deg[p]++;
+            /* insert x into the ascending row, the largest dropping out, without branches:
+             * new[k] = min(row[k], max(row[k - 1], x)), from the top down */
+            for (Py_ssize_t k = m - 1; k > 0; k--) {
+                float up = row[k - 1] > x ? row[k - 1] : x;
+                row[k] = row[k] < up ? row[k] : up;
+            }
+            row[0] = row[0] < x ? row[0] : x;
+        }
+    for (Py_ssize_t p = 0; p < n; p++) {
+        double s = 0.0;
+        for (Py_ssize_t k = 0; k < (deg[p] < m ? deg[p] : m); k++) s += best[p * m + k];
+        sum[p] = s;
+    }
+    result = PyTuple_Pack(2, sums, degree);
+done:
+    Py_XDECREF(sums);
+    Py_XDECREF(degree);
+    free(best);
+    PyBuffer_Release(&first);
+    PyBuffer_Release(&second);
+    PyBuffer_Release(&dist);
+    return result;
+}
+
+static int32_t find_root(int32_t *parent, int32_t i) {
+    while (parent[i] != i) {
+        parent[i] = parent[parent[i]]; /* path halving */
+        i = parent[i];
+    }
+    return i;
+}
+
+/* components(first, second, keep) -> labels: connected components of the kept points (keep: n
+ * bytes, nonzero = kept) over the edges joining two kept points; int32 bytes, numbered in the
+ * order of their lowest point index (as scipy's connected_components), -1 where not kept. */
+static PyObject *components(PyObject *self, PyObject *args) {
+    Py_buffer first, second, keep;
+    if (!PyArg_ParseTuple(args, "y*y*y*", &first, &second, &keep)) return NULL;
+    Py_ssize_t n = keep.len, edges = first.len / (Py_ssize_t)sizeof(int32_t);
+    PyObject *labels = NULL;
+    int32_t *parent = NULL;
+    if (n >= INT32_MAX || check_edges(n, &first, &second, edges) < 0) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "fewer than 2^31 points");
+        goto done;
+    }
+    labels = PyBytes_FromStringAndSize(NULL, n * sizeof(int32_t));
+    parent = malloc((n ? n : 1) * sizeof(int32_t));
+    if (!labels || !parent) {
+        if (!PyErr_Occurred()) PyErr_NoMemory();
+        Py_CLEAR(labels);
+        goto done;
+    }
+    const int32_t *a = first.buf, *b = second.buf;
+    const char *kept = keep.buf;
+    for (Py_ssize_t i = 0; i < n; i++) parent[i] = (int32_t)i;
+    for (Py_ssize_t e = 0; e < edges; e++) {
+        if (!kept[a[e]] || !kept[b[e]]) continue;
+        int32_t ra = find_root(parent, a[e]), rb = find_root(parent, b[e]);
+        if (ra != rb) parent[ra > rb ? ra : rb] = ra < rb ? ra : rb; /* the lower index is the root */
+    }
+    int32_t *label = (int32_t *)PyBytes_AS_STRING(labels), count = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        int32_t r = find_root(parent, (int32_t)i);
+        /* roots are their component's lowest index, so a root is met before its members */
+        label[i] = !kept[i] ? -1 : r == i ? count++ : label[r];
+    }
+done:
+    free(parent);
+    PyBuffer_Release(&first);
+    PyBuffer_Release(&second);
+    PyBuffer_Release(&keep);
+    return labels;
+}
+
+static PyMethodDef methods[] = {
+    {"radius_pairs", radius_pairs, METH_VARARGS, "radius_pairs(points, radius) -> (first, second, distance)"},
+    {"nearest_sums", nearest_sums, METH_VARARGS, "nearest_sums(n, first, second, distance, m) -> (sums, degree)"},
+    {"components", components, METH_VARARGS, "components(first, second, keep) -> labels"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_neighbours",
+                                    "Fixed-radius neighbour kernels of cloud_filter (see core/target.py).",
+                                    -1, methods, NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__neighbours(void) { return PyModule_Create(&module); }
