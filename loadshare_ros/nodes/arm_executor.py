@@ -17,7 +17,6 @@ when it moves. ``~/reset`` forgets every input and the selection. The planning i
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 
@@ -43,6 +42,7 @@ from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, LoadshareNode, ru
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     joint_trajectory_from_arrays,
+    plane_moved,
     point_to_array,
     pose_array_to_arrays,
     pose_from_arrays,
@@ -52,24 +52,6 @@ from loadshare_ros.nodes.conversions import (
 
 INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_cloud": PointCloud2,
           "robot_wrench": WrenchStamped}
-
-
-# cloud_filter republishes the support plane with every cloud: replan only when it really moved.
-PLANE_MOVED_DISTANCE = 0.01  # [m]
-PLANE_MOVED_ANGLE = math.radians(2.0)
-
-
-def _plane_moved(old: PoseStamped, new: PoseStamped) -> bool:
-    """Whether the support plane moved beyond the tolerances (or changed frame, or is not finite)."""
-    if old.header.frame_id != new.header.frame_id:
-        return True
-    (p0, q0), (p1, q1) = pose_to_arrays(old.pose), pose_to_arrays(new.pose)
-    for p, q in ((p0, q0), (p1, q1)):
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-9):
-            return True
-    n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
-    angle = math.acos(float(np.clip(n0 @ n1, -1.0, 1.0)))
-    return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
 
 
 class ArmExecutor(LoadshareNode):
@@ -88,11 +70,12 @@ class ArmExecutor(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            previous = self._inputs.get(topic)
+            if topic == "support_plane" and not plane_moved(self._inputs.get(topic), msg):
+                return
             self._inputs[topic] = msg
             if topic == "robot_wrench":
                 self._publish_wrench()
-            elif topic != "support_plane" or previous is None or _plane_moved(previous, msg):
+            else:
                 self.replan()
         return callback
 

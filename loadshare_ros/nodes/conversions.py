@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import array
+import math
 import struct
 from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Vector3, Wrench
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
+from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.pointcloud import (
     CloudBuffer,
     CloudLayoutError,
@@ -209,3 +211,25 @@ def joint_trajectory_from_arrays(header, joint_names, times: np.ndarray, positio
         msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=v.tolist(),
                                                time_from_start=Duration(sec=sec, nanosec=nanosec)))
     return msg
+
+
+# cloud_filter republishes the support plane with every cloud, its RANSAC noise included
+PLANE_MOVED_DISTANCE = 0.01  # [m]
+PLANE_MOVED_ANGLE = math.radians(2.0)
+
+
+def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
+    """Whether a support_plane message moved beyond the tolerances from the one a planner kept
+    (or there is none, the frame changed, either is not finite). A planner keeps the plane it
+    planned with until one has moved: no replanning for noise, no drift by small steps, and its
+    result depends only on the sequence of planes, not on when they came between other inputs.
+    """
+    if kept is None or kept.header.frame_id != new.header.frame_id:
+        return True
+    (p0, q0), (p1, q1) = pose_to_arrays(kept.pose), pose_to_arrays(new.pose)
+    for p, q in ((p0, q0), (p1, q1)):
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-9):
+            return True
+    n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
+    angle = math.acos(float(np.clip(n0 @ n1, -1.0, 1.0)))
+    return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE

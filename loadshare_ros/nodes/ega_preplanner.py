@@ -26,6 +26,7 @@ from loadshare_ros.core.pointcloud import CloudLayoutError
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
+    plane_moved,
     point_to_array,
     pose_array_from_arrays,
     pose_to_arrays,
@@ -39,8 +40,8 @@ class EgaPreplanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("ega_preplanner", PrePlannerConfig)
         self._cloud: PointCloud2 | None = None
-        self._plane: tuple[np.ndarray, np.ndarray] | None = None
-        self._plane_frame = ""
+        self._plane_msg: PoseStamped | None = None  # the plane planned with (plane_moved)
+        self._plane: tuple[np.ndarray, np.ndarray] | None = None  # its (point, normal)
         self._human: np.ndarray | None = None
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
@@ -54,7 +55,7 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _reset(self, request, response):
-        self._cloud, self._plane, self._plane_frame, self._human = None, None, "", None
+        self._cloud, self._plane_msg, self._plane, self._human = None, None, None, None
         response.success, response.message = True, "forgot the object cloud, support plane and human grasp"
         self.diagnostics.report(OK, "reset: waiting for object_cloud and support_plane")
         return response
@@ -64,6 +65,9 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _on_plane(self, msg: PoseStamped) -> None:
+        if not plane_moved(self._plane_msg, msg):
+            return
+        self._plane_msg = msg
         position, quat = pose_to_arrays(msg.pose)
         try:
             normal = quat_to_matrix(quat)[:, 2]
@@ -71,7 +75,7 @@ class EgaPreplanner(LoadshareNode):
             self._plane = None
             self.diagnostics.report(ERROR, f"support_plane ignored: {exc}")
         else:
-            self._plane, self._plane_frame = (position, normal), msg.header.frame_id
+            self._plane = position, normal
         self.replan()
 
     def _on_human(self, msg: PointStamped) -> None:
@@ -83,8 +87,9 @@ class EgaPreplanner(LoadshareNode):
             return
         start = time.perf_counter()
         header = self._cloud.header
-        if self._plane is not None and self._plane_frame != header.frame_id:
-            self._publish_nothing(header, f"support_plane is in {self._plane_frame!r}, object_cloud in "
+        plane_frame = self._plane_msg.header.frame_id if self._plane_msg is not None else ""
+        if self._plane is not None and plane_frame != header.frame_id:
+            self._publish_nothing(header, f"support_plane is in {plane_frame!r}, object_cloud in "
                                   f"{header.frame_id!r}: no transform is applied")
             return
         try:

@@ -23,6 +23,7 @@ from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     float_array,
+    plane_moved,
     point_to_array,
     pose_array_from_arrays,
     pose_array_to_arrays,
@@ -52,6 +53,8 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
+            if topic == "support_plane" and not plane_moved(self._inputs.get(topic), msg):
+                return
             self._inputs[topic] = msg
             self.replan()
         return callback
