@@ -31,5 +31,5 @@ def generate_launch_description():
         remappings = [(spec["camera_remap"], camera)] if spec["camera_remap"] else []
         actions.append(Node(package="loadshare_ros", executable=spec["executable"],
                             namespace=spec["namespace"], parameters=[params],
-                            remappings=remappings, output="screen"))
+                            remappings=remappings, prefix=spec["prefix"], output="screen"))
     return LaunchDescription(actions)

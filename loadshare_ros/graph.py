@@ -28,7 +28,7 @@ from typing import IO
 
 import numpy as np
 
-from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, NodeEntry, share_dir
+from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, NodeEntry, prefix, share_dir
 
 SETTLE = 1.5  # [s] without a new output after the recording ended: the graph has decided
 # [frames] a node may fall behind in a replay: 8 VGA clouds are 39 MB of the 64 MB shared-memory
@@ -39,10 +39,10 @@ STARTUP = 60.0  # [s] for every node to be discovered (about 1 s each on an idle
 
 def node_command(entry: NodeEntry, params_files: list[Path], ros_args: list[str]) -> list[str]:
     """The command line of one node, as ``ros2 run loadshare_ros <executable>`` would run it
-    (later parameter files override earlier ones)."""
+    (later parameter files override earlier ones), under the launch file's prefix."""
     files = [arg for path in params_files for arg in ("--params-file", str(path))]
-    return [sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}", "--ros-args", *files,
-            *ros_args]
+    return [*prefix(entry), sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}",
+            "--ros-args", *files, *ros_args]
 
 
 def cell_params(bag: Path | None) -> list[Path]:

@@ -15,19 +15,25 @@ class NodeEntry(NamedTuple):
         config: "module:Class" of the core config dataclass its parameters come from.
         reads_camera: True for the node that subscribes the camera topic (remapped by the
             launch file's ``camera_topic`` argument).
+        niceness: the scheduling niceness it runs at (``nice -n``). The planners work once per
+            grasp and the perception nodes on every frame: on a machine with fewer cores than
+            busy nodes, the planners yield so that cloud_filter keeps the camera's rate.
     """
 
     executable: str
     config: str
     reads_camera: bool = False
+    niceness: int = 0
 
+
+PLANNER_NICENESS = 10  # Linux gives a niceness-0 process ~9x the CPU share of a niceness-10 one
 
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("cloud_filter", "loadshare_ros.core.target:CloudFilterConfig", reads_camera=True),
     NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig"),
-    NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig"),
-    NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig"),
-    NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig"),
+    NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig", niceness=PLANNER_NICENESS),
+    NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig", niceness=PLANNER_NICENESS),
+    NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig", niceness=PLANNER_NICENESS),
 )
 
 CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_proc convention
@@ -36,11 +42,17 @@ CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_pr
 NAMESPACE = "/loadshare"  # INTERFACES.md: every node starts here unless -r __ns:= says otherwise
 
 
+def prefix(entry: NodeEntry) -> list[str]:
+    """The command the node's command line runs under (a launch file's ``prefix``): ``nice``."""
+    return ["nice", "-n", str(entry.niceness)] if entry.niceness else []
+
+
 def launch_nodes() -> list[dict]:
     """What the launch file starts: one dict per node (executable, namespace, the camera topic
-    to remap or None)."""
+    to remap or None, the prefix command or None)."""
     return [{"executable": n.executable, "namespace": NAMESPACE,
-             "camera_remap": CAMERA_TOPIC if n.reads_camera else None} for n in NODES]
+             "camera_remap": CAMERA_TOPIC if n.reads_camera else None,
+             "prefix": " ".join(prefix(n)) or None} for n in NODES]
 
 
 def config_class(entry: NodeEntry) -> type:
