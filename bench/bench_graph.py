@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -30,6 +31,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "61")
 
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
@@ -48,8 +50,25 @@ def cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: float,
-             nodes: tuple = NODES) -> dict:
+def cpu_seconds(procs: Processes) -> dict[str, float]:
+    """CPU time (user + system) each node process has used so far [s]."""
+    return {name: sum(psutil.Process(proc.pid).cpu_times()[:2]) for name, proc in procs.procs}
+
+
+def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float = 0.05) -> float:
+    """Wait until the node processes have finished starting (their CPU use over ``window`` below
+    ``busy`` of one core: the arm executor loads the robot and its IK table for seconds); the
+    seconds waited. The benchmark measures the graph running, not starting."""
+    start = time.monotonic()
+    while time.monotonic() < start + timeout:
+        before = sum(cpu_seconds(procs).values())
+        time.sleep(window)
+        if sum(cpu_seconds(procs).values()) - before < busy * window:
+            break
+    return time.monotonic() - start
+
+
+def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tuple = NODES) -> dict:
     procs = Processes()
     params = [ROOT / "config" / "loadshare.yaml", *cell_params(bag)]
     for entry in nodes:
@@ -58,9 +77,18 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
     pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
     received: dict[int, float] = {}
     outputs: dict[str, float] = {}
-    node.create_subscription(PointCloud2, "/loadshare/target_cloud",
-                             lambda m: received.setdefault(stamp_ns(m.header.stamp), time.perf_counter()),
-                             SENSOR_QOS)
+    targets = node.create_subscription(
+        PointCloud2, "/loadshare/target_cloud",
+        lambda m: received.setdefault(stamp_ns(m.header.stamp), time.perf_counter()), SENSOR_QOS)
+    filter_counts: dict[str, int] = {}  # cloud_filter's own counters (/diagnostics)
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith("/cloud_filter"):
+                filter_counts.update({kv.key: int(kv.value) for kv in status.values
+                                      if kv.key.startswith("count.")})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
     for topic, msg_type in (("ranked_grasps", PoseArray), ("joint_trajectory", JointTrajectory)):
         node.create_subscription(msg_type, f"/loadshare/{topic}",
                                  lambda m, t=topic: outputs.setdefault(t, time.perf_counter()), LATCHED_QOS)
@@ -71,11 +99,14 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
     try:
         deadline = time.monotonic() + 60
         wanted = {n.executable for n in nodes}
-        while time.monotonic() < deadline and (pub.get_subscription_count() == 0 or not wanted <= {
-                name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
+        # matched both ways (a frame whose target finds no subscriber here is no drop)
+        while time.monotonic() < deadline and (
+                pub.get_subscription_count() == 0 or targets.get_publisher_count() == 0 or not wanted <= {
+                    name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
             time.sleep(0.1)
-        time.sleep(settle)  # every node up and matched
+        wait_idle(procs, timeout=60)  # every node up, matched and done starting
         sent: dict[int, float] = {}
+        cpu_before = cpu_seconds(procs)
         period = 1.0 / (30.0 * rate)
         start = time.perf_counter()
         for i, data in enumerate(frames):
@@ -84,6 +115,9 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
             sent[cdr_stamp_ns(data)] = time.perf_counter()
             pub.publish(data)  # the recorded bytes, as bag_player sends them
         touch_time = sent[cdr_stamp_ns(frames[touch])]
+        # what each node used while the frames came (the planners: what the grasp's planning cost)
+        cpu_after = cpu_seconds(procs)
+        cpu_ms = {name: 1e3 * (cpu_after[name] - cpu_before[name]) / len(frames) for name in cpu_before}
         deadline = time.monotonic() + (30 if "arm_executor" in wanted else 0)
         while time.monotonic() < deadline and len(outputs) < 2:
             time.sleep(0.05)
@@ -91,6 +125,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, settle: fl
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
         missed = [i for i, s in enumerate(sent) if s not in received]
         return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
+                "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0),
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
         executor.shutdown()
@@ -115,7 +150,7 @@ def main() -> None:
     runs = []
     try:
         for _ in range(args.repeat):
-            runs.append(run_once(args.bag, frames, touch, args.rate, settle=2.0, nodes=nodes))
+            runs.append(run_once(args.bag, frames, touch, args.rate, nodes=nodes))
     finally:
         rclpy.try_shutdown()
     latency = np.concatenate([r["latency_ms"] for r in runs])
@@ -125,11 +160,16 @@ def main() -> None:
     print(f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
           f"dropped {dropped} of {sent}")
     print("frames dropped per run (index in the bag): " + "; ".join(str(r["missed"]) for r in runs))
+    print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
+          "replaced in its queue of 1 while it was busy, or lost in transport)")
     for key in ("ranked_grasps_ms", "joint_trajectory_ms"):
         values = [r[key] for r in runs if key in r]
         label = key[:-3]
         print(f"hand on the object (frame {touch}) -> {label}: "
               + (f"median {np.median(values):.0f} ms over {len(values)} runs" if values else "never"))
+    cpu = {name: np.median([r["cpu_ms"][name] for r in runs]) for name in runs[0]["cpu_ms"]}
+    print("CPU per frame while streaming (median of runs): "
+          + ", ".join(f"{name} {ms:.1f} ms" for name, ms in cpu.items()))
     period = 1000.0 / (30 * args.rate)
     print(f"ratio p95 latency / frame period: {np.percentile(latency, 95) / period:.2f} "
           f"(< 1 keeps up with {30 * args.rate:.0f} Hz)")
