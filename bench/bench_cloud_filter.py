@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from loadshare_ros.core.params import from_params  # noqa: E402
 from loadshare_ros.core.pcd import read_pcd  # noqa: E402
 from loadshare_ros.core.pointcloud import Field, cloud_view, xyz_view  # noqa: E402
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target  # noqa: E402
@@ -94,35 +95,43 @@ def frames(bag_frames: int) -> list[tuple[str, np.ndarray, CloudFilterConfig]]:
 
 
 def real_table() -> None:
-    """What the chain finds on each real cloud with the default parameters (the README's table):
-    the support plane, the share of the cropped points on it, the target; with mOSD's labels
-    (1-9 table, 20 and up objects) the share of table points among the plane's inliers and of the
-    most common object among the target's points."""
+    """What the chain finds on each real cloud (the README's table), with the default parameters
+    and, where ``config/<name>.params.yaml`` holds the cloud's cell, with those: the support
+    plane, the share of the cropped points on it, the target; with mOSD's labels (1-9 table, 20
+    and up objects) the share of table points among the plane's inliers and of the most common
+    object among the target's points."""
+    import yaml
     from scipy.spatial import cKDTree
 
-    config = CloudFilterConfig()
     for path in sorted(REAL.glob("*.pcd")):
         cloud = read_pcd(path)
         xyz = cloud.xyz(finite=False)
-        try:
-            target = extract_target(xyz.reshape(cloud.height, cloud.width, 3), config)
-        except TargetError as exc:
-            print(f"{path.stem:34s} no target: {exc}")
-            continue
-        inside = np.all((xyz >= config.crop_min) & (xyz < config.crop_max), axis=1)
-        on_plane = inside & (np.abs(xyz @ target.plane[:3] + target.plane[3]) < config.plane_distance)
-        extent = 100 * (target.points.max(axis=0) - target.points.min(axis=0))
-        line = (f"{path.stem:34s} plane ({', '.join(f'{v:.2f}' for v in target.plane[:3])}), "
-                f"{target.plane[3]:.2f} m; {100 * on_plane.sum() / inside.sum():.0f}% on it; target "
-                f"{len(target.points)} voxels, {' x '.join(f'{v:.0f}' for v in extent)} cm")
-        if "label" in (cloud.data.dtype.names or ()):
-            label = cloud.data.reshape(-1)["label"]
-            finite = np.isfinite(xyz).all(axis=1)
-            objects = label[finite][cKDTree(xyz[finite]).query(target.points)[1]] // 10
-            table, counts = (label >= 1) & (label <= 9), np.bincount(objects)
-            line += (f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
-                     f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}")
-        print(line)
+        configs = {"": CloudFilterConfig()}
+        cell = ROOT / "config" / f"{path.stem}.params.yaml"
+        if cell.exists():
+            values = yaml.safe_load(cell.read_text())["/**/cloud_filter"]["ros__parameters"]
+            configs[f" ({cell.name})"] = from_params(CloudFilterConfig, values)
+        for label, config in configs.items():
+            name = f"{path.stem}{label}"
+            try:
+                target = extract_target(xyz.reshape(cloud.height, cloud.width, 3), config)
+            except TargetError as exc:
+                print(f"{name:34s} no target: {exc}")
+                continue
+            inside = np.all((xyz >= config.crop_min) & (xyz < config.crop_max), axis=1)
+            on_plane = inside & (np.abs(xyz @ target.plane[:3] + target.plane[3]) < config.plane_distance)
+            extent = 100 * (target.points.max(axis=0) - target.points.min(axis=0))
+            line = (f"{name:34s} plane ({', '.join(f'{v:.2f}' for v in target.plane[:3])}), "
+                    f"{target.plane[3]:.2f} m; {100 * on_plane.sum() / inside.sum():.0f}% on it; target "
+                    f"{len(target.points)} voxels, {' x '.join(f'{v:.0f}' for v in extent)} cm")
+            if "label" in (cloud.data.dtype.names or ()):
+                label_field = cloud.data.reshape(-1)["label"]
+                finite = np.isfinite(xyz).all(axis=1)
+                objects = label_field[finite][cKDTree(xyz[finite]).query(target.points)[1]] // 10
+                table, counts = (label_field >= 1) & (label_field <= 9), np.bincount(objects)
+                line += (f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
+                         f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}")
+            print(line)
 
 
 def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:

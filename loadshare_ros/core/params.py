@@ -69,3 +69,14 @@ def check_ranges(config: Any) -> None:
                 raise ValueError(f"{spec.name} must be >= {spec.low}, got {v}")
             if spec.high is not None and v > spec.high:
                 raise ValueError(f"{spec.name} must be <= {spec.high}, got {v}")
+
+
+def from_params(config_cls: type, values: dict[str, Any]) -> Any:
+    """A config dataclass from ROS parameter values by dotted name (a params file's
+    ``ros__parameters``); the others keep their defaults. Raises ValueError on an unknown name."""
+    specs = {spec.name: spec for spec in param_specs(config_cls)}
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ValueError(f"unknown {config_cls.__name__} parameters: {', '.join(unknown)}")
+    return config_cls(**{specs[name].field: tuple(v) if isinstance(v, list) else v
+                         for name, v in values.items()})

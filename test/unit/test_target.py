@@ -6,11 +6,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import REAL_DATA
+import yaml
+from conftest import REAL_DATA, ROOT
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from loadshare_ros.core.params import from_params
 from loadshare_ros.core.pcd import read_pcd
 from loadshare_ros.core.target import (
     CloudFilterConfig,
@@ -334,6 +336,31 @@ def test_real_cloud_support_and_target(clouds, name):
     assert np.all(extent > 0.05) and np.all(extent < 0.7), extent  # object-sized
     height = target.points @ normal + target.plane[3]
     assert height.min() < 0.05  # it stands on the support
+
+
+def test_office1_with_its_cell_finds_the_floor_and_the_chair(clouds):
+    # a room seen by a level camera: the cell's crop box and plane.up (config/office1.params.yaml)
+    cell = yaml.safe_load((ROOT / "config" / "office1.params.yaml").read_text())
+    config = from_params(CloudFilterConfig, cell["/**/cloud_filter"]["ros__parameters"])
+    xyz = clouds["office1.pcd"].xyz(finite=False).reshape(480, 640, 3)
+    target = extract_target(xyz, config)
+    normal, offset = target.plane[:3], target.plane[3]
+    assert normal @ (0.0, -1.0, 0.0) > np.cos(np.radians(10)) and 1.25 < offset < 1.45  # the floor
+    extent = target.points.max(axis=0) - target.points.min(axis=0)
+    assert np.all(extent > 0.05) and np.all(extent < 0.7), extent
+    height = target.points @ normal + offset
+    assert 0.3 < height.min() and height.max() < 1.0  # the office chair's seat and back (its base is black)
+    finite = np.isfinite(xyz).all(axis=-1)
+    near, _ = cKDTree(target.points).query(xyz[finite], distance_upper_bound=0.01)
+    rows, cols = np.nonzero(finite)
+    rows, cols = rows[near < 0.01], cols[near < 0.01]
+    assert 380 < np.median(rows) < 440 and 170 < np.median(cols) < 230  # where the chair is in the image
+
+
+def test_from_params_rejects_unknown_names():
+    assert from_params(CloudFilterConfig, {"crop.max": [1.0, 1.0, 2.0]}).crop_max == (1.0, 1.0, 2.0)
+    with pytest.raises(ValueError, match="unknown CloudFilterConfig parameters: crop.maxx"):
+        from_params(CloudFilterConfig, {"crop.maxx": [1.0, 1.0, 2.0]})
 
 
 def _labels_of(cloud, points: np.ndarray) -> np.ndarray:
