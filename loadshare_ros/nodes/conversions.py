@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
@@ -213,9 +213,11 @@ def joint_trajectory_from_arrays(header, joint_names, times: np.ndarray, positio
     return msg
 
 
-# cloud_filter republishes the support plane with every cloud, its RANSAC noise included
+# cloud_filter republishes the support plane with every cloud, its RANSAC noise included, and
+# human_grasp_detector the human grasp (a moving mean of the last frames' estimates)
 PLANE_MOVED_DISTANCE = 0.01  # [m]
 PLANE_MOVED_ANGLE = math.radians(2.0)
+GRASP_MOVED_DISTANCE = 0.01  # [m], a third of the detector's error bound
 
 
 def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
@@ -233,3 +235,13 @@ def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
     n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
     angle = math.acos(float(np.clip(n0 @ n1, -1.0, 1.0)))
     return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
+
+
+def point_moved(kept: PointStamped | None, new: PointStamped, distance: float = GRASP_MOVED_DISTANCE) -> bool:
+    """Whether a point message (the human grasp) moved more than ``distance`` [m] from the one a
+    planner kept (or there is none, the frame changed, either is not finite): as ``plane_moved``."""
+    if kept is None or kept.header.frame_id != new.header.frame_id:
+        return True
+    p0, p1 = point_to_array(kept.point), point_to_array(new.point)
+    finite = np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))
+    return not finite or float(np.linalg.norm(p1 - p0)) > distance

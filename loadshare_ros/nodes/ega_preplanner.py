@@ -27,6 +27,7 @@ from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNo
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     plane_moved,
+    point_moved,
     point_to_array,
     pose_array_from_arrays,
     pose_to_arrays,
@@ -42,6 +43,7 @@ class EgaPreplanner(LoadshareNode):
         self._cloud: PointCloud2 | None = None
         self._plane_msg: PoseStamped | None = None  # the plane planned with (plane_moved)
         self._plane: tuple[np.ndarray, np.ndarray] | None = None  # its (point, normal)
+        self._human_msg: PointStamped | None = None  # the human grasp planned with (point_moved)
         self._human: np.ndarray | None = None
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
@@ -55,7 +57,7 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _reset(self, request, response):
-        self._cloud, self._plane_msg, self._plane, self._human = None, None, None, None
+        self._cloud, self._plane_msg, self._plane, self._human_msg, self._human = None, None, None, None, None
         response.success, response.message = True, "forgot the object cloud, support plane and human grasp"
         self.diagnostics.report(OK, "reset: waiting for object_cloud and support_plane")
         return response
@@ -79,7 +81,9 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _on_human(self, msg: PointStamped) -> None:
-        self._human = point_to_array(msg.point)
+        if not point_moved(self._human_msg, msg):
+            return
+        self._human_msg, self._human = msg, point_to_array(msg.point)
         self.replan()
 
     def replan(self) -> None:

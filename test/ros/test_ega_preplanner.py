@@ -119,24 +119,6 @@ def test_box_candidates_match_the_core(rig_and_node):
                                             for m in rig.markers), 5.0)
 
 
-def test_replans_only_when_the_support_plane_moves(rig_and_node):
-    # cloud_filter republishes the plane with every frame: its noise must not replan; steps that
-    # add up to a real move must (the plane planned with is kept, not the last one received)
-    rig, _ = rig_and_node
-    _, target, *_ = sim_object("box")
-    normal = target.plane[:3]
-    rig.send_plane(target.foot, normal, sec=20)
-    rig.send_cloud(target.points, sec=20)
-    rig.wait_result(20)
-    n = len(rig.grasps)
-    for step in range(1, 4):  # 3, 6, 9 mm: no replan
-        rig.send_plane(target.foot + 0.003 * step * normal, normal, sec=20)
-    spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)
-    assert len(rig.grasps) == n
-    rig.send_plane(target.foot + 0.012 * normal, normal, sec=20)  # 12 mm from the one planned with
-    assert spin_until(rig.node, lambda: len(rig.grasps) > n, 20.0)
-
-
 def test_human_grasp_removes_candidates(rig_and_node):
     rig, _ = rig_and_node
     scene, target, rot, origin = sim_object("box")
@@ -225,3 +207,46 @@ def test_reset_forgets_the_inputs(rig_and_node):
     rig.send_cloud(target.points, sec=30)  # no support plane since the reset
     assert len(rig.wait_result(30).poses) == 0
     assert "no support plane" in rig.last_diag().message
+
+
+def test_replans_only_when_the_support_plane_moves(rig_and_node):
+    # cloud_filter republishes the plane with every frame: its noise must not replan; steps that
+    # add up to a real move must (the plane planned with is kept, not the last one received)
+    rig, _ = rig_and_node  # after test_reset_forgets_the_inputs: no input kept
+    _, target, *_ = sim_object("box")
+    normal = target.plane[:3]
+    rig.send_plane(target.foot, normal, sec=20)
+    rig.send_cloud(target.points, sec=20)
+    rig.wait_result(20)
+    n = len(rig.grasps)
+    for step in range(1, 4):  # 3, 6, 9 mm: no replan
+        rig.send_plane(target.foot + 0.003 * step * normal, normal, sec=20)
+    spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)
+    assert len(rig.grasps) == n
+    rig.send_plane(target.foot + 0.012 * normal, normal, sec=20)  # 12 mm from the one planned with
+    assert spin_until(rig.node, lambda: len(rig.grasps) > n, 20.0)
+
+
+def test_replans_only_when_the_human_grasp_moves(rig_and_node):
+    # the detector re-reports the human grasp with every frame: millimetres of smoothing noise
+    # must not replan, a centimetre must
+    rig, _ = rig_and_node
+    scene, target, rot, origin = sim_object("box")
+    human = rot.T @ (scene.grasp_point - origin)
+
+    def send(point, sec):
+        msg = PointStamped(header=rig.header(sec))
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+        rig.human.publish(msg)
+
+    n = len(rig.grasps)
+    send(human, 30)
+    assert spin_until(rig.node, lambda: len(rig.grasps) > n, 20.0)
+    spin_until(rig.node, lambda: False, 0.3)
+    n = len(rig.grasps)
+    for step in range(1, 4):  # 3, 6, 9 mm from the grasp planned with
+        send(human + (0.003 * step, 0.0, 0.0), 30)
+    spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)
+    assert len(rig.grasps) == n
+    send(human + (0.012, 0.0, 0.0), 30)
+    assert spin_until(rig.node, lambda: len(rig.grasps) > n, 20.0)
