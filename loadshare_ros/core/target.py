@@ -12,17 +12,16 @@ textbook chain:
   then computed only where a voxel can lie above that plane (``voxels_above``), on the same grid:
   for a given plane the voxels above it are exactly the whole grid's, and most of the floor or
   table below is never voxelized;
-- the voxel grid first merges consecutive pixels of an image row that fall in the same voxel
-  (run-length encoding along the raster order: a 1 cm voxel spans several pixels of a row), so
-  only the runs — about a quarter of the points — are sorted; the centroids are the same;
+- the voxel grid sums the points per voxel key in a hash table (``_target.c``), and only the
+  occupied voxels are sorted by key; the centroids are those of numpy's bincount, to the bit;
 - the columns x, y, z are made contiguous once, every later pass runs on contiguous memory;
 - RANSAC scores every hypothesis at once on a random subsample and refines the best plane by
   least squares on its inliers;
 - the outlier filter and the clustering share one radius graph: the clustering's edges hold the
   nearest neighbours of almost every point, a kd-tree is queried only for the sparse rest. The
-  graph's pairs, each point's nearest edges and the components come from small C kernels
-  (``_neighbours.c``: a hash grid one radius wide over the voxel centroids, a union-find), which
-  give the same graph as a kd-tree's pair query in a tenth of its time.
+  graph's pairs, each point's nearest edges and the components come from the same C kernels
+  (a hash grid one radius wide over the voxel centroids, a union-find), which give the same
+  graph as a kd-tree's pair query in a tenth of its time.
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
-from loadshare_ros.core import _neighbours
+from loadshare_ros.core import _target
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
@@ -223,50 +222,29 @@ def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
     return np.stack([col.take(index) for col in cols], axis=1)
 
 
-def voxel_centroids(cols: list[np.ndarray], key: np.ndarray) -> np.ndarray:
-    """Centroids of the occupied voxels.
-
-    Consecutive points of one voxel (a row of an organized cloud crosses a voxel in several
-    pixels) are first merged into runs, so only the runs are sorted; any order gives the same
-    centroids.
+def voxel_centroids(cols: list[np.ndarray], key: np.ndarray, seed: np.ndarray | None = None) -> np.ndarray:
+    """Centroids of the occupied voxels (sums per key in a hash table: ``_target.c``).
 
     Args:
         cols: ``columns(xyz)`` of N points [m].
         key: (N,) voxel keys of ``crop_cells``, -1 for points to leave out.
+        seed: (N,) bool; only the voxels holding a seed point, with all their points. Default: all.
     Returns:
         (V, 3) float32 centroids, in the order of their voxel key.
     """
-    n = len(key)
-    change = np.empty(n, dtype=bool)
-    change[:1] = True
-    np.not_equal(key[1:], key[:-1], out=change[1:])
-    starts = np.flatnonzero(change)
-    run_keys = key.take(starts)
-    good = np.flatnonzero(run_keys >= 0)
-    if not len(good):
-        return np.zeros((0, 3), np.float32)
-    bits = int(len(starts)).bit_length()
-    if key.dtype == np.int32 and bits <= 32:
-        # sort (key, run) pairs packed in one int64: a plain sort, several times faster than argsort
-        packed = (run_keys.take(good).astype(np.int64) << bits) | good
+    seed = b"" if seed is None else np.ascontiguousarray(seed, dtype=bool)
+    keys, centroids = _target.voxel_centroids(*cols, key.astype(np.int64, copy=False), seed)
+    keys = np.frombuffer(keys, np.int64)
+    centroids = np.frombuffer(centroids, np.float32).reshape(-1, 3)
+    bits = len(keys).bit_length()
+    if len(keys) and keys.max() < 2 ** (63 - bits):
+        # sort (key, voxel) pairs packed in one int64: a plain sort, several times faster than argsort
+        packed = (keys << bits) | np.arange(len(keys))
         packed.sort()
-        order, sorted_keys = packed & ((1 << bits) - 1), packed >> bits
+        order = packed & ((1 << bits) - 1)
     else:
-        order = good.take(np.argsort(run_keys.take(good)))
-        sorted_keys = run_keys.take(order)
-    change = np.empty(len(order), dtype=bool)
-    change[0] = True
-    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=change[1:])
-    voxels = int(np.count_nonzero(change))
-    run_voxel = np.full(len(starts), voxels)  # the runs left out go to one extra bin
-    run_voxel[order] = np.cumsum(change) - 1
-    lengths = np.diff(starts, append=n)
-    point_voxel = np.repeat(run_voxel, lengths)
-    counts = np.bincount(run_voxel, weights=lengths, minlength=voxels + 1)[:voxels]
-    out = np.empty((voxels, 3), np.float32)
-    for axis, col in enumerate(cols):  # NaN only in the extra bin
-        out[:, axis] = np.bincount(point_voxel, weights=col, minlength=voxels + 1)[:voxels] / counts
-    return out
+        order = np.argsort(keys)
+    return centroids[order]
 
 
 def voxel_grid(points: np.ndarray, voxel_size: float, lo=None, hi=None) -> np.ndarray:
@@ -368,19 +346,22 @@ def voxels_above(cols: list[np.ndarray], inside: np.ndarray, height: np.ndarray,
     A voxel's points span at most ``voxel_size * (|nx| + |ny| + |nz|)`` along the normal, so
     all the points of such a voxel lie at least ``distance`` minus that span above the plane, and
     a voxel with a point lower than that has its centroid below ``distance``: only the points of
-    that band are voxelized.
+    that band are voxelized, and only the voxels holding a point at least ``distance`` high (the
+    mean of heights is at most their maximum).
 
     Args:
         cols: ``columns`` of N points [m]; inside: (N,) bool, the points to voxelize.
         height: (N,) ``heights`` of the points; plane: (4,) (n, d) with unit n.
         grid: the voxel grid of the points inside; distance: least height of a centroid [m].
     Returns:
-        (V, 3) float32 centroids above; the number of points voxelized; the number of voxels.
+        (V, 3) float32 centroids above; the number of points of the band; the number of voxels
+        computed (those holding a point at least ``distance`` high).
     """
     span = grid.voxel_size * float(np.abs(plane[:3]).sum())
     band = np.flatnonzero(inside & (height >= np.float32(distance - span)))
     band_cols = [col.take(band) for col in cols]
-    voxels = voxel_centroids(band_cols, grid.keys(band_cols))
+    # a centroid at least distance high needs a point at least that high (1 um for rounding)
+    voxels = voxel_centroids(band_cols, grid.keys(band_cols), height.take(band) >= distance - 1e-6)
     return (voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= distance],
             len(band), len(voxels))
 
@@ -409,7 +390,7 @@ def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
         ValueError: non-finite points, or points spanning more than 2^21 radii on an axis.
     """
     points = np.ascontiguousarray(points, dtype=np.float32)
-    first, second, distance = _neighbours.radius_pairs(points, float(radius))
+    first, second, distance = _target.radius_pairs(points, float(radius))
     pairs = np.stack([np.frombuffer(first, np.int32), np.frombuffer(second, np.int32)])
     return RadiusGraph(points, pairs, np.frombuffer(distance, np.float32))
 
@@ -427,7 +408,7 @@ def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
     n = len(graph.points)
     if k < 2 or n < 2:  # only the point itself
         return np.zeros(n)
-    sums, degree = _neighbours.nearest_sums(n, graph.pairs[0], graph.pairs[1], graph.distance, k - 1)
+    sums, degree = _target.nearest_sums(n, graph.pairs[0], graph.pairs[1], graph.distance, k - 1)
     near = np.frombuffer(sums) / k
     sparse = np.flatnonzero(np.frombuffer(degree, np.int32) < k - 1)
     if len(sparse):
@@ -465,7 +446,7 @@ def euclidean_clusters(graph: RadiusGraph, min_points: int, keep: np.ndarray | N
     """
     n = len(graph.points)
     keep = np.ones(n, dtype=bool) if keep is None else np.ascontiguousarray(keep, dtype=bool)
-    comp = np.frombuffer(_neighbours.components(graph.pairs[0], graph.pairs[1], keep), np.int32)
+    comp = np.frombuffer(_target.components(graph.pairs[0], graph.pairs[1], keep), np.int32)
     sizes = np.bincount(comp[keep], minlength=1)
     ranked = np.argsort(-sizes, kind="stable")
     rank = np.full(len(sizes), -1)

@@ -48,7 +48,7 @@ def test_colcon_build_and_ros2_run_qp_postplanner(tmp_path, ros_node):
 
     env = installed_env(tmp_path / "install")
     # colcon compiled cloud_filter's C kernels (the copy of the source tree has none built)
-    kernel = subprocess.run([sys.executable, "-c", "import loadshare_ros.core._neighbours as m; "
+    kernel = subprocess.run([sys.executable, "-c", "import loadshare_ros.core._target as m; "
                              "print(m.__file__)"], env=env, capture_output=True, text=True, cwd="/")
     assert kernel.returncode == 0, kernel.stderr
     assert Path(kernel.stdout.strip()).is_relative_to(tmp_path / "install")

@@ -95,6 +95,24 @@ def test_voxel_grid_matches_reference_in_any_order():
     np.testing.assert_allclose(np.sort(shuffled, axis=0), np.sort(ours, axis=0), atol=1e-6)
 
 
+def test_voxel_centroids_are_numpys_bincount_means_to_the_bit_and_seeds_select_voxels(clouds):
+    xyz = clouds["milk_cartoon_all_small_clorox.pcd"].xyz(finite=False).reshape(480, 640, 3)
+    cols = columns(xyz)
+    key, _ = crop_cells(cols, CONFIG.crop_min, CONFIG.crop_max, CONFIG.voxel_size)
+    inside = key >= 0
+    voxels, inverse = np.unique(key[inside], return_inverse=True)
+    counts = np.bincount(inverse)
+    ref = np.stack([np.bincount(inverse, weights=col[inside]) / counts for col in cols], axis=1)
+    np.testing.assert_array_equal(voxel_centroids(cols, key), ref.astype(np.float32))
+    seed = RNG.random(len(key)) < 0.01  # the voxels of 1% of the pixels, with all their points
+    held = np.isin(voxels, key[seed & inside])
+    np.testing.assert_array_equal(voxel_centroids(cols, key, seed), ref[held].astype(np.float32))
+    assert 0 < held.sum() < len(voxels)
+    assert voxel_centroids(cols, key, np.zeros(len(key), bool)).shape == (0, 3)
+    with pytest.raises(ValueError, match="seed"):
+        voxel_centroids(cols, key, seed[:-1])
+
+
 def test_organized_voxel_grid_matches_open3d(clouds):
     o3d = pytest.importorskip("open3d")
     xyz = clouds["milk_cartoon_all_small_clorox.pcd"].xyz(finite=False).reshape(480, 640, 3)
@@ -194,18 +212,18 @@ def test_radius_graph_rejects_what_its_grid_cannot_hold():
 
 
 def test_neighbour_kernels_check_their_edges():
-    from loadshare_ros.core import _neighbours
+    from loadshare_ros.core import _target
 
     first, second = np.array([0, 1], np.int32), np.array([1, 5], np.int32)
     dist = np.ones(2, np.float32)
     with pytest.raises(IndexError):
-        _neighbours.nearest_sums(3, first, second, dist, 2)
+        _target.nearest_sums(3, first, second, dist, 2)
     with pytest.raises(IndexError):
-        _neighbours.components(first, second, np.ones(3, bool))
+        _target.components(first, second, np.ones(3, bool))
     with pytest.raises(ValueError):
-        _neighbours.components(first, second[:1], np.ones(6, bool))
+        _target.components(first, second[:1], np.ones(6, bool))
     with pytest.raises(ValueError):
-        _neighbours.nearest_sums(6, first, second, dist[:1], 2)
+        _target.nearest_sums(6, first, second, dist[:1], 2)
 
 
 def test_outlier_mask_is_open3d_statistical_outlier_removal():

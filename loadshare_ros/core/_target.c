@@ -1,11 +1,12 @@
-/* The fixed-radius neighbour kernels of cloud_filter (core/target.py wraps and documents them).
+/* The C kernels of cloud_filter's chain (core/target.py wraps and documents them).
  *
- * Why C: after the voxel grid, the radius search shared by the outlier filter and the clustering
- * was the chain's largest cost (scipy's kd-tree pair query, ~4 ms of ~18 ms on a VGA frame), and
- * the selection of each point's nearest neighbours and the connected components took as much
- * again in numpy (sorts of every edge). The points are voxel centroids, at most one per voxel,
- * so a hash grid of cells one radius wide holds a handful of points per cell: every pair is found
- * by scanning each cell against itself and its 13 forward neighbours, once.
+ * Why C: in numpy the chain's largest costs were sorts: of the voxel keys of ~100,000 points
+ * (voxel grid), and of every edge of the radius graph (the nearest neighbours of the outlier
+ * filter, the connected components), on top of scipy's kd-tree pair query (~4 ms of ~18 ms on a
+ * VGA frame). Hash tables need no sort: the voxel sums accumulate per key, and since the points of
+ * the radius graph are voxel centroids, at most one per voxel, a hash grid of cells one radius
+ * wide holds a handful of points per cell: every pair is found by scanning each cell against
+ * itself and its 13 forward neighbours, once.
  *
  * Only Python's C API and its buffer protocol: no numpy headers, nothing to configure at build.
  */
@@ -179,6 +180,95 @@ done:
     return result;
 }
 
+/* The slot of ``key`` in an open-addressing table, inserted (as voxel ``*count``) if new. */
+static int32_t voxel_of(int64_t *slot_key, int32_t *slot_voxel, int bits, int64_t key, int64_t *keys,
+                        Py_ssize_t *count, int insert) {
+    uint64_t mask = ((uint64_t)1 << bits) - 1, s = slot_of(key, bits);
+    while (slot_voxel[s] >= 0 && slot_key[s] != key) s = (s + 1) & mask;
+    if (slot_voxel[s] < 0 && insert) {
+        slot_key[s] = key;
+        keys[*count] = key;
+        slot_voxel[s] = (int32_t)(*count)++;
+    }
+    return slot_voxel[s];
+}
+
+/* voxel_centroids(x, y, z, key, seed) -> (keys, centroids): float32 coordinate columns and int64
+ * voxel keys of N points (keys < 0 left out), and N bytes, nonzero for the seed points (b"": all
+ * are). The voxels holding a seed point, with the centroid of all their points: their keys in the
+ * order they first appear (int64 bytes), their centroids (float32 (V, 3) bytes). Each sum runs
+ * over the points in their order, in double, as numpy's bincount: the same centroids to the bit.
+ * The table is sized by the seeds: with few of them, it stays in cache while every point is
+ * looked up. */
+static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
+    Py_buffer col[3], key, seed;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*", &col[0], &col[1], &col[2], &key, &seed)) return NULL;
+    Py_ssize_t n = key.len / (Py_ssize_t)sizeof(int64_t), seeds = 0;
+    PyObject *result = NULL;
+    int64_t *slot_key = NULL, *keys = NULL;
+    int32_t *slot_voxel = NULL;
+    double *sums = NULL;
+    float *centroids = NULL;
+    if (key.len != n * (Py_ssize_t)sizeof(int64_t) || n >= INT32_MAX)
+        PyErr_SetString(PyExc_ValueError, "key must be an int64 buffer of fewer than 2^31 points");
+    else if (seed.len != 0 && seed.len != n)
+        PyErr_SetString(PyExc_ValueError, "seed must be empty or one byte per key");
+    for (int a = 0; a < 3 && !PyErr_Occurred(); a++)
+        if (col[a].len != n * (Py_ssize_t)sizeof(float))
+            PyErr_SetString(PyExc_ValueError, "x, y, z must be float32 buffers, one value per key");
+    if (PyErr_Occurred()) goto done;
+    const int64_t *k = key.buf;
+    const char *is_seed = seed.len ? seed.buf : NULL;
+    for (Py_ssize_t i = 0; i < n; i++) seeds += k[i] >= 0 && (!is_seed || is_seed[i]);
+    int bits = 4;
+    while (((Py_ssize_t)1 << bits) < 2 * seeds) bits++;
+    Py_ssize_t slots = (Py_ssize_t)1 << bits, voxels = 0, m = seeds ? seeds : 1;
+    slot_key = malloc(slots * sizeof(int64_t));
+    slot_voxel = malloc(slots * sizeof(int32_t));
+    keys = malloc(m * sizeof(int64_t));
+    sums = calloc(4 * m, sizeof(double)); /* x, y, z, count per voxel */
+    centroids = malloc(3 * m * sizeof(float));
+    if (!slot_key || !slot_voxel || !keys || !sums || !centroids) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    memset(slot_voxel, 0xff, slots * sizeof(int32_t));
+    for (Py_ssize_t i = 0; i < n; i++) /* the voxels: those of the seeds */
+        if (k[i] >= 0 && (!is_seed || is_seed[i]))
+            voxel_of(slot_key, slot_voxel, bits, k[i], keys, &voxels, 1);
+    const float *xyz[3] = {col[0].buf, col[1].buf, col[2].buf};
+    int64_t last_key = -1;
+    int32_t voxel = -1;
+    for (Py_ssize_t i = 0; i < n; i++) { /* their sums: every point of them */
+        if (k[i] < 0) continue;
+        if (k[i] != last_key) { /* a row of an organized cloud crosses a voxel in several pixels */
+            voxel = voxel_of(slot_key, slot_voxel, bits, k[i], keys, &voxels, 0);
+            last_key = k[i];
+        }
+        if (voxel < 0) continue;
+        double *sum = sums + 4 * (Py_ssize_t)voxel;
+        sum[0] += xyz[0][i];
+        sum[1] += xyz[1][i];
+        sum[2] += xyz[2][i];
+        sum[3] += 1.0;
+    }
+    for (Py_ssize_t v = 0; v < voxels; v++)
+        for (int a = 0; a < 3; a++) centroids[3 * v + a] = (float)(sums[4 * v + a] / sums[4 * v + 3]);
+    static const char none[1]; /* y# of a NULL pointer would give None, not b"" */
+    result = Py_BuildValue("(y#y#)", voxels ? (char *)keys : none, voxels * (Py_ssize_t)sizeof(int64_t),
+                           voxels ? (char *)centroids : none, 3 * voxels * (Py_ssize_t)sizeof(float));
+done:
+    free(slot_key);
+    free(slot_voxel);
+    free(keys);
+    free(sums);
+    free(centroids);
+    for (int a = 0; a < 3; a++) PyBuffer_Release(&col[a]);
+    PyBuffer_Release(&key);
+    PyBuffer_Release(&seed);
+    return result;
+}
+
 static int check_edges(Py_ssize_t n, const Py_buffer *first, const Py_buffer *second, Py_ssize_t edges) {
     if (first->len != second->len || (Py_ssize_t)(edges * sizeof(int32_t)) != first->len) {
         PyErr_SetString(PyExc_ValueError, "first and second must be int32 buffers of one length");
@@ -304,14 +394,15 @@ done:
 }
 
 static PyMethodDef methods[] = {
+    {"voxel_centroids", voxel_centroids, METH_VARARGS, "voxel_centroids(x, y, z, key, seed) -> (keys, centroids)"},
     {"radius_pairs", radius_pairs, METH_VARARGS, "radius_pairs(points, radius) -> (first, second, distance)"},
     {"nearest_sums", nearest_sums, METH_VARARGS, "nearest_sums(n, first, second, distance, m) -> (sums, degree)"},
     {"components", components, METH_VARARGS, "components(first, second, keep) -> labels"},
     {NULL, NULL, 0, NULL},
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_neighbours",
-                                    "Fixed-radius neighbour kernels of cloud_filter (see core/target.py).",
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_target",
+                                    "C kernels of cloud_filter's chain (see core/target.py).",
                                     -1, methods, NULL, NULL, NULL, NULL};
 
-PyMODINIT_FUNC PyInit__neighbours(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__target(void) { return PyModule_Create(&module); }
