@@ -2,8 +2,9 @@
 # The demo: plays bags/table_pose1 through the whole graph (five nodes, each in its own process),
 # prints the decision and writes demo_report.png (and demo_decision.json).
 #   ./scripts/run_demo.sh [loadshare_graph args]
-# The recording plays at 0.2x: cloud_filter does not keep up with 30 Hz on a 2-core machine yet
-# (README, "What is not done"), and the detector needs the object-alone frames.
+# The recording plays at 0.2x, as in the end-to-end tests: the replay is lossless while no node
+# falls 8 frames behind, which a slower or busier machine than the 2-core one of the README's
+# figures (every frame kept at 30 Hz) must not risk; the detector needs the object-alone frames.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 "$here/setup_env.sh"

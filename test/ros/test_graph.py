@@ -15,6 +15,7 @@ import yaml
 from conftest import ROOT, spin_until
 
 from loadshare_ros.demo import publish_scene
+from loadshare_ros.graph import node_command
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, launch_nodes
 
 TARGET = f"{NAMESPACE}/target_cloud"
@@ -27,6 +28,13 @@ def test_launch_file_starts_the_node_table():
     assert module.launch_nodes is launch_nodes
     assert [n["executable"] for n in launch_nodes()] == [n.executable for n in NODES]
     assert all(n["namespace"] == "/loadshare" for n in launch_nodes())
+    # the planners yield the CPU to the perception nodes, in the launch file as in loadshare_graph
+    prefixes = {n["executable"]: n["prefix"] for n in launch_nodes()}
+    assert prefixes == {"cloud_filter": None, "human_grasp_detector": None, "ega_preplanner": "nice -n 10",
+                        "qp_postplanner": "nice -n 10", "arm_executor": "nice -n 10"}
+    for entry in NODES:
+        command = node_command(entry, [], [])
+        assert (command[:3] == ["nice", "-n", "10"]) == (prefixes[entry.executable] is not None)
 
 
 def start_graph(*args: str) -> subprocess.Popen:
