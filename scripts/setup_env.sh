@@ -30,6 +30,6 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
   echo "$want" > "$stamp"
 fi
 
-# the fixed-radius neighbour kernels of cloud_filter (setup.py's ext_modules; colcon builds them too)
+# the C kernels of cloud_filter's chain (setup.py's ext_modules; colcon builds them too)
 (cd "$root" && "$venv/bin/python" setup.py -q build_ext --inplace --build-temp "$venv/.loadshare-build" \
   --build-lib "$venv/.loadshare-build" >/dev/null)

@@ -131,21 +131,24 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
     for (Py_ssize_t c = cells - 1; c > 0; c--) start[c] = start[c - 1];
     start[0] = 0;
     double r2 = radius * radius;
-    for (Py_ssize_t s = 0; s < slots; s++) {
+    int failed = 0;
+    /* the scan touches no Python object: other threads (a multi-threaded executor's) run meanwhile */
+    PyThreadState *thread = PyEval_SaveThread();
+    for (Py_ssize_t s = 0; s < slots && !failed; s++) {
         int32_t c = cell_of_slot[s];
         if (c < 0) continue;
         for (int dz = 0; dz <= 1; dz++)
             for (int dy = (dz ? -1 : 0); dy <= 1; dy++)
                 for (int dx = (dz || dy ? -1 : 0); dx <= 1; dx++) { /* itself and 13 forward */
                     int same = !dx && !dy && !dz;
-                    int64_t key = keys[s] + dx + ((int64_t)dy << AXIS_BITS) + ((int64_t)dz << (2 * AXIS_BITS));
+                    int64_t key = keys[s] + dx + dy * AXIS_CELLS + dz * AXIS_CELLS * AXIS_CELLS;
                     Py_ssize_t t = same ? s : find_slot(keys, cell_of_slot, bits, key);
                     if (t < 0) continue;
                     int32_t c2 = cell_of_slot[t];
                     Py_ssize_t a0 = start[c], a1 = start[c + 1], b1 = start[c2 + 1];
                     if (pairs_reserve(&out, (a1 - a0) * (b1 - start[c2])) < 0) {
-                        PyErr_NoMemory();
-                        goto done;
+                        failed = 1;
+                        break;
                     }
                     for (Py_ssize_t a = a0; a < a1; a++) {
                         const double *p = sorted + 3 * a;
@@ -161,6 +164,11 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
                         }
                     }
                 }
+    }
+    PyEval_RestoreThread(thread);
+    if (failed) {
+        PyErr_NoMemory();
+        goto done;
     }
     static const char none[1]; /* y# of a NULL pointer would give None, not b"" */
     result = Py_BuildValue("(y#y#y#)", out.size ? (char *)out.first : none, out.size * (Py_ssize_t)sizeof(int32_t),
@@ -233,6 +241,7 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
         goto done;
     }
     memset(slot_voxel, 0xff, slots * sizeof(int32_t));
+    PyThreadState *thread = PyEval_SaveThread(); /* no Python object below: other threads run */
     for (Py_ssize_t i = 0; i < n; i++) /* the voxels: those of the seeds */
         if (k[i] >= 0 && (!is_seed || is_seed[i]))
             voxel_of(slot_key, slot_voxel, bits, k[i], keys, &voxels, 1);
@@ -254,6 +263,7 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     }
     for (Py_ssize_t v = 0; v < voxels; v++)
         for (int a = 0; a < 3; a++) centroids[3 * v + a] = (float)(sums[4 * v + a] / sums[4 * v + 3]);
+    PyEval_RestoreThread(thread);
     static const char none[1]; /* y# of a NULL pointer would give None, not b"" */
     result = Py_BuildValue("(y#y#)", voxels ? (char *)keys : none, voxels * (Py_ssize_t)sizeof(int64_t),
                            voxels ? (char *)centroids : none, 3 * voxels * (Py_ssize_t)sizeof(float));
@@ -284,8 +294,8 @@ static int check_edges(Py_ssize_t n, const Py_buffer *first, const Py_buffer *se
 }
 
 /* nearest_sums(n, first, second, distance, m) -> (sums, degree): for each of the n points the sum
- * of the m smallest distances of its edges (float64 bytes) and its number of edges (int32 bytes);
- * the sum is that of the degree smallest where degree < m. */
+ * of the m smallest (finite) distances of its edges (float64 bytes) and its number of edges
+ * (int32 bytes); the sum is that of the degree smallest where degree < m. */
 static PyObject *nearest_sums(PyObject *self, PyObject *args) {
     Py_ssize_t n, m;
     Py_buffer first, second, dist;
@@ -293,8 +303,8 @@ static PyObject *nearest_sums(PyObject *self, PyObject *args) {
     PyObject *result = NULL, *sums = NULL, *degree = NULL;
     float *best = NULL;
     Py_ssize_t edges = first.len / (Py_ssize_t)sizeof(int32_t);
-    if (n < 0 || m < 1 || check_edges(n, &first, &second, edges) < 0) {
-        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "n must be >= 0 and m >= 1");
+    if (n < 0 || n >= INT32_MAX || m < 1 || m > 4096 || check_edges(n, &first, &second, edges) < 0) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "n must be in [0, 2^31) and m in [1, 4096]");
         goto done;
     }
     if (dist.len != edges * (Py_ssize_t)sizeof(float)) {

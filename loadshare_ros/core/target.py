@@ -36,6 +36,9 @@ from loadshare_ros.core import _target
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
+# beyond this many nearest neighbours, reading them from the radius graph's edges (k per edge)
+# costs more than the kd-tree, and few points have that many within the clustering tolerance
+MAX_GRAPH_NEIGHBOURS = 32
 
 
 class TargetError(ValueError):
@@ -360,8 +363,9 @@ def voxels_above(cols: list[np.ndarray], inside: np.ndarray, height: np.ndarray,
     span = grid.voxel_size * float(np.abs(plane[:3]).sum())
     band = np.flatnonzero(inside & (height >= np.float32(distance - span)))
     band_cols = [col.take(band) for col in cols]
-    # a centroid at least distance high needs a point at least that high (1 um for rounding)
-    voxels = voxel_centroids(band_cols, grid.keys(band_cols), height.take(band) >= distance - 1e-6)
+    # a centroid at least distance high needs a point at least that high (0.1 mm: float32
+    # heights of points 100 m away round by 10 um); the exact test is the centroids' below
+    voxels = voxel_centroids(band_cols, grid.keys(band_cols), height.take(band) >= distance - 1e-4)
     return (voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= distance],
             len(band), len(voxels))
 
@@ -387,9 +391,11 @@ def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
     (computed in float64 from the float32 coordinates).
 
     Raises:
-        ValueError: non-finite points, or points spanning more than 2^21 radii on an axis.
+        ValueError: not (N, 3), non-finite points, or points spanning about 2^21 radii on an axis.
     """
     points = np.ascontiguousarray(points, dtype=np.float32)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points must be (N, 3), not {points.shape}")
     first, second, distance = _target.radius_pairs(points, float(radius))
     pairs = np.stack([np.frombuffer(first, np.int32), np.frombuffer(second, np.int32)])
     return RadiusGraph(points, pairs, np.frombuffer(distance, np.float32))
@@ -408,9 +414,12 @@ def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
     n = len(graph.points)
     if k < 2 or n < 2:  # only the point itself
         return np.zeros(n)
-    sums, degree = _target.nearest_sums(n, graph.pairs[0], graph.pairs[1], graph.distance, k - 1)
-    near = np.frombuffer(sums) / k
-    sparse = np.flatnonzero(np.frombuffer(degree, np.int32) < k - 1)
+    if k - 1 <= MAX_GRAPH_NEIGHBOURS:
+        sums, degree = _target.nearest_sums(n, graph.pairs[0], graph.pairs[1], graph.distance, k - 1)
+        near = np.frombuffer(sums) / k
+        sparse = np.flatnonzero(np.frombuffer(degree, np.int32) < k - 1)
+    else:
+        near, sparse = np.zeros(n), np.arange(n)
     if len(sparse):
         tree = cKDTree(graph.points, balanced_tree=False, compact_nodes=False)
         dist, _ = tree.query(graph.points[sparse], k=min(k, n))

@@ -11,8 +11,8 @@ and 4 actuated hand joints), expected_wrench (frame_id ``grasp_frame``: robot_wr
 post-planner computes for ranked grasp #0, moved to the selected grasp's origin and expressed in
 its axes), /diagnostics with the rejections by reason. Nothing feasible: no output, an ERROR
 naming the reasons. The support plane, republished with every cloud, triggers a replan only
-when it moves. ``~/reset`` forgets every input and the selection. The planning is
-``loadshare_ros.core.arm``.
+when it moved 1 cm (2 deg) from the one planned with. ``~/reset`` forgets every input and the
+selection. The planning is ``loadshare_ros.core.arm``.
 """
 
 from __future__ import annotations

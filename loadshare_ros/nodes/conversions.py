@@ -222,17 +222,20 @@ GRASP_MOVED_DISTANCE = 0.01  # [m], a third of the detector's error bound
 
 def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
     """Whether a support_plane message moved beyond the tolerances from the one a planner kept
-    (or there is none, the frame changed, either is not finite). A planner keeps the plane it
-    planned with until one has moved: no replanning for noise, no drift by small steps, and its
-    result depends only on the sequence of planes, not on when they came between other inputs.
+    (or there is none, the frame changed, either is not finite or not a rotation). A planner
+    keeps the plane it planned with until one has moved: no replanning for noise, no drift by
+    small steps, and its result depends only on the sequence of planes it received, not on when
+    they came between its other inputs.
     """
     if kept is None or kept.header.frame_id != new.header.frame_id:
         return True
     (p0, q0), (p1, q1) = pose_to_arrays(kept.pose), pose_to_arrays(new.pose)
-    for p, q in ((p0, q0), (p1, q1)):
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-9):
-            return True
-    n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
+    try:
+        n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
+    except ValueError:  # not a rotation (zero, NaN, overflowing): the planner reports it
+        return True
+    if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))):
+        return True
     angle = math.acos(float(np.clip(n0 @ n1, -1.0, 1.0)))
     return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
 

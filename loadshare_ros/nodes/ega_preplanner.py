@@ -5,7 +5,8 @@ Inputs (reliable, transient local): object_cloud (PointCloud2, the object alone)
 cloud): grasp_candidates (PoseArray, the INTERFACES.md grasp convention), ~/markers
 (MarkerArray: face rectangles and candidate approach arrows) and /diagnostics with the counts of
 faces and of rejections by reason. The planning is ``loadshare_ros.core.grasps``; every input
-change replans. ``~/reset`` forgets the inputs.
+change replans, but the support plane and the human grasp (republished with every frame) only
+when they moved 1 cm (2 deg) from the ones planned with. ``~/reset`` forgets the inputs.
 """
 
 from __future__ import annotations

@@ -2,8 +2,9 @@
 
 Inputs (reliable, transient local): human_grasp, object_cog (PointStamped), grasp_candidates
 (PoseArray), support_plane (PoseStamped). It replans whenever one of them, or a parameter,
-changes. Outputs: ranked_grasps, ranked_costs, ranked_details, robot_wrench, human_wrench,
-markers, /diagnostics.
+changes; the support plane and the human grasp (republished with every frame) only when they
+moved 1 cm (2 deg) from the ones planned with. Outputs: ranked_grasps, ranked_costs,
+ranked_details, robot_wrench, human_wrench, markers, /diagnostics.
 """
 
 from __future__ import annotations

@@ -168,8 +168,9 @@ def test_replans_only_when_the_support_plane_moves(harness):
         return PoseStamped(header=header(), pose=pose_from_arrays(
             C[:3, :3] @ [0.0, 0.0, height] + C[:3, 3], matrix_to_quat(C[:3, :3])))
 
-    h.plane.publish(plane_at(0.002))  # cloud_filter's frame-to-frame noise: no replan
+    for height in (0.002, 0.005, 0.008):  # cloud_filter's frame-to-frame noise: no replan
+        h.plane.publish(plane_at(height))
     spin_until(h.node, lambda: len(h.traj) > n, 3.0)
     assert len(h.traj) == n
-    h.plane.publish(plane_at(0.05))  # the support really moved: replanned
+    h.plane.publish(plane_at(0.011))  # 3 mm from the last, 11 mm from the one planned with
     assert spin_until(h.node, lambda: len(h.traj) > n, 30)

@@ -130,6 +130,9 @@ def test_plane_moved_beyond_1_cm_or_2_degrees():
     nan = _plane(0.5)
     nan.pose.orientation.w = float("nan")
     assert plane_moved(kept, nan) and plane_moved(nan, kept)
+    huge = _plane(0.5)  # finite, but its norm overflows: not a rotation, and no exception
+    huge.pose.orientation.x = huge.pose.orientation.w = 1e200
+    assert plane_moved(kept, huge) and plane_moved(huge, kept)
 
 
 def test_point_moved_beyond_1_cm():

@@ -209,16 +209,25 @@ def test_reset_forgets_the_inputs(rig_and_node):
     assert "no support plane" in rig.last_diag().message
 
 
+def settled(rig, send) -> int:
+    """Send the inputs, wait until the node has planned with all of them (the topics arrive in
+    any order, each may replan) and published candidates, then a while longer; the number of
+    results then."""
+    n = len(rig.grasps)
+    send()
+    assert spin_until(rig.node, lambda: len(rig.grasps) > n and len(rig.grasps[-1].poses) > 0, 20.0)
+    spin_until(rig.node, lambda: False, 1.5)  # the replans of the other inputs (tens of ms each)
+    return len(rig.grasps)
+
+
 def test_replans_only_when_the_support_plane_moves(rig_and_node):
     # cloud_filter republishes the plane with every frame: its noise must not replan; steps that
     # add up to a real move must (the plane planned with is kept, not the last one received)
-    rig, _ = rig_and_node  # after test_reset_forgets_the_inputs: no input kept
+    rig, _ = rig_and_node
     _, target, *_ = sim_object("box")
     normal = target.plane[:3]
-    rig.send_plane(target.foot, normal, sec=20)
-    rig.send_cloud(target.points, sec=20)
-    rig.wait_result(20)
-    n = len(rig.grasps)
+    n = settled(rig, lambda: (rig.send_plane(target.foot, normal, sec=20),
+                              rig.send_cloud(target.points, sec=20)))
     for step in range(1, 4):  # 3, 6, 9 mm: no replan
         rig.send_plane(target.foot + 0.003 * step * normal, normal, sec=20)
     spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)
@@ -239,11 +248,8 @@ def test_replans_only_when_the_human_grasp_moves(rig_and_node):
         msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
         rig.human.publish(msg)
 
-    n = len(rig.grasps)
-    send(human, 30)
-    assert spin_until(rig.node, lambda: len(rig.grasps) > n, 20.0)
-    spin_until(rig.node, lambda: False, 0.3)
-    n = len(rig.grasps)
+    n = settled(rig, lambda: (rig.send_plane(target.foot, target.plane[:3], sec=21),
+                              rig.send_cloud(target.points, sec=21), send(human, 30)))
     for step in range(1, 4):  # 3, 6, 9 mm from the grasp planned with
         send(human + (0.003 * step, 0.0, 0.0), 30)
     spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)

@@ -109,6 +109,9 @@ def test_voxel_centroids_are_numpys_bincount_means_to_the_bit_and_seeds_select_v
     np.testing.assert_array_equal(voxel_centroids(cols, key, seed), ref[held].astype(np.float32))
     assert 0 < held.sum() < len(voxels)
     assert voxel_centroids(cols, key, np.zeros(len(key), bool)).shape == (0, 3)
+    # keys too large to pack with their index in one int64 (grids of 2^46 cells): argsort
+    huge = np.where(inside, key.astype(np.int64) * 2**30, -1)
+    np.testing.assert_array_equal(voxel_centroids(cols, huge), ref.astype(np.float32))
     with pytest.raises(ValueError, match="seed"):
         voxel_centroids(cols, key, seed[:-1])
 
@@ -209,6 +212,8 @@ def test_radius_graph_rejects_what_its_grid_cannot_hold():
         radius_graph(pts, 0.0)
     with pytest.raises(ValueError, match="2\\^21"):
         radius_graph(np.array([[0, 0, 0], [100, 0, 0]], np.float32), 1e-5)
+    with pytest.raises(ValueError, match="\\(N, 3\\)"):
+        radius_graph(pts[:, :2], 0.02)
 
 
 def test_neighbour_kernels_check_their_edges():
@@ -224,6 +229,17 @@ def test_neighbour_kernels_check_their_edges():
         _target.components(first, second[:1], np.ones(6, bool))
     with pytest.raises(ValueError):
         _target.nearest_sums(6, first, second, dist[:1], 2)
+    with pytest.raises(ValueError, match="2\\^31"):  # sizes that would overflow the allocations
+        _target.nearest_sums(2**62, b"", b"", b"", 1)
+    with pytest.raises(ValueError, match="4096"):
+        _target.nearest_sums(6, first, second, dist, 2**40)
+
+
+def test_mean_knn_distance_beyond_the_graphs_neighbours_is_the_trees():
+    pts = RNG.normal(0, 0.02, (600, 3)).astype(np.float32)
+    full = np.sort(np.linalg.norm(pts[:, None].astype(float) - pts[None], axis=2), axis=1)
+    np.testing.assert_allclose(mean_knn_distance(radius_graph(pts, 0.02), 100), full[:, :100].mean(axis=1),
+                               atol=1e-7)
 
 
 def test_outlier_mask_is_open3d_statistical_outlier_removal():
@@ -354,6 +370,31 @@ def test_real_cloud_support_and_target(clouds, name):
     assert np.all(extent > 0.05) and np.all(extent < 0.7), extent  # object-sized
     height = target.points @ normal + target.plane[3]
     assert height.min() < 0.05  # it stands on the support
+
+
+@pytest.mark.parametrize("range_m", [10.0, 30.0, 90.0])
+def test_voxels_above_are_exact_for_centroids_at_the_cut_far_away(range_m):
+    # a layer of points within 1 um of the cut height under the default plane.up, range_m ahead:
+    # their float32 heights round by up to ~ulp(range), so a centroid can be above the cut while
+    # its points compute below it; the seeds' margin must keep every such voxel
+    rng = np.random.default_rng(5)
+    n, distance = 20000, 0.015
+    normal = np.array([0.0, -0.866, -0.5]) / np.linalg.norm([0.0, -0.866, -0.5])
+    on_plane = np.array([0.0, 0.0, range_m])
+    plane = np.append(normal, -normal @ on_plane)
+    across = np.cross(normal, [1.0, 0.0, 0.0])
+    offsets = rng.uniform(-0.3, 0.3, (n, 2))
+    xyz = (on_plane + offsets[:, :1] * [1.0, 0.0, 0.0] + offsets[:, 1:] * across
+           + (distance + rng.uniform(-1e-6, 1e-6, (n, 1))) * normal).astype(np.float32)
+    lo, hi = (-1.0, -60.0, 0.3), (1.0, 60.0, 100.0)
+    cols = columns(xyz)
+    inside = in_box(cols, lo, hi)
+    grid = VoxelGrid.over(cols, inside, hi, 0.01)
+    above, *_ = voxels_above(cols, inside, heights(cols, plane), plane, grid, distance)
+    every = voxel_centroids(cols, np.where(inside, grid.keys(cols), -1))
+    want = every[every @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= distance]
+    assert len(want) > 100
+    np.testing.assert_array_equal(above, want)
 
 
 def test_office1_with_its_cell_finds_the_floor_and_the_chair(clouds):
