@@ -81,12 +81,16 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         PointCloud2, "/loadshare/target_cloud",
         lambda m: received.setdefault(stamp_ns(m.header.stamp), time.perf_counter()), SENSOR_QOS)
     filter_counts: dict[str, int] = {}  # cloud_filter's own counters (/diagnostics)
+    filter_ms: list[tuple[float, float]] = []  # its callback per target: (whole, publishing) [ms]
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name.endswith("/cloud_filter"):
-                filter_counts.update({kv.key: int(kv.value) for kv in status.values
-                                      if kv.key.startswith("count.")})
+                values = {kv.key: kv.value for kv in status.values}
+                filter_counts.update({k: int(v) for k, v in values.items() if k.startswith("count.")})
+                if "ms.publish" in values:
+                    ms = [float(values[k]) for k in ("ms.convert", "ms.total", "ms.publish")]
+                    filter_ms.append((sum(ms), ms[2]))
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
     for topic, msg_type in (("ranked_grasps", PoseArray), ("joint_trajectory", JointTrajectory)):
@@ -126,6 +130,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         missed = [i for i, s in enumerate(sent) if s not in received]
         return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
                 "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0),
+                "filter_ms": filter_ms,
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
         executor.shutdown()
@@ -162,6 +167,9 @@ def main() -> None:
     print("frames dropped per run (index in the bag): " + "; ".join(str(r["missed"]) for r in runs))
     print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
           "replaced in its queue of 1 while it was busy, or lost in transport)")
+    print("cloud_filter's slowest callback per run (publishing in it) [ms]: " + "; ".join(
+        "{:.0f} ({:.0f}) at target {}".format(*max(r["filter_ms"]), r["filter_ms"].index(max(r["filter_ms"])))
+        for r in runs if r["filter_ms"]))
     for key in ("ranked_grasps_ms", "joint_trajectory_ms"):
         values = [r[key] for r in runs if key in r]
         label = key[:-3]
