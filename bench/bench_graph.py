@@ -50,6 +50,17 @@ def cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+WARMUP = 5  # frames published before the measured ones
+
+
+def restamped(data: bytes, seconds: float) -> bytes:
+    """A serialized message with its header stamp moved by ``seconds``."""
+    stamp = cdr_stamp_ns(data) + round(seconds * 1e9)
+    out = bytearray(data)
+    struct.pack_into("<iI", out, 4, stamp // 1_000_000_000, stamp % 1_000_000_000)
+    return bytes(out)
+
+
 def cpu_seconds(procs: Processes) -> dict[str, float]:
     """CPU time (user + system) each node process has used so far [s]."""
     return {name: sum(psutil.Process(proc.pid).cpu_times()[:2]) for name, proc in procs.procs}
@@ -109,6 +120,13 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
                     name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
             time.sleep(0.1)
         wait_idle(procs, timeout=60)  # every node up, matched and done starting
+        # the first frames of a new connection can be lost, to an idle listener as well, while the
+        # transport sets up: a live camera has streamed long before; warm it up with the first
+        # frame, stamped earlier (the object alone, so the detector only sees it a little longer)
+        for i in range(WARMUP, 0, -1):
+            pub.publish(restamped(frames[0], -i / 30.0))
+            time.sleep(1.0 / 30.0)
+        time.sleep(0.3)
         sent: dict[int, float] = {}
         cpu_before = cpu_seconds(procs)
         period = 1.0 / (30.0 * rate)
@@ -129,7 +147,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
         missed = [i for i, s in enumerate(sent) if s not in received]
         return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
-                "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0),
+                "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0) - WARMUP,
                 "filter_ms": filter_ms,
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
