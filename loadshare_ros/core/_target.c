@@ -48,13 +48,12 @@ static uint64_t slot_of(int64_t key, int bits) {
     return ((uint64_t)key * 0x9E3779B97F4A7C15ull) >> (64 - bits);
 }
 
-/* The slot of cell ``key`` in the hash table, or -1 if no point is in it. */
-static Py_ssize_t find_slot(const int64_t *keys, const int32_t *cell_of_slot, int bits, int64_t key) {
-    uint64_t mask = ((uint64_t)1 << bits) - 1;
-    for (uint64_t s = slot_of(key, bits);; s = (s + 1) & mask) {
-        if (cell_of_slot[s] < 0) return -1;
-        if (keys[s] == key) return (Py_ssize_t)s;
-    }
+/* Open addressing with linear probing: the slot holding ``key`` in a table of 2^bits slots, or
+ * the empty one (value < 0) where it goes. Every table here is at most half full: probing ends. */
+static uint64_t probe(const int64_t *slot_key, const int32_t *value, int bits, int64_t key) {
+    uint64_t mask = ((uint64_t)1 << bits) - 1, s = slot_of(key, bits);
+    while (value[s] >= 0 && slot_key[s] != key) s = (s + 1) & mask;
+    return s;
 }
 
 /* radius_pairs(points, radius) -> (first, second, distance): float32 (N, 3) C-contiguous points;
@@ -107,13 +106,11 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
      * the pair scan then reads each cell's coordinates contiguously */
     memset(cell_of_slot, 0xff, slots * sizeof(int32_t));
     memset(start, 0, (m + 1) * sizeof(int32_t));
-    uint64_t mask = (uint64_t)slots - 1;
     for (Py_ssize_t i = 0; i < n; i++) {
         int64_t key = 0;
         for (int a = 2; a >= 0; a--)
             key = (key << AXIS_BITS) | ((int64_t)floor((xyz[3 * i + a] - lo[a]) / radius) + 1);
-        uint64_t s = slot_of(key, bits);
-        while (cell_of_slot[s] >= 0 && keys[s] != key) s = (s + 1) & mask;
+        uint64_t s = probe(keys, cell_of_slot, bits, key);
         if (cell_of_slot[s] < 0) {
             keys[s] = key;
             cell_of_slot[s] = (int32_t)cells++;
@@ -142,8 +139,8 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
                 for (int dx = (dz || dy ? -1 : 0); dx <= 1; dx++) { /* itself and 13 forward */
                     int same = !dx && !dy && !dz;
                     int64_t key = keys[s] + dx + dy * AXIS_CELLS + dz * AXIS_CELLS * AXIS_CELLS;
-                    Py_ssize_t t = same ? s : find_slot(keys, cell_of_slot, bits, key);
-                    if (t < 0) continue;
+                    uint64_t t = same ? (uint64_t)s : probe(keys, cell_of_slot, bits, key);
+                    if (cell_of_slot[t] < 0) continue;
                     int32_t c2 = cell_of_slot[t];
                     Py_ssize_t a0 = start[c], a1 = start[c + 1], b1 = start[c2 + 1];
                     if (pairs_reserve(&out, (a1 - a0) * (b1 - start[c2])) < 0) {
@@ -188,19 +185,6 @@ done:
     return result;
 }
 
-/* The slot of ``key`` in an open-addressing table, inserted (as voxel ``*count``) if new. */
-static int32_t voxel_of(int64_t *slot_key, int32_t *slot_voxel, int bits, int64_t key, int64_t *keys,
-                        Py_ssize_t *count, int insert) {
-    uint64_t mask = ((uint64_t)1 << bits) - 1, s = slot_of(key, bits);
-    while (slot_voxel[s] >= 0 && slot_key[s] != key) s = (s + 1) & mask;
-    if (slot_voxel[s] < 0 && insert) {
-        slot_key[s] = key;
-        keys[*count] = key;
-        slot_voxel[s] = (int32_t)(*count)++;
-    }
-    return slot_voxel[s];
-}
-
 /* voxel_centroids(x, y, z, key, seed) -> (keys, centroids): float32 coordinate columns and int64
  * voxel keys of N points (keys < 0 left out), and N bytes, nonzero for the seed points (b"": all
  * are). The voxels holding a seed point, with the centroid of all their points: their keys in the
@@ -242,16 +226,21 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     }
     memset(slot_voxel, 0xff, slots * sizeof(int32_t));
     PyThreadState *thread = PyEval_SaveThread(); /* no Python object below: other threads run */
-    for (Py_ssize_t i = 0; i < n; i++) /* the voxels: those of the seeds */
-        if (k[i] >= 0 && (!is_seed || is_seed[i]))
-            voxel_of(slot_key, slot_voxel, bits, k[i], keys, &voxels, 1);
+    for (Py_ssize_t i = 0; i < n; i++) { /* the voxels: those of the seeds */
+        if (k[i] < 0 || (is_seed && !is_seed[i])) continue;
+        uint64_t s = probe(slot_key, slot_voxel, bits, k[i]);
+        if (slot_voxel[s] < 0) {
+            slot_key[s] = keys[voxels] = k[i];
+            slot_voxel[s] = (int32_t)voxels++;
+        }
+    }
     const float *xyz[3] = {col[0].buf, col[1].buf, col[2].buf};
     int64_t last_key = -1;
     int32_t voxel = -1;
     for (Py_ssize_t i = 0; i < n; i++) { /* their sums: every point of them */
         if (k[i] < 0) continue;
         if (k[i] != last_key) { /* a row of an organized cloud crosses a voxel in several pixels */
-            voxel = voxel_of(slot_key, slot_voxel, bits, k[i], keys, &voxels, 0);
+            voxel = slot_voxel[probe(slot_key, slot_voxel, bits, k[i])];
             last_key = k[i];
         }
         if (voxel < 0) continue;
