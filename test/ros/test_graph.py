@@ -29,12 +29,15 @@ def test_launch_file_starts_the_node_table():
     assert [n["executable"] for n in launch_nodes()] == [n.executable for n in NODES]
     assert all(n["namespace"] == "/loadshare" for n in launch_nodes())
     # the planners yield the CPU to the perception nodes, in the launch file as in loadshare_graph
+    # and every node with single-threaded numpy
+    env = "env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1"
     prefixes = {n["executable"]: n["prefix"] for n in launch_nodes()}
-    assert prefixes == {"cloud_filter": None, "human_grasp_detector": None, "ega_preplanner": "nice -n 10",
-                        "qp_postplanner": "nice -n 10", "arm_executor": "nice -n 10"}
+    niced = f"{env} nice -n 10"
+    assert prefixes == {"cloud_filter": env, "human_grasp_detector": env, "ega_preplanner": niced,
+                        "qp_postplanner": niced, "arm_executor": niced}
     for entry in NODES:
         command = node_command(entry, [], [])
-        assert (command[:3] == ["nice", "-n", "10"]) == (prefixes[entry.executable] is not None)
+        assert " ".join(command).startswith(prefixes[entry.executable] + " " + sys.executable)
 
 
 def start_graph(*args: str) -> subprocess.Popen:
