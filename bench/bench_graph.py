@@ -1,8 +1,9 @@
 """Latency of the whole graph: a VGA recording published at 30 Hz into the five nodes, each in
 its own process over Fast DDS shared memory.
 
-Per frame: the time from a cloud's publication to the ``target_cloud`` cloud_filter made of it
-(matched by header stamp), p50 and p95, and the frames that produced none (dropped). Then the time
+After every node has started and the connection is warmed up (``WARMUP`` frames), per frame:
+the time from a cloud's publication to the ``target_cloud`` cloud_filter made of it (matched by
+header stamp), p50 and p95, and the frames that produced none (dropped). Then the time
 from the first frame in which the hand is on the object (ground truth) to ``ranked_grasps`` and
 to ``joint_trajectory``. Targets (issue 7): cloud_filter keeps up with 30 Hz without dropping;
 ranking and trajectory within 300 ms of the grasp being stable.
