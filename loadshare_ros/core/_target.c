@@ -48,11 +48,35 @@ static uint64_t slot_of(int64_t key, int bits) {
     return ((uint64_t)key * 0x9E3779B97F4A7C15ull) >> (64 - bits);
 }
 
-/* Open addressing with linear probing: the slot holding ``key`` in a table of 2^bits slots, or
- * the empty one (value < 0) where it goes. Every table here is at most half full: probing ends. */
-static uint64_t probe(const int64_t *slot_key, const int32_t *value, int bits, int64_t key) {
-    uint64_t mask = ((uint64_t)1 << bits) - 1, s = slot_of(key, bits);
-    while (value[s] >= 0 && slot_key[s] != key) s = (s + 1) & mask;
+/* A hash table from int64 keys to int32 values (-1: an empty slot), open addressing with linear
+ * probing, sized at least twice its entries so probing ends. */
+typedef struct {
+    int64_t *key;
+    int32_t *value;
+    int bits;
+    Py_ssize_t slots;
+} Table;
+
+static int table_init(Table *t, Py_ssize_t entries) { /* 0, or -1 out of memory */
+    t->bits = 4;
+    while (((Py_ssize_t)1 << t->bits) < 2 * entries) t->bits++;
+    t->slots = (Py_ssize_t)1 << t->bits;
+    t->key = malloc(t->slots * sizeof(int64_t));
+    t->value = malloc(t->slots * sizeof(int32_t));
+    if (!t->key || !t->value) return -1;
+    memset(t->value, 0xff, t->slots * sizeof(int32_t));
+    return 0;
+}
+
+static void table_free(Table *t) {
+    free(t->key);
+    free(t->value);
+}
+
+/* The slot holding ``key``, or the empty one where it goes. */
+static uint64_t probe(const Table *t, int64_t key) {
+    uint64_t mask = ((uint64_t)1 << t->bits) - 1, s = slot_of(key, t->bits);
+    while (t->value[s] >= 0 && t->key[s] != key) s = (s + 1) & mask;
     return s;
 }
 
@@ -65,12 +89,12 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
     const float *xyz = buf.buf;
     Py_ssize_t n = buf.len / (3 * (Py_ssize_t)sizeof(float));
     PyObject *result = NULL;
-    int64_t *keys = NULL;
-    int32_t *cell_of_slot = NULL, *slot = NULL, *start = NULL, *index = NULL;
+    Table grid = {0}; /* cell key -> cell number */
+    int32_t *slot = NULL, *start = NULL, *index = NULL;
     double *sorted = NULL;
     Pairs out = {0};
-    if (!(radius > 0.0) || n >= INT32_MAX) {
-        PyErr_SetString(PyExc_ValueError, "radius must be > 0 and the points fewer than 2^31");
+    if (!(radius > 0.0) || n >= ((Py_ssize_t)1 << 30)) { /* slot numbers < 2^31 fit an int32 */
+        PyErr_SetString(PyExc_ValueError, "radius must be > 0 and the points fewer than 2^30");
         goto done;
     }
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
@@ -89,38 +113,34 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
             PyErr_SetString(PyExc_ValueError, "the points span more than 2^21 - 3 radii on an axis");
             goto done;
         }
-    int bits = 4;
-    while (((Py_ssize_t)1 << bits) < 2 * n) bits++;
-    Py_ssize_t slots = (Py_ssize_t)1 << bits, cells = 0, m = n ? n : 1;
-    keys = malloc(slots * sizeof(int64_t));
-    cell_of_slot = malloc(slots * sizeof(int32_t));
+    Py_ssize_t cells = 0, m = n ? n : 1;
+    int no_table = table_init(&grid, n);
     slot = malloc(m * sizeof(int32_t));
     start = malloc((m + 1) * sizeof(int32_t));
     index = malloc(m * sizeof(int32_t));
     sorted = malloc(3 * m * sizeof(double));
-    if (!keys || !cell_of_slot || !slot || !start || !index || !sorted) {
+    if (no_table || !slot || !start || !index || !sorted) {
         PyErr_NoMemory();
         goto done;
     }
     /* hash the cells, count their points, then copy the points in cell order (a counting sort):
      * the pair scan then reads each cell's coordinates contiguously */
-    memset(cell_of_slot, 0xff, slots * sizeof(int32_t));
     memset(start, 0, (m + 1) * sizeof(int32_t));
     for (Py_ssize_t i = 0; i < n; i++) {
         int64_t key = 0;
         for (int a = 2; a >= 0; a--)
             key = (key << AXIS_BITS) | ((int64_t)floor((xyz[3 * i + a] - lo[a]) / radius) + 1);
-        uint64_t s = probe(keys, cell_of_slot, bits, key);
-        if (cell_of_slot[s] < 0) {
-            keys[s] = key;
-            cell_of_slot[s] = (int32_t)cells++;
+        uint64_t s = probe(&grid, key);
+        if (grid.value[s] < 0) {
+            grid.key[s] = key;
+            grid.value[s] = (int32_t)cells++;
         }
         slot[i] = (int32_t)s;
-        start[cell_of_slot[s] + 1]++;
+        start[grid.value[s] + 1]++;
     }
     for (Py_ssize_t c = 0; c < cells; c++) start[c + 1] += start[c];
     for (Py_ssize_t i = 0; i < n; i++) { /* in index order within each cell */
-        int32_t at = start[cell_of_slot[slot[i]]]++;
+        int32_t at = start[grid.value[slot[i]]]++;
         index[at] = (int32_t)i;
         for (int a = 0; a < 3; a++) sorted[3 * at + a] = xyz[3 * i + a];
     }
@@ -131,17 +151,17 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
     int failed = 0;
     /* the scan touches no Python object: other threads (a multi-threaded executor's) run meanwhile */
     PyThreadState *thread = PyEval_SaveThread();
-    for (Py_ssize_t s = 0; s < slots && !failed; s++) {
-        int32_t c = cell_of_slot[s];
+    for (Py_ssize_t s = 0; s < grid.slots && !failed; s++) {
+        int32_t c = grid.value[s];
         if (c < 0) continue;
         for (int dz = 0; dz <= 1; dz++)
             for (int dy = (dz ? -1 : 0); dy <= 1; dy++)
                 for (int dx = (dz || dy ? -1 : 0); dx <= 1; dx++) { /* itself and 13 forward */
                     int same = !dx && !dy && !dz;
-                    int64_t key = keys[s] + dx + dy * AXIS_CELLS + dz * AXIS_CELLS * AXIS_CELLS;
-                    uint64_t t = same ? (uint64_t)s : probe(keys, cell_of_slot, bits, key);
-                    if (cell_of_slot[t] < 0) continue;
-                    int32_t c2 = cell_of_slot[t];
+                    int64_t key = grid.key[s] + dx + dy * AXIS_CELLS + dz * AXIS_CELLS * AXIS_CELLS;
+                    uint64_t t = same ? (uint64_t)s : probe(&grid, key);
+                    if (grid.value[t] < 0) continue;
+                    int32_t c2 = grid.value[t];
                     Py_ssize_t a0 = start[c], a1 = start[c + 1], b1 = start[c2 + 1];
                     if (pairs_reserve(&out, (a1 - a0) * (b1 - start[c2])) < 0) {
                         failed = 1;
@@ -172,8 +192,7 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
                            out.size ? (char *)out.second : none, out.size * (Py_ssize_t)sizeof(int32_t),
                            out.size ? (char *)out.distance : none, out.size * (Py_ssize_t)sizeof(float));
 done:
-    free(keys);
-    free(cell_of_slot);
+    table_free(&grid);
     free(slot);
     free(start);
     free(index);
@@ -197,8 +216,8 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "y*y*y*y*y*", &col[0], &col[1], &col[2], &key, &seed)) return NULL;
     Py_ssize_t n = key.len / (Py_ssize_t)sizeof(int64_t), seeds = 0;
     PyObject *result = NULL;
-    int64_t *slot_key = NULL, *keys = NULL;
-    int32_t *slot_voxel = NULL;
+    Table table = {0}; /* voxel key -> voxel number */
+    int64_t *keys = NULL;
     double *sums = NULL;
     float *centroids = NULL;
     if (key.len != n * (Py_ssize_t)sizeof(int64_t) || n >= INT32_MAX)
@@ -212,26 +231,22 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     const int64_t *k = key.buf;
     const char *is_seed = seed.len ? seed.buf : NULL;
     for (Py_ssize_t i = 0; i < n; i++) seeds += k[i] >= 0 && (!is_seed || is_seed[i]);
-    int bits = 4;
-    while (((Py_ssize_t)1 << bits) < 2 * seeds) bits++;
-    Py_ssize_t slots = (Py_ssize_t)1 << bits, voxels = 0, m = seeds ? seeds : 1;
-    slot_key = malloc(slots * sizeof(int64_t));
-    slot_voxel = malloc(slots * sizeof(int32_t));
+    Py_ssize_t voxels = 0, m = seeds ? seeds : 1;
+    int no_table = table_init(&table, seeds);
     keys = malloc(m * sizeof(int64_t));
     sums = calloc(4 * m, sizeof(double)); /* x, y, z, count per voxel */
     centroids = malloc(3 * m * sizeof(float));
-    if (!slot_key || !slot_voxel || !keys || !sums || !centroids) {
+    if (no_table || !keys || !sums || !centroids) {
         PyErr_NoMemory();
         goto done;
     }
-    memset(slot_voxel, 0xff, slots * sizeof(int32_t));
     PyThreadState *thread = PyEval_SaveThread(); /* no Python object below: other threads run */
     for (Py_ssize_t i = 0; i < n; i++) { /* the voxels: those of the seeds */
         if (k[i] < 0 || (is_seed && !is_seed[i])) continue;
-        uint64_t s = probe(slot_key, slot_voxel, bits, k[i]);
-        if (slot_voxel[s] < 0) {
-            slot_key[s] = keys[voxels] = k[i];
-            slot_voxel[s] = (int32_t)voxels++;
+        uint64_t s = probe(&table, k[i]);
+        if (table.value[s] < 0) {
+            table.key[s] = keys[voxels] = k[i];
+            table.value[s] = (int32_t)voxels++;
         }
     }
     const float *xyz[3] = {col[0].buf, col[1].buf, col[2].buf};
@@ -240,7 +255,7 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     for (Py_ssize_t i = 0; i < n; i++) { /* their sums: every point of them */
         if (k[i] < 0) continue;
         if (k[i] != last_key) { /* a row of an organized cloud crosses a voxel in several pixels */
-            voxel = slot_voxel[probe(slot_key, slot_voxel, bits, k[i])];
+            voxel = table.value[probe(&table, k[i])];
             last_key = k[i];
         }
         if (voxel < 0) continue;
@@ -257,8 +272,7 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     result = Py_BuildValue("(y#y#)", voxels ? (char *)keys : none, voxels * (Py_ssize_t)sizeof(int64_t),
                            voxels ? (char *)centroids : none, 3 * voxels * (Py_ssize_t)sizeof(float));
 done:
-    free(slot_key);
-    free(slot_voxel);
+    table_free(&table);
     free(keys);
     free(sums);
     free(centroids);
