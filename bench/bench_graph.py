@@ -63,8 +63,15 @@ def restamped(data: bytes, seconds: float) -> bytes:
 
 
 def cpu_seconds(procs: Processes) -> dict[str, float]:
-    """CPU time (user + system) each node process has used so far [s]."""
-    return {name: sum(psutil.Process(proc.pid).cpu_times()[:2]) for name, proc in procs.procs}
+    """CPU time (user + system) each node process has used so far [s].
+
+    Raises:
+        SystemExit: a node has died (its exit code and the end of its log).
+    """
+    try:
+        return {name: sum(psutil.Process(proc.pid).cpu_times()[:2]) for name, proc in procs.procs}
+    except psutil.NoSuchProcess:
+        raise SystemExit(f"a node died: {procs.exited()}") from None
 
 
 def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float = 0.05) -> float:
