@@ -42,11 +42,11 @@ from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, LoadshareNode, ru
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     joint_trajectory_from_arrays,
-    plane_moved,
     point_to_array,
     pose_array_to_arrays,
     pose_from_arrays,
     pose_to_arrays,
+    replans,
     wrench_from_arrays,
 )
 
@@ -70,7 +70,7 @@ class ArmExecutor(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            if topic == "support_plane" and not plane_moved(self._inputs.get(topic), msg):
+            if not replans(topic, self._inputs.get(topic), msg):
                 return
             self._inputs[topic] = msg
             if topic == "robot_wrench":

@@ -240,6 +240,14 @@ def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
     return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
 
 
+def replans(topic: str, kept, new) -> bool:
+    """Whether a planner's new input message on ``topic`` replaces the one it ``kept`` (None: none
+    yet) and replans: always, but for the topics republished with every frame (support_plane,
+    human_grasp), only once they moved (``plane_moved``, ``point_moved``)."""
+    moved = {"support_plane": plane_moved, "human_grasp": point_moved}.get(topic)
+    return moved is None or moved(kept, new)
+
+
 def point_moved(kept: PointStamped | None, new: PointStamped, distance: float = GRASP_MOVED_DISTANCE) -> bool:
     """Whether a point message (the human grasp) moved more than ``distance`` [m] from the one a
     planner kept (or there is none, the frame changed, either is not finite): as ``plane_moved``."""

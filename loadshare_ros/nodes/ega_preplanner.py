@@ -45,7 +45,6 @@ class EgaPreplanner(LoadshareNode):
         self._plane_msg: PoseStamped | None = None  # the plane planned with (plane_moved)
         self._plane: tuple[np.ndarray, np.ndarray] | None = None  # its (point, normal)
         self._human_msg: PointStamped | None = None  # the human grasp planned with (point_moved)
-        self._human: np.ndarray | None = None
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
@@ -58,7 +57,7 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _reset(self, request, response):
-        self._cloud, self._plane_msg, self._plane, self._human_msg, self._human = None, None, None, None, None
+        self._cloud, self._plane_msg, self._plane, self._human_msg = None, None, None, None
         response.success, response.message = True, "forgot the object cloud, support plane and human grasp"
         self.diagnostics.report(OK, "reset: waiting for object_cloud and support_plane")
         return response
@@ -84,7 +83,7 @@ class EgaPreplanner(LoadshareNode):
     def _on_human(self, msg: PointStamped) -> None:
         if not point_moved(self._human_msg, msg):
             return
-        self._human_msg, self._human = msg, point_to_array(msg.point)
+        self._human_msg = msg
         self.replan()
 
     def replan(self) -> None:
@@ -99,7 +98,8 @@ class EgaPreplanner(LoadshareNode):
             return
         try:
             points = cloud_to_xyz(self._cloud).reshape(-1, 3)
-            plan = plan_grasps(points, self._plane, self.config, self._human)
+            human = point_to_array(self._human_msg.point) if self._human_msg is not None else None
+            plan = plan_grasps(points, self._plane, self.config, human)
         except (GraspError, CloudLayoutError) as exc:
             self._publish_nothing(header, str(exc))
             return
@@ -114,7 +114,7 @@ class EgaPreplanner(LoadshareNode):
 
     def _report(self, plan: GraspPlan, elapsed_ms: float) -> None:
         values = {"candidates": len(plan), "faces": len(plan.faces), "plan_ms": elapsed_ms,
-                  "human_grasp_known": self._human is not None}
+                  "human_grasp_known": self._human_msg is not None}
         values.update({f"rejected_faces.{k}": v for k, v in plan.rejected_faces.items()})
         values.update({f"rejected_sides.{k}": v for k, v in plan.rejected_sides.items()})
         values.update({f"rejected_candidates.{k}": v for k, v in plan.rejected_candidates.items()})

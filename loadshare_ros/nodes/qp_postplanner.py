@@ -24,12 +24,11 @@ from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     float_array,
-    plane_moved,
-    point_moved,
     point_to_array,
     pose_array_from_arrays,
     pose_array_to_arrays,
     pose_to_arrays,
+    replans,
     wrench_from_arrays,
 )
 
@@ -55,9 +54,7 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            # the plane and the human grasp come every frame: kept until they really moved
-            moved = {"support_plane": plane_moved, "human_grasp": point_moved}.get(topic)
-            if moved is not None and not moved(self._inputs.get(topic), msg):
+            if not replans(topic, self._inputs.get(topic), msg):
                 return
             self._inputs[topic] = msg
             self.replan()

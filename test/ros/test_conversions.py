@@ -23,6 +23,7 @@ from loadshare_ros.nodes.conversions import (
     plane_moved,
     point_moved,
     pose_from_arrays,
+    replans,
 )
 
 RNG = np.random.default_rng(3)
@@ -142,3 +143,11 @@ def test_point_moved_beyond_1_cm():
     assert point_moved(None, point(0.0))
     assert not point_moved(point(0.0), point(0.0099)) and point_moved(point(0.0), point(0.0101))
     assert point_moved(point(0.0), point(0.0, "other")) and point_moved(point(0.0), point(float("nan")))
+
+
+def test_replans_on_every_message_but_the_per_frame_ones_until_they_moved():
+    kept = _plane(0.5)
+    assert not replans("support_plane", kept, _plane(0.505)) and replans("support_plane", kept, _plane(0.52))
+    grasp = PointStamped(header=Header(frame_id="cam"), point=Point(x=0.1))
+    assert not replans("human_grasp", grasp, grasp) and replans("human_grasp", None, grasp)
+    assert replans("object_cog", grasp, grasp) and replans("ranked_grasps", None, grasp)
