@@ -74,6 +74,16 @@ def cpu_seconds(procs: Processes) -> dict[str, float]:
         raise SystemExit(f"a node died: {procs.exited()}") from None
 
 
+def steal_seconds() -> float:
+    """CPU time the hypervisor gave other guests while this (virtual) machine wanted it, summed
+    over its cores [s] (/proc/stat; 0 where there is none)."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float = 0.05) -> float:
     """Wait until the node processes have finished starting (their CPU use over ``window`` below
     ``busy`` of one core: the arm executor loads the robot and its IK table for seconds); the
@@ -136,14 +146,17 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
             time.sleep(1.0 / 30.0)
         time.sleep(0.3)
         sent: dict[int, float] = {}
-        cpu_before = cpu_seconds(procs)
+        late_ms = []  # how late each frame left here: a stalled publisher sends a burst
+        cpu_before, steal_before = cpu_seconds(procs), steal_seconds()
         period = 1.0 / (30.0 * rate)
         start = time.perf_counter()
         for i, data in enumerate(frames):
             while time.perf_counter() < start + i * period:
                 time.sleep(0.0005)
             sent[cdr_stamp_ns(data)] = time.perf_counter()
+            late_ms.append(1e3 * (sent[cdr_stamp_ns(data)] - start - i * period))
             pub.publish(data)  # the recorded bytes, as bag_player sends them
+        steal = steal_seconds() - steal_before
         touch_time = sent[cdr_stamp_ns(frames[touch])]
         # what each node used while the frames came (the planners: what the grasp's planning cost)
         cpu_after = cpu_seconds(procs)
@@ -156,7 +169,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         missed = [i for i, s in enumerate(sent) if s not in received]
         return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
                 "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0) - WARMUP,
-                "filter_ms": filter_ms,
+                "filter_ms": filter_ms, "late_ms": late_ms, "steal_s": steal,
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
         executor.shutdown()
@@ -191,8 +204,16 @@ def main() -> None:
     print(f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
           f"dropped {dropped} of {sent}")
     print("frames dropped per run (index in the bag): " + "; ".join(str(r["missed"]) for r in runs))
+    late = [[i for i, ms in enumerate(r["late_ms"]) if ms > 1000.0 / (30 * args.rate)] for r in runs]
+    print("frames this publisher sent more than a period late (a burst) per run: "
+          + "; ".join(map(str, late)) + f"; latest {max(max(r['late_ms']) for r in runs):.0f} ms")
+    print("CPU stolen by the hypervisor while streaming per run [ms]: "
+          + ", ".join(f"{1e3 * r['steal_s']:.0f}" for r in runs))
     print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
           "replaced in its queue of 1 while it was busy, or lost in transport)")
+    callbacks = np.array([ms for r in runs for ms in r["filter_ms"]]).reshape(-1, 2)
+    print(f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in it "
+          f"{np.median(callbacks[:, 1]):.1f} ms)")
     print("cloud_filter's slowest callback per run (publishing in it) [ms]: " + "; ".join(
         "{:.0f} ({:.0f}) at target {}".format(*max(r["filter_ms"]), r["filter_ms"].index(max(r["filter_ms"])))
         for r in runs if r["filter_ms"]))

@@ -15,18 +15,19 @@ class NodeEntry(NamedTuple):
         config: "module:Class" of the core config dataclass its parameters come from.
         reads_camera: True for the node that subscribes the camera topic (remapped by the
             launch file's ``camera_topic`` argument).
-        niceness: the scheduling niceness it runs at (``nice -n``). The planners work once per
-            grasp and the perception nodes on every frame: on a machine with fewer cores than
-            busy nodes, the planners yield so that cloud_filter keeps the camera's rate.
+        idle: True to run it under Linux's SCHED_IDLE policy (``chrt --idle 0``, allowed
+            without privileges): it gets a core only when no ordinary process wants it. The
+            planners work once per grasp and the perception nodes on every frame: on a machine
+            with fewer cores than busy nodes, the planners wait so that cloud_filter keeps the
+            camera's rate (``nice -n 10`` still took ~10% of a core from it at every wakeup).
     """
 
     executable: str
     config: str
     reads_camera: bool = False
-    niceness: int = 0
+    idle: bool = False
 
 
-PLANNER_NICENESS = 10  # Linux gives a niceness-0 process ~9x the CPU share of a niceness-10 one
 # Every node runs numpy single-threaded: its arrays are small per call, and OpenBLAS's idle
 # worker threads spin, taking the cores the other nodes need (bench_graph: 0 of 900 frames
 # dropped at 30 Hz with this, 6 of 1,800 without)
@@ -35,9 +36,9 @@ NODE_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("cloud_filter", "loadshare_ros.core.target:CloudFilterConfig", reads_camera=True),
     NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig"),
-    NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig", niceness=PLANNER_NICENESS),
-    NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig", niceness=PLANNER_NICENESS),
-    NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig", niceness=PLANNER_NICENESS),
+    NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig", idle=True),
+    NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig", idle=True),
+    NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig", idle=True),
 )
 
 CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_proc convention
@@ -48,9 +49,9 @@ NAMESPACE = "/loadshare"  # INTERFACES.md: every node starts here unless -r __ns
 
 def prefix(entry: NodeEntry) -> list[str]:
     """The command the node's command line runs under (a launch file's ``prefix``): ``env`` with
-    ``NODE_ENV``, then ``nice`` for a positive niceness."""
-    nice = ["nice", "-n", str(entry.niceness)] if entry.niceness else []
-    return ["env", *(f"{k}={v}" for k, v in NODE_ENV.items()), *nice]
+    ``NODE_ENV``, then ``chrt --idle 0`` for an idle node."""
+    idle = ["chrt", "--idle", "0"] if entry.idle else []
+    return ["env", *(f"{k}={v}" for k, v in NODE_ENV.items()), *idle]
 
 
 def launch_nodes() -> list[dict]:

@@ -5,6 +5,7 @@ QoS."""
 from __future__ import annotations
 
 import importlib.util
+import os
 import signal
 import subprocess
 import sys
@@ -32,9 +33,9 @@ def test_launch_file_starts_the_node_table():
     # and every node with single-threaded numpy
     env = "env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1"
     prefixes = {n["executable"]: n["prefix"] for n in launch_nodes()}
-    niced = f"{env} nice -n 10"
-    assert prefixes == {"cloud_filter": env, "human_grasp_detector": env, "ega_preplanner": niced,
-                        "qp_postplanner": niced, "arm_executor": niced}
+    idle = f"{env} chrt --idle 0"
+    assert prefixes == {"cloud_filter": env, "human_grasp_detector": env, "ega_preplanner": idle,
+                        "qp_postplanner": idle, "arm_executor": idle}
     for entry in NODES:
         command = node_command(entry, [], [])
         assert " ".join(command).startswith(prefixes[entry.executable] + " " + sys.executable)
@@ -78,6 +79,11 @@ def test_graph_ranks_the_example_scene_and_exits_cleanly(ros_node, tmp_path):
 def test_graph_timeout_stops_every_node():
     graph = start_graph("--timeout", "3")
     kids = children_when_up(graph)
+    # the prefix took effect: the planners' processes run under SCHED_IDLE, the others not
+    time.sleep(0.5)  # env and chrt have exec'd the node by now
+    module = {p.cmdline()[p.cmdline().index("-m") + 1]: p.pid for p in kids}
+    policy = {name.rsplit(".", 1)[1]: os.sched_getscheduler(pid) for name, pid in module.items()}
+    assert policy == {n.executable: os.SCHED_IDLE if n.idle else os.SCHED_OTHER for n in NODES}
     out, _ = graph.communicate(timeout=60)
     assert graph.returncode == 1 and "no decision" in out
     assert_no_orphans(kids)
