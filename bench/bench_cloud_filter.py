@@ -94,9 +94,14 @@ def frames(bag_frames: int) -> list[tuple[str, np.ndarray, CloudFilterConfig]]:
     return out
 
 
+# the cell (config/*.params.yaml) each real cloud is also run with
+CELLS = {"office1": "office1.params.yaml", "mosd_test5": "small_objects.params.yaml",
+         "mosd_test35": "small_objects.params.yaml"}
+
+
 def real_table() -> None:
     """What the chain finds on each real cloud (the README's table), with the default parameters
-    and, where ``config/<name>.params.yaml`` holds the cloud's cell, with those: the support
+    and, where ``CELLS`` gives the cloud's cell, with those: the support
     plane, the share of the cropped points on it, the target; with mOSD's labels (1-9 table, 20
     and up objects) the share of table points among the plane's inliers and of the most common
     object among the target's points."""
@@ -107,8 +112,8 @@ def real_table() -> None:
         cloud = read_pcd(path)
         xyz = cloud.xyz(finite=False)
         configs = {"": CloudFilterConfig()}
-        cell = ROOT / "config" / f"{path.stem}.params.yaml"
-        if cell.exists():
+        if path.stem in CELLS:
+            cell = ROOT / "config" / CELLS[path.stem]
             values = yaml.safe_load(cell.read_text())["/**/cloud_filter"]["ros__parameters"]
             configs[f" ({cell.name})"] = from_params(CloudFilterConfig, values)
         for label, config in configs.items():

@@ -81,6 +81,7 @@
     outlier.std_ratio: 1.0          # outlier beyond mean + ratio x std of the mean distances
     cluster.tolerance: 0.02         # [m] Euclidean clustering distance (> voxel_size)
     cluster.min_points: 50          # smallest target [voxels]
+    cluster.unstack: false          # true: the largest of objects standing on each other (a can on a tin)
 
 /**/bag_player:
   ros__parameters:

@@ -356,6 +356,41 @@ done:
     return result;
 }
 
+/* neighbour_sums(first, second, values, k) -> sums: for each point (values: n rows of k float64)
+ * the sum of its neighbours' rows over the edges (float64 bytes, n rows of k). */
+static PyObject *neighbour_sums(PyObject *self, PyObject *args) {
+    Py_buffer first, second, values;
+    Py_ssize_t k;
+    if (!PyArg_ParseTuple(args, "y*y*y*n", &first, &second, &values, &k)) return NULL;
+    PyObject *sums = NULL;
+    Py_ssize_t edges = first.len / (Py_ssize_t)sizeof(int32_t);
+    if (k < 1 || k > 64 || values.len % (k * (Py_ssize_t)sizeof(double))) {
+        PyErr_SetString(PyExc_ValueError, "values must be float64 rows of k in [1, 64] values");
+        goto done;
+    }
+    Py_ssize_t n = values.len / (k * (Py_ssize_t)sizeof(double));
+    if (check_edges(n, &first, &second, edges) < 0) goto done;
+    sums = PyBytes_FromStringAndSize(NULL, n * k * sizeof(double));
+    if (!sums) goto done;
+    double *out = (double *)PyBytes_AS_STRING(sums);
+    const double *v = values.buf;
+    const int32_t *a = first.buf, *b = second.buf;
+    memset(out, 0, n * k * sizeof(double));
+    for (Py_ssize_t e = 0; e < edges; e++) {
+        double *oa = out + (Py_ssize_t)a[e] * k, *ob = out + (Py_ssize_t)b[e] * k;
+        const double *va = v + (Py_ssize_t)a[e] * k, *vb = v + (Py_ssize_t)b[e] * k;
+        for (Py_ssize_t c = 0; c < k; c++) {
+            oa[c] += vb[c];
+            ob[c] += va[c];
+        }
+    }
+done:
+    PyBuffer_Release(&first);
+    PyBuffer_Release(&second);
+    PyBuffer_Release(&values);
+    return sums;
+}
+
 static int32_t find_root(int32_t *parent, int32_t i) {
     while (parent[i] != i) {
         parent[i] = parent[parent[i]]; /* path halving */
@@ -411,6 +446,7 @@ static PyMethodDef methods[] = {
     {"radius_pairs", radius_pairs, METH_VARARGS, "radius_pairs(points, radius) -> (first, second, distance)"},
     {"nearest_sums", nearest_sums, METH_VARARGS, "nearest_sums(n, first, second, distance, m) -> (sums, degree)"},
     {"components", components, METH_VARARGS, "components(first, second, keep) -> labels"},
+    {"neighbour_sums", neighbour_sums, METH_VARARGS, "neighbour_sums(first, second, values, k) -> sums"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -1,7 +1,8 @@
 """Target extraction from a depth cloud: the paper's filter chain, one function per stage.
 
 crop box -> voxel grid -> RANSAC support plane (removed with everything beneath it) ->
-statistical outlier removal -> Euclidean clustering -> the largest cluster is the target.
+statistical outlier removal -> Euclidean clustering -> the largest cluster is the target (with
+``cluster.unstack``, the largest of the objects stacked in it: ``unstack``).
 
 Speed (a VGA Kinect frame at 30 Hz, one core) comes from choices that keep the result of the
 textbook chain:
@@ -30,15 +31,17 @@ import dataclasses
 import time
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from loadshare_ros.core import _target
+from loadshare_ros.core.frames import frame_from_z
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
 # beyond this many nearest neighbours, reading them from the radius graph's edges (k per edge)
 # costs more than the kd-tree, and few points have that many within the clustering tolerance
 MAX_GRAPH_NEIGHBOURS = 32
+STACK_FACE_TILT = 20.0  # [deg] a face an object stands on: its normals this close to the support's
 
 
 class TargetError(ValueError):
@@ -84,6 +87,9 @@ class CloudFilterConfig:
                                      "> voxel_size", 1e-3, 1.0)
     cluster_min_points: int = param(50, "cluster.min_points", "smallest cluster that can be the "
                                     "target [points]", 1, 1000000)
+    cluster_unstack: bool = param(False, "cluster.unstack", "split the largest cluster into "
+                                  "objects standing on each other, the target being the largest "
+                                  "of them (a can on a tin; see target.unstack): 1-3 ms a frame")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -114,7 +120,7 @@ class Target:
             belong to a voxel above it: voxelized), ``voxel`` (their voxels), ``above_plane``,
             ``outliers_kept``, ``target`` (voxels).
         timings: milliseconds per stage (``crop``, ``plane``, ``voxel``, ``outliers``, ``cluster``,
-            ``total``).
+            ``unstack``, ``total``).
     """
 
     points: np.ndarray
@@ -464,6 +470,85 @@ def euclidean_clusters(graph: RadiusGraph, min_points: int, keep: np.ndarray | N
     return np.where(keep, rank[np.maximum(comp, 0)], -1)
 
 
+def level_points(graph: RadiusGraph, up: np.ndarray, max_tilt: float) -> np.ndarray:
+    """The points on surfaces within ``max_tilt`` [deg] of level (normal along ``up``).
+
+    A point's neighbourhood (itself and its neighbours in the radius graph) spreads over a
+    surface tilted by theta from level: its variance along ``up`` is sin^2 theta times half its
+    total variance (an isotropic patch; a level edge counts as level). Six sums per point, no
+    eigen-decomposition: a cluster of a few thousand points takes a fraction of a millisecond.
+
+    Returns:
+        (N,) bool; False for points with fewer than two neighbours.
+    """
+    p = graph.points.astype(np.float64)
+    p -= p.mean(axis=0)  # small coordinates: the variances below are differences of squares
+    h = p @ up
+    values = np.column_stack([np.ones(len(p)), h, h * h, p, np.einsum("ij,ij->i", p, p)])
+    sums = np.frombuffer(_target.neighbour_sums(graph.pairs[0], graph.pairs[1], values, 7),
+                         np.float64).reshape(-1, 7) + values  # the neighbourhood holds the point
+    count = sums[:, 0]
+    mean = sums[:, 1:] / count[:, None]
+    var_up = mean[:, 1] - mean[:, 0] ** 2
+    var_all = mean[:, 5] - np.einsum("ij,ij->i", mean[:, 2:5], mean[:, 2:5])
+    return (count >= 3) & (var_up < np.sin(np.radians(max_tilt)) ** 2 * var_all / 2)
+
+
+def _inside_margin(outline: np.ndarray, uv: np.ndarray) -> float:
+    """How far the (M, 2) points lie inside the convex hull of the (K, 2) outline points at the
+    least [m]: negative when one lies outside."""
+    try:
+        edges = ConvexHull(outline).equations  # e . x + c <= 0 inside
+    except QhullError:  # a flat or tiny outline holds nothing
+        return -np.inf
+    return float(-(uv @ edges[:, :2].T + edges[:, 2]).max())
+
+
+def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) -> np.ndarray:
+    """The largest object of a cluster that may be a stack of objects standing on each other.
+
+    An object stands on another when it rests on a face of it parallel to the support (its
+    points' normals within ``STACK_FACE_TILT`` of the support's) and lies, seen from above, at
+    least ``cluster.tolerance`` inside that face's outline: a can on a tin, not a chair's back
+    rising from the edge of its seat. Such an object and the one under it are told apart, and
+    again on the remaining one, until no object stands on another.
+
+    Args:
+        graph: the radius graph of the cluster's points at ``cluster.tolerance``.
+        plane: (4,) the support plane.
+    Returns:
+        (N,) bool: the points of the largest object.
+    """
+    n, v, margin = plane[:3], config.voxel_size, config.cluster_tolerance
+    height = graph.points @ n + plane[3]
+    flat = level_points(graph, n, STACK_FACE_TILT)
+    level = np.floor(height / v).astype(np.int64)
+    uv = graph.points @ frame_from_z(n)[:, :2]
+    keep = np.ones(len(height), dtype=bool)
+    while True:
+        faces, sizes = np.unique(level[keep & flat], return_counts=True)
+        tried = -np.inf  # a face spread over two levels of the grid is tried once
+        for face_level in faces[sizes >= config.cluster_min_points]:
+            top = np.median(height[keep & flat & (level == face_level)])
+            above = keep & (height > top + v)
+            if top - tried <= v or np.count_nonzero(above) < config.cluster_min_points:
+                continue
+            tried = top
+            face = keep & flat & (np.abs(height - top) <= v)
+            lo, hi = uv[face].min(axis=0) + margin, uv[face].max(axis=0) - margin
+            labels = euclidean_clusters(graph, config.cluster_min_points, above)
+            pieces = [labels == k for k in range(labels.max() + 1)]
+            # what is not within the face's bounds cannot be within its outline (the hull costs more)
+            pieces = [m for m in pieces if np.all((uv[m].min(axis=0) >= lo) & (uv[m].max(axis=0) <= hi))]
+            standing = [m for m in pieces if _inside_margin(uv[face], uv[m]) >= margin]
+            if standing:
+                below = keep & ~np.any(standing, axis=0)
+                keep = max([below, *standing], key=np.count_nonzero)
+                break
+        else:
+            return keep
+
+
 def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) -> Target:
     """The whole chain on one cloud.
 
@@ -514,8 +599,12 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     lap("outliers")
     labels = euclidean_clusters(graph, config.cluster_min_points, keep)
     points = above[labels == 0]
-    counts["target"] = len(points)
     lap("cluster")
+    if config.cluster_unstack and len(points):
+        # the cluster's own graph: cheaper than picking its pairs from the whole scene's
+        points = points[unstack(radius_graph(points, config.cluster_tolerance), plane, config)]
+    counts["target"] = len(points)
+    lap("unstack")
     timings["total"] = 1000.0 * (clock[-1] - clock[0])
     if not len(points):
         raise TargetError("cluster", f"no cluster of at least {config.cluster_min_points} points "

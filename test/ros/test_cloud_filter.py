@@ -7,9 +7,10 @@ import time
 
 import numpy as np
 import pytest
-from conftest import REAL_DATA, spin_until
+from conftest import REAL_DATA, ROOT, spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from scipy.spatial import cKDTree
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
@@ -67,7 +68,7 @@ class Harness:
         target = next(t for t in self.targets if t.header.stamp == msg.header.stamp)
         assert target.header.frame_id == frame
         values = {kv.key: kv.value for kv in status.values}
-        for stage in ("crop", "voxel", "plane", "outliers", "cluster", "total"):
+        for stage in ("crop", "voxel", "plane", "outliers", "cluster", "unstack", "total"):
             assert float(values[f"ms.{stage}"]) >= 0.0
         return target
 
@@ -173,3 +174,17 @@ def test_keeps_up_with_30_hz_without_backlog(start_node, ros_node, real_cloud):
                       - 3 * 10**9, 1.5), [t.header.stamp.sec for t in h.targets[-5:]]
     processed = {t.header.stamp.sec for t in h.targets} & {m.header.stamp.sec for m in messages}
     assert len(processed) >= 10  # several frames a second on a shared machine, stale ones dropped
+
+
+def test_small_objects_cell_gives_the_tin_under_the_can(start_node, ros_node):
+    """config/small_objects.params.yaml on the running node (the file's parameters, types
+    included, as ros2 run reads them): on mosd_test35 the target is one object, the tin."""
+    pcd = read_pcd(REAL_DATA / "mosd_test35.pcd")
+    start_node("cloud_filter", params_file=ROOT / "config" / "small_objects.params.yaml")
+    h = Harness(ros_node)
+    assert spin_until(ros_node, lambda: h.pub.get_subscription_count() > 0, 30.0), "node not up"
+    target = cloud_to_xyz(h.good(pcd.xyz(finite=False).reshape(480, 640, 3)))[0]
+    xyz = pcd.xyz(finite=False)
+    finite = np.isfinite(xyz).all(axis=1)
+    objects = pcd.data.reshape(-1)["label"][finite][cKDTree(xyz[finite]).query(target)[1]] // 10
+    assert np.bincount(objects).argmax() == 2 and np.mean(objects == 2) >= 0.9

@@ -25,10 +25,12 @@ from loadshare_ros.core.target import (
     fit_plane,
     heights,
     in_box,
+    level_points,
     mean_knn_distance,
     outlier_mask,
     radius_graph,
     surface_sample,
+    unstack,
     voxel_centroids,
     voxel_grid,
     voxels_above,
@@ -233,6 +235,20 @@ def test_neighbour_kernels_check_their_edges():
         _target.nearest_sums(2**62, b"", b"", b"", 1)
     with pytest.raises(ValueError, match="4096"):
         _target.nearest_sums(6, first, second, dist, 2**40)
+    with pytest.raises(IndexError):
+        _target.neighbour_sums(first, second, np.ones((3, 2)), 2)
+    with pytest.raises(ValueError, match="rows of k"):
+        _target.neighbour_sums(first, second, np.ones((5, 2)), 4)
+
+
+def test_neighbour_sums_are_the_adjacency_matrix_product():
+    from loadshare_ros.core import _target
+
+    graph = radius_graph(RNG.uniform(0, 0.1, (400, 3)).astype(np.float32), 0.02)
+    values = RNG.normal(size=(400, 3))
+    adjacency = coo_matrix((np.ones(graph.pairs.shape[1]), tuple(graph.pairs)), shape=(400, 400))
+    sums = np.frombuffer(_target.neighbour_sums(graph.pairs[0], graph.pairs[1], values, 3)).reshape(400, 3)
+    np.testing.assert_allclose(sums, (adjacency + adjacency.T) @ values, rtol=1e-12, atol=1e-12)
 
 
 def test_mean_knn_distance_beyond_the_graphs_neighbours_is_the_trees():
@@ -321,7 +337,7 @@ def test_extract_target_on_a_synthetic_scene():
     assert 1000 < len(target.points) < 4000
     assert abs(target.plane[:3] @ target.foot + target.plane[3]) < 1e-9  # the foot is on the plane
     assert abs((centre - target.foot) @ target.plane[:3] - 0.1) < 0.02  # 10 cm below the centre
-    assert set(target.timings) == {"crop", "voxel", "plane", "outliers", "cluster", "total"}
+    assert set(target.timings) == {"crop", "voxel", "plane", "outliers", "cluster", "unstack", "total"}
     in_box = np.all((pts >= CONFIG.crop_min) & (pts < CONFIG.crop_max), axis=1)
     assert target.counts["crop"] == in_box.sum()
     counts = target.counts
@@ -449,25 +465,109 @@ def test_mosd_test5_target_is_one_object(clouds):
     assert np.bincount(objects).argmax() == 2  # the larger cereal box
 
 
-def test_mosd_test35_target_is_the_stack(clouds):
+def test_mosd_test35_target_with_the_defaults_is_the_stack(clouds):
     # objects 2 (label 20) and 3 (label 30) touch (1.3 mm apart) and object 4 (label 40) is 1.4 cm
-    # from object 3, within cluster.tolerance: the Euclidean chain of the paper returns the stack
-    # as one cluster
+    # from object 3, within the default cluster.tolerance: one cluster; on the default 1 cm grid
+    # the can and the jar together reach within 2 cm of the tin's outline, so unstack keeps it too
     cloud = clouds["mosd_test35.pcd"]
     target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), CONFIG)
+    unstacked = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3),
+                               dataclasses.replace(CONFIG, cluster_unstack=True))
+    np.testing.assert_array_equal(unstacked.points, target.points)
     objects = _labels_of(cloud, target.points) // 10
-    assert np.isin(objects, [2, 3, 4]).mean() > 0.98
+    assert np.isin(objects, [2, 3, 4]).mean() > 0.98 and len(np.unique(objects)) == 3
 
 
-@pytest.mark.xfail(strict=True, reason="acceptance item not met: the largest cluster of mosd_test35 "
-                   "is a stack of touching objects (labels 20 and 30), which Euclidean clustering "
-                   "cannot split; see test_mosd_test35_target_is_the_stack")
-def test_mosd_test35_target_is_one_object(clouds):
-    cloud = clouds["mosd_test35.pcd"]
-    config = dataclasses.replace(CONFIG, voxel_size=0.005, cluster_tolerance=0.012)
-    target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), config)
+SMALL = from_params(CloudFilterConfig, yaml.safe_load((ROOT / "config" / "small_objects.params.yaml")
+                                                      .read_text())["/**/cloud_filter"]["ros__parameters"])
+
+
+@pytest.mark.parametrize(("name", "label", "unstacked"), [("mosd_test5.pcd", 2, False),
+                                                          ("mosd_test35.pcd", 2, True)])
+def test_mosd_target_with_the_small_objects_cell_is_one_object(clouds, name, label, unstacked):
+    """config/small_objects.params.yaml: the target is >= 90% one object (the acceptance's
+    threshold), on mosd_test35 the tin under the can (unstacked), and the plane is the table."""
+    cloud = clouds[name]
+    xyz = cloud.xyz(finite=False).reshape(480, 640, 3)
+    target = extract_target(xyz, SMALL)
     objects = _labels_of(cloud, target.points) // 10
-    assert np.bincount(objects).max() >= 0.9 * len(objects)
+    assert np.bincount(objects).max() >= 0.9 * len(objects) and np.bincount(objects).argmax() == label
+    whole = extract_target(xyz, dataclasses.replace(SMALL, cluster_unstack=False))
+    assert (len(whole.points) > 1.3 * len(target.points)) == unstacked
+    np.testing.assert_allclose(whole.plane, target.plane)
+    flat, labels = cloud.xyz(finite=False), cloud.data.reshape(-1)["label"]
+    on_plane = np.abs(flat @ target.plane[:3] + target.plane[3]) < SMALL.plane_distance
+    assert ((labels >= 1) & (labels <= 9))[on_plane].mean() >= 0.95
+
+
+def _cylinder(radius: float, bottom: float, top: float, centre=(0.0, 0.0), step: float = 0.005) -> np.ndarray:
+    """The side and the top of an upright cylinder, as points ``step`` apart (z up) [m]."""
+    angles = np.arange(0, 2 * np.pi, step / radius)
+    z = np.arange(bottom, top, step)
+    side = np.stack(np.broadcast_arrays(radius * np.cos(angles)[:, None], radius * np.sin(angles)[:, None],
+                                        z[None, :]), axis=-1).reshape(-1, 3)
+    u, v = np.meshgrid(np.arange(-radius, radius, step), np.arange(-radius, radius, step))
+    inside = u * u + v * v < radius * radius
+    cap = np.stack([u[inside], v[inside], np.full(inside.sum(), top)], axis=1)
+    return (np.concatenate([side, cap]) + [*centre, 0.0]).astype(np.float32)
+
+
+def _box(lo, hi, step: float = 0.005) -> np.ndarray:
+    """The faces of an axis-aligned box but its bottom, as points ``step`` apart [m]."""
+    axes = [np.arange(a, b + step / 2, step) for a, b in zip(lo, hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    on_face = np.isclose(grid, lo, atol=step / 4) | np.isclose(grid, hi, atol=step / 4)
+    return grid[on_face[:, :2].any(axis=1) | on_face[:, 2] & np.isclose(grid[:, 2], hi[2])].astype(np.float32)
+
+
+UP_Z = np.array([0.0, 0.0, 1.0, 0.0])
+STACK = dataclasses.replace(CONFIG, voxel_size=0.005, cluster_tolerance=0.01)
+
+
+def _unstacked(*objects: np.ndarray) -> list[int]:
+    """How many points of each object the target keeps."""
+    points = np.concatenate(objects)
+    keep = unstack(radius_graph(points, STACK.cluster_tolerance), UP_Z, STACK)
+    owner = np.repeat(np.arange(len(objects)), [len(o) for o in objects])
+    return [int(np.count_nonzero(keep & (owner == i))) for i in range(len(objects))]
+
+
+def test_unstack_separates_a_can_standing_on_a_tin():
+    tin = _cylinder(0.09, 0.0, 0.05)
+    can = _cylinder(0.04, 0.0525, 0.18, centre=(0.01, 0.0))  # 2.5 mm above: within the face's layer
+    kept = _unstacked(tin, can)
+    assert kept[0] == len(tin) and kept[1] < 0.05 * len(can)  # the tin, and the can's bottom ring
+    # a taller can is the larger object: it becomes the target
+    tall = _cylinder(0.04, 0.0525, 0.40, centre=(0.01, 0.0))
+    kept = _unstacked(tin, tall)
+    assert kept[0] == 0 and kept[1] > 0.97 * len(tall)
+    # two cans on it: both stand on it
+    left, right = (_cylinder(0.025, 0.0525, 0.15, centre=(c, 0.0)) for c in (-0.04, 0.04))
+    kept = _unstacked(tin, left, right)
+    assert kept[0] == len(tin) and kept[1] < 0.05 * len(left) and kept[2] < 0.05 * len(right)
+
+
+def test_unstack_keeps_what_rises_from_a_face_s_edge():
+    # a can flush with the tin's rim, a chair's back at the rear of its seat, a box's own top
+    tin = _cylinder(0.09, 0.0, 0.05)
+    flush = _cylinder(0.04, 0.0525, 0.18, centre=(0.05, 0.0))
+    assert _unstacked(tin, flush) == [len(tin), len(flush)]
+    seat = _box((-0.2, -0.2, 0.0), (0.2, 0.2, 0.08))
+    back = _box((-0.2, 0.17, 0.085), (0.2, 0.2, 0.45))
+    assert _unstacked(seat, back) == [len(seat), len(back)]
+    box = _box((0.0, 0.0, 0.0), (0.3, 0.2, 0.15))
+    assert _unstacked(box) == [len(box)]
+
+
+@pytest.mark.parametrize(("tilt", "level"), [(0.0, True), (12.0, True), (30.0, False), (90.0, False)])
+def test_level_points_by_their_surface_s_tilt(tilt, level):
+    u, v = np.meshgrid(np.arange(-0.1, 0.1, 0.005), np.arange(-0.1, 0.1, 0.005))
+    a = np.radians(tilt)
+    patch = np.stack([u.ravel() * np.cos(a), v.ravel(), u.ravel() * np.sin(a)], axis=1)
+    patch += RNG.normal(0.0, 0.0005, patch.shape)  # a Kinect's noise at 1 m, on voxel centroids
+    found = level_points(radius_graph(patch.astype(np.float32), 0.012), UP_Z[:3], 20.0)
+    inner = np.all(np.abs(np.c_[u.ravel(), v.ravel()]) < 0.08, axis=1)  # not the patch's border
+    assert found[inner].all() if level else not found[inner].any()
 
 
 @pytest.mark.parametrize("name", ["milk_cartoon_all_small_clorox.pcd", "frame_20121214T142256.332395.pcd"])
