@@ -545,6 +545,11 @@ def test_unstack_separates_a_can_standing_on_a_tin():
     left, right = (_cylinder(0.025, 0.0525, 0.15, centre=(c, 0.0)) for c in (-0.04, 0.04))
     kept = _unstacked(tin, left, right)
     assert kept[0] == len(tin) and kept[1] < 0.05 * len(left) and kept[2] < 0.05 * len(right)
+    # and a hand resting on the middle of a box's top (why cluster.unstack is off by default)
+    box = _box((0.0, 0.0, 0.0), (0.3, 0.2, 0.15))
+    hand = _box((0.11, 0.06, 0.1525), (0.19, 0.14, 0.19))
+    kept = _unstacked(box, hand)
+    assert kept[0] == len(box) and kept[1] < 0.2 * len(hand)
 
 
 def test_unstack_keeps_what_rises_from_a_face_s_edge():
