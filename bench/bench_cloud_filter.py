@@ -123,6 +123,11 @@ def real_table() -> None:
             except TargetError as exc:
                 print(f"{name:34s} no target: {exc}")
                 continue
+            cpu_ms = []  # a cell's cost per frame (the defaults' is timed on every frame below)
+            for _ in range(15 if label else 0):
+                start = time.process_time()
+                extract_target(xyz.reshape(cloud.height, cloud.width, 3), config)
+                cpu_ms.append(1000 * (time.process_time() - start))
             inside = np.all((xyz >= config.crop_min) & (xyz < config.crop_max), axis=1)
             on_plane = inside & (np.abs(xyz @ target.plane[:3] + target.plane[3]) < config.plane_distance)
             extent = 100 * (target.points.max(axis=0) - target.points.min(axis=0))
@@ -136,7 +141,7 @@ def real_table() -> None:
                 table, counts = (label_field >= 1) & (label_field <= 9), np.bincount(objects)
                 line += (f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
                          f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}")
-            print(line)
+            print(line + (f"; {np.median(cpu_ms):.1f} ms median" if cpu_ms else ""))
 
 
 def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:
