@@ -42,7 +42,6 @@ from loadshare_ros.core.rosbag import BagReader  # noqa: E402
 from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
-from loadshare_ros.nodes.conversions import stamp_ns  # noqa: E402
 
 
 def cdr_stamp_ns(data: bytes) -> int:
@@ -106,9 +105,10 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
     pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
     received: dict[int, float] = {}
     outputs: dict[str, float] = {}
+    # raw: only the stamp is read, this process should cost what a camera driver would
     targets = node.create_subscription(
         PointCloud2, "/loadshare/target_cloud",
-        lambda m: received.setdefault(stamp_ns(m.header.stamp), time.perf_counter()), SENSOR_QOS)
+        lambda data: received.setdefault(cdr_stamp_ns(data), time.perf_counter()), SENSOR_QOS, raw=True)
     filter_counts: dict[str, int] = {}  # cloud_filter's own counters (/diagnostics)
     filter_ms: list[tuple[float, float]] = []  # its callback per target: (whole, publishing) [ms]
 
@@ -148,11 +148,14 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         sent: dict[int, float] = {}
         late_ms = []  # how late each frame left here: a stalled publisher sends a burst
         cpu_before, steal_before = cpu_seconds(procs), steal_seconds()
+        own_before = sum(psutil.Process().cpu_times()[:2])
         period = 1.0 / (30.0 * rate)
         start = time.perf_counter()
         for i, data in enumerate(frames):
+            # one sleep to 1 ms before the frame is due, then short ones (each wakeup costs CPU)
+            time.sleep(max(0.0, start + i * period - time.perf_counter() - 0.001))
             while time.perf_counter() < start + i * period:
-                time.sleep(0.0005)
+                time.sleep(0.0002)
             sent[cdr_stamp_ns(data)] = time.perf_counter()
             late_ms.append(1e3 * (sent[cdr_stamp_ns(data)] - start - i * period))
             pub.publish(data)  # the recorded bytes, as bag_player sends them
@@ -161,6 +164,8 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         # what each node used while the frames came (the planners: what the grasp's planning cost)
         cpu_after = cpu_seconds(procs)
         cpu_ms = {name: 1e3 * (cpu_after[name] - cpu_before[name]) / len(frames) for name in cpu_before}
+        # this process too: it stands in for the camera driver, and shares the cores with the graph
+        cpu_ms["(this publisher)"] = 1e3 * (sum(psutil.Process().cpu_times()[:2]) - own_before) / len(frames)
         deadline = time.monotonic() + (30 if "arm_executor" in wanted else 0)
         while time.monotonic() < deadline and len(outputs) < 2:
             time.sleep(0.05)

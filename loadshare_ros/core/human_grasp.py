@@ -32,6 +32,7 @@ from loadshare_ros.core.params import check_ranges, param
 STABLE_OVERLAP = 0.9
 # Coordinates beyond this [m] are no measurement (drivers mark invalid pixels with 1e30 or Inf).
 MAX_COORDINATE = 1e3
+CELL_RANGE = 1 << 21  # cells per axis of a NearIndex grid (21-bit fields of an int64 key)
 
 
 class GraspInputError(ValueError):
@@ -74,6 +75,55 @@ class HumanGraspConfig:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class NearIndex:
+    """Points to ask "is a point within ``distance`` of one of them?" of, for whole clouds.
+
+    A k-d tree, and the cells of a grid ``distance / 2`` wide that hold one of the points: a
+    point in such a cell is within the cell's diagonal (0.87 ``distance``) of it, with no tree
+    query. The current target repeats the reference's surface, so most of its points are
+    answered by a lookup of their cell's key; the tree measures only the rest.
+
+    Attributes:
+        tree: k-d tree of the points.
+        distance: the query distance [m].
+        lo: (3,) the grid's origin, two cells below the points' least corner [m].
+        keys: sorted int64 keys of the occupied cells (empty when the points span more than
+            2^20 cells on an axis: then every query goes to the tree).
+    """
+
+    tree: cKDTree
+    distance: float
+    lo: np.ndarray
+    keys: np.ndarray
+
+    @classmethod
+    def of(cls, points: np.ndarray, distance: float) -> NearIndex:
+        lo = points.min(axis=0) - distance  # two cells: the first never holds a point, rounding aside
+        fits = np.all((points.max(axis=0) - lo) / (distance / 2) < CELL_RANGE - 2)
+        keys = np.unique(cls._keys(points, lo, distance)) if fits else np.zeros(0, np.int64)
+        return cls(cKDTree(points), distance, lo, keys)
+
+    @staticmethod
+    def _keys(points: np.ndarray, lo: np.ndarray, distance: float) -> np.ndarray:
+        # a point off the grid goes to its first or last cell on that axis, which never hold one
+        # of the indexed points (the grid reaches a cell beyond them on either side)
+        i = np.clip(np.floor((points - lo) / (distance / 2)), 0, CELL_RANGE - 1).astype(np.int64)
+        return (i[:, 0] << 42) | (i[:, 1] << 21) | i[:, 2]
+
+    def near(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: True for the points within ``distance`` of one of the indexed points."""
+        near = np.zeros(len(points), dtype=bool)
+        if len(self.keys):
+            keys = self._keys(points, self.lo, self.distance)
+            at = np.minimum(np.searchsorted(self.keys, keys), len(self.keys) - 1)
+            near = self.keys[at] == keys
+        rest = np.flatnonzero(~near)
+        bounded, _ = self.tree.query(points[rest], distance_upper_bound=self.distance)
+        near[rest] = np.isfinite(bounded)
+        return near
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class Reference:
     """The latched object.
 
@@ -82,13 +132,13 @@ class Reference:
             reference for new points.
         cloud: (M, 3) float32 the last stable frame's points: the object alone [m].
         cog: (3,) centre of gravity [m].
-        tree: k-d tree of ``points``.
+        index: ``points`` for the queries within change_distance.
     """
 
     points: np.ndarray
     cloud: np.ndarray
     cog: np.ndarray
-    tree: cKDTree
+    index: NearIndex
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -152,21 +202,18 @@ def centroid_spread(centroids: np.ndarray) -> float:
     return float(np.max(np.linalg.norm(centroids[:, None] - centroids[None], axis=2)))
 
 
-def new_points(reference: cKDTree, points: np.ndarray, change_distance: float) -> tuple[np.ndarray,
-                                                                                         np.ndarray]:
-    """Points farther than ``change_distance`` from the reference, and their distances.
+def new_points(reference: NearIndex, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points farther than the index's distance (change_distance) from the reference, and their
+    distances.
 
     Args:
-        reference: k-d tree of the reference points [m].
+        reference: the reference points.
         points: (N, 3) current target points [m].
     Returns:
         ((K, 3) new points, (K,) their distances to the reference [m]).
     """
-    # A bounded query prunes the tree for the many old points; only the few new ones need their
-    # exact distance.
-    bounded, _ = reference.query(points, distance_upper_bound=change_distance)
-    new = points[~np.isfinite(bounded)]
-    distance, _ = reference.query(new)
+    new = points[~reference.near(points)]
+    distance, _ = reference.tree.query(new)  # only the few new ones need their exact distance
     return new, distance
 
 
@@ -198,12 +245,12 @@ def step(state: DetectorState, points: np.ndarray, plane: tuple[np.ndarray, np.n
     if state.reference is None:
         return _wait(state, p, plane, config)
     ref = state.reference
-    new, distance = new_points(ref.tree, p, config.change_distance)
+    new, distance = new_points(ref.index, p)
     if len(new) < config.min_new_points:
         return dataclasses.replace(state, estimates=()), Update(new_points=len(new))
     estimate = grasp_estimate(new, distance, config.k_nearest)
     if config.on_surface:
-        estimate = ref.points[ref.tree.query(estimate)[1]]
+        estimate = ref.points[ref.index.tree.query(estimate)[1]]
     estimates = (*state.estimates, estimate)[-config.grasp_frames:]
     if len(estimates) < config.grasp_frames:
         return dataclasses.replace(state, estimates=estimates), Update(new_points=len(new))
@@ -215,8 +262,7 @@ def step(state: DetectorState, points: np.ndarray, plane: tuple[np.ndarray, np.n
 def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     overlap = 1.0
     if state.window:
-        distance, _ = cKDTree(state.window[-1]).query(p, distance_upper_bound=config.change_distance)
-        overlap = float(np.mean(np.isfinite(distance)))
+        overlap = float(np.mean(NearIndex.of(state.window[-1], config.change_distance).near(p)))
     window = (*state.window, p)[-config.reference_frames:]
     overlaps = (*state.overlaps, overlap)[-config.reference_frames:]
     spread = centroid_spread(np.array([w.mean(axis=0) for w in window]))
@@ -234,5 +280,6 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     union = union[first]
     plane_point, plane_normal = plane if plane is not None else (None, None)
     cog = estimate_cog(p, config.cog_method, plane_point, plane_normal)
-    reference = Reference(points=union, cloud=p.astype(np.float32), cog=cog, tree=cKDTree(union))
+    reference = Reference(points=union, cloud=p.astype(np.float32), cog=cog,
+                          index=NearIndex.of(union, config.change_distance))
     return DetectorState(reference=reference), Update(latched=True, spread=spread, overlap=least)

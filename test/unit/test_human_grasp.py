@@ -17,6 +17,7 @@ from loadshare_ros.core.human_grasp import (
     DetectorState,
     GraspInputError,
     HumanGraspConfig,
+    NearIndex,
     centroid_spread,
     grasp_estimate,
     new_points,
@@ -154,11 +155,31 @@ def test_no_latch_without_plane_but_aabb_needs_none():
 def test_grasp_estimate_is_mean_of_k_nearest_new_points():
     reference = np.zeros((1, 3))
     points = np.array([[0.01, 0, 0], [0.05, 0, 0], [0.06, 0, 0], [0.5, 0, 0]])
-    new, distance = new_points(cKDTree(reference), points, 0.02)
+    new, distance = new_points(NearIndex.of(reference, 0.02), points)
     np.testing.assert_allclose(new, points[1:])
     np.testing.assert_allclose(grasp_estimate(new, distance, 2), [0.055, 0, 0])
     np.testing.assert_allclose(grasp_estimate(new, distance, 10), new.mean(0))
     assert centroid_spread(np.array([[0, 0, 0], [0.02, 0, 0], [0.01, 0.01, 0]])) == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize("distance", [0.02, 0.005])
+def test_near_index_answers_as_the_tree(distance):
+    """The cell lookup gives the k-d tree's answer: on a surface, near it, off the grid on every
+    side; and with points spanning too many cells for the keys, the tree alone."""
+    rng = np.random.default_rng(3)
+    reference = np.c_[rng.uniform(-0.2, 0.2, (3000, 2)), rng.normal(1.0, 0.002, 3000)]
+    queries = np.concatenate([reference + rng.normal(0, distance / 2, reference.shape),
+                              rng.uniform(-0.4, 0.4, (2000, 3)) + [0, 0, 1.0],
+                              rng.uniform(-1e3, 1e3, (200, 3))])
+    expected = np.isfinite(cKDTree(reference).query(queries, distance_upper_bound=distance)[0])
+    index = NearIndex.of(reference, distance)
+    assert len(index.keys) > 100 and 0.2 < expected.mean() < 0.9
+    np.testing.assert_array_equal(index.near(queries), expected)
+    spread = np.concatenate([reference, [[-900.0, 0, 0], [900.0, 0, 0]]])  # 3.6 M cells of 0.5 mm
+    wide = NearIndex.of(spread, 0.001)
+    assert len(wide.keys) == 0
+    np.testing.assert_array_equal(wide.near(queries), np.isfinite(
+        cKDTree(spread).query(queries, distance_upper_bound=0.001)[0]))
 
 
 def test_bad_input_raises_and_keeps_state():
