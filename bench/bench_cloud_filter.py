@@ -141,7 +141,7 @@ def real_table() -> None:
                 table, counts = (label_field >= 1) & (label_field <= 9), np.bincount(objects)
                 line += (f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
                          f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}")
-            print(line + (f"; {np.median(cpu_ms):.1f} ms median" if cpu_ms else ""))
+            print(line + (f"; {np.median(cpu_ms):.1f} ms CPU median" if cpu_ms else ""))
 
 
 def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:

@@ -35,6 +35,7 @@ import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -105,10 +106,12 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
     pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
     received: dict[int, float] = {}
     outputs: dict[str, float] = {}
-    # raw: only the stamp is read, this process should cost what a camera driver would
+    # raw: only the stamp is read, this process should cost what a camera driver would; a queue
+    # of a run's frames: a target this process is slow to take is not counted as dropped
     targets = node.create_subscription(
         PointCloud2, "/loadshare/target_cloud",
-        lambda data: received.setdefault(cdr_stamp_ns(data), time.perf_counter()), SENSOR_QOS, raw=True)
+        lambda data: received.setdefault(cdr_stamp_ns(data), time.perf_counter()),
+        QoSProfile(depth=64, reliability=SENSOR_QOS.reliability, durability=SENSOR_QOS.durability), raw=True)
     filter_counts: dict[str, int] = {}  # cloud_filter's own counters (/diagnostics)
     filter_ms: list[tuple[float, float]] = []  # its callback per target: (whole, publishing) [ms]
 
@@ -217,8 +220,9 @@ def main() -> None:
     print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
           "replaced in its queue of 1 while it was busy, or lost in transport)")
     callbacks = np.array([ms for r in runs for ms in r["filter_ms"]]).reshape(-1, 2)
-    print(f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in it "
-          f"{np.median(callbacks[:, 1]):.1f} ms)")
+    if len(callbacks):
+        print(f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in "
+              f"it {np.median(callbacks[:, 1]):.1f} ms)")
     print("cloud_filter's slowest callback per run (publishing in it) [ms]: " + "; ".join(
         "{:.0f} ({:.0f}) at target {}".format(*max(r["filter_ms"]), r["filter_ms"].index(max(r["filter_ms"])))
         for r in runs if r["filter_ms"]))

@@ -83,7 +83,14 @@ def replay_loss(cloud_filter: tuple | None, bag: Path) -> str | None:
 
 
 class Processes:
-    """Child processes, each in its own process group, stopped together."""
+    """Child processes, each in its own process group, stopped together.
+
+    The groups stay in this process's session: Linux schedules each session as one group
+    (autogroup), and the node table's scheduling prefix only ranks processes within a group, so
+    a planner in a session of its own would take as much CPU as cloud_filter however idle its
+    policy (measured: two busy loops on one core, one under SCHED_IDLE, got 50% each in two
+    sessions, 99.7% and 0.3% in one).
+    """
 
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
@@ -94,7 +101,7 @@ class Processes:
         if quiet:
             self._errors[name] = tempfile.TemporaryFile()
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL if quiet else None,
-                                stderr=self._errors.get(name), start_new_session=True)
+                                stderr=self._errors.get(name), process_group=0)
         self.procs.append((name, proc))
         return proc
 

@@ -16,10 +16,12 @@ class NodeEntry(NamedTuple):
         reads_camera: True for the node that subscribes the camera topic (remapped by the
             launch file's ``camera_topic`` argument).
         idle: True to run it under Linux's SCHED_IDLE policy (``chrt --idle 0``, allowed
-            without privileges): it gets a core only when no ordinary process wants it. The
-            planners work once per grasp and the perception nodes on every frame: on a machine
-            with fewer cores than busy nodes, the planners wait so that cloud_filter keeps the
-            camera's rate (``nice -n 10`` still took ~10% of a core from it at every wakeup).
+            without privileges): it gets a core only when no ordinary process of its session
+            wants it. The planners work once per grasp and the perception nodes on every frame:
+            on a machine with fewer cores than busy nodes, the planners wait so that cloud_filter
+            keeps the camera's rate. Linux schedules each session as a group (autogroup) and a
+            policy ranks only the processes within one: the graph's nodes share its session
+            (``graph.Processes``).
     """
 
     executable: str

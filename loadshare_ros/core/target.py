@@ -475,7 +475,7 @@ def level_points(graph: RadiusGraph, up: np.ndarray, max_tilt: float) -> np.ndar
 
     A point's neighbourhood (itself and its neighbours in the radius graph) spreads over a
     surface tilted by theta from level: its variance along ``up`` is sin^2 theta times half its
-    total variance (an isotropic patch; a level edge counts as level). Six sums per point, no
+    total variance (an isotropic patch; a level edge counts as level). Seven sums per point, no
     eigen-decomposition: a cluster of a few thousand points takes a fraction of a millisecond.
 
     Returns:
@@ -507,11 +507,13 @@ def _inside_margin(outline: np.ndarray, uv: np.ndarray) -> float:
 def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) -> np.ndarray:
     """The largest object of a cluster that may be a stack of objects standing on each other.
 
-    An object stands on another when it rests on a face of it parallel to the support (its
-    points' normals within ``STACK_FACE_TILT`` of the support's) and lies, seen from above, at
-    least ``cluster.tolerance`` inside that face's outline: a can on a tin, not a chair's back
-    rising from the edge of its seat. Such an object and the one under it are told apart, and
-    again on the remaining one, until no object stands on another.
+    A face is a connected patch of at least ``cluster.min_points`` level points (``level_points``:
+    surfaces within ``STACK_FACE_TILT`` of the support's plane), with its own fitted plane. An
+    object stands on a face when it is a connected piece above that plane and lies, seen from
+    above, at least ``cluster.tolerance`` inside the face's outline: a can on a tin, not a
+    chair's back rising from the edge of its seat, nor an object standing on the table between
+    two others. Such pieces and what lies beneath are told apart, the largest part kept, and
+    the search repeated on it until no object stands on another.
 
     Args:
         graph: the radius graph of the cluster's points at ``cluster.tolerance``.
@@ -520,24 +522,20 @@ def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) ->
         (N,) bool: the points of the largest object.
     """
     n, v, margin = plane[:3], config.voxel_size, config.cluster_tolerance
-    height = graph.points @ n + plane[3]
+    p = graph.points.astype(np.float64)
     flat = level_points(graph, n, STACK_FACE_TILT)
-    level = np.floor(height / v).astype(np.int64)
-    uv = graph.points @ frame_from_z(n)[:, :2]
-    keep = np.ones(len(height), dtype=bool)
+    uv = p @ frame_from_z(n)[:, :2]
+    keep = np.ones(len(p), dtype=bool)
     while True:
-        faces, sizes = np.unique(level[keep & flat], return_counts=True)
-        tried = -np.inf  # a face spread over two levels of the grid is tried once
-        for face_level in faces[sizes >= config.cluster_min_points]:
-            top = np.median(height[keep & flat & (level == face_level)])
-            above = keep & (height > top + v)
-            if top - tried <= v or np.count_nonzero(above) < config.cluster_min_points:
-                continue
-            tried = top
-            face = keep & flat & (np.abs(height - top) <= v)
+        faces = euclidean_clusters(graph, config.cluster_min_points, keep & flat)
+        for k in range(faces.max(initial=-1) + 1):
+            face = faces == k
+            centre = p[face].mean(axis=0)
+            normal = np.linalg.eigh(np.cov(p[face].T))[1][:, 0]  # the face's own plane: a tilt
+            height = (p - centre) @ (normal if normal @ n > 0 else -normal)  # of a few degrees
+            labels = euclidean_clusters(graph, config.cluster_min_points, keep & (height > v))
             lo, hi = uv[face].min(axis=0) + margin, uv[face].max(axis=0) - margin
-            labels = euclidean_clusters(graph, config.cluster_min_points, above)
-            pieces = [labels == k for k in range(labels.max() + 1)]
+            pieces = [labels == j for j in range(labels.max() + 1)]
             # what is not within the face's bounds cannot be within its outline (the hull costs more)
             pieces = [m for m in pieces if np.all((uv[m].min(axis=0) >= lo) & (uv[m].max(axis=0) <= hi))]
             standing = [m for m in pieces if _inside_margin(uv[face], uv[m]) >= margin]

@@ -58,6 +58,16 @@ def children_when_up(graph: subprocess.Popen, count: int = len(NODES),
     raise AssertionError("the graph did not start its nodes")
 
 
+def spin_until_true(predicate, timeout: float) -> bool:
+    """Poll ``predicate`` until it is true or ``timeout`` seconds pass (no ROS node involved)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def assert_no_orphans(kids: list[psutil.Process]) -> None:
     gone, alive = psutil.wait_procs(kids, timeout=5)
     assert not alive, [p.cmdline() for p in alive]
@@ -79,11 +89,14 @@ def test_graph_ranks_the_example_scene_and_exits_cleanly(ros_node, tmp_path):
 def test_graph_timeout_stops_every_node():
     graph = start_graph("--timeout", "3")
     kids = children_when_up(graph)
-    # the prefix took effect: the planners' processes run under SCHED_IDLE, the others not
-    time.sleep(0.5)  # env and chrt have exec'd the node by now
+    # the prefix took effect: the planners' processes run under SCHED_IDLE, the others not, all
+    # in the graph's session (one autogroup: the policy ranks them against cloud_filter)
+    assert spin_until_true(lambda: all(p.cmdline()[0] == sys.executable for p in kids), timeout=10)
     module = {p.cmdline()[p.cmdline().index("-m") + 1]: p.pid for p in kids}
     policy = {name.rsplit(".", 1)[1]: os.sched_getscheduler(pid) for name, pid in module.items()}
     assert policy == {n.executable: os.SCHED_IDLE if n.idle else os.SCHED_OTHER for n in NODES}
+    assert {os.getsid(p.pid) for p in kids} == {os.getsid(graph.pid)}
+    assert all(os.getpgid(p.pid) == p.pid for p in kids)  # each its own group, stopped as one
     out, _ = graph.communicate(timeout=60)
     assert graph.returncode == 1 and "no decision" in out
     assert_no_orphans(kids)

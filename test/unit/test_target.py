@@ -493,7 +493,10 @@ def test_mosd_target_with_the_small_objects_cell_is_one_object(clouds, name, lab
     objects = _labels_of(cloud, target.points) // 10
     assert np.bincount(objects).max() >= 0.9 * len(objects) and np.bincount(objects).argmax() == label
     whole = extract_target(xyz, dataclasses.replace(SMALL, cluster_unstack=False))
-    assert (len(whole.points) > 1.3 * len(target.points)) == unstacked
+    if unstacked:
+        assert len(whole.points) > 1.3 * len(target.points)
+    else:
+        np.testing.assert_array_equal(whole.points, target.points)
     np.testing.assert_allclose(whole.plane, target.plane)
     flat, labels = cloud.xyz(finite=False), cloud.data.reshape(-1)["label"]
     on_plane = np.abs(flat @ target.plane[:3] + target.plane[3]) < SMALL.plane_distance
@@ -550,6 +553,27 @@ def test_unstack_separates_a_can_standing_on_a_tin():
     hand = _box((0.11, 0.06, 0.1525), (0.19, 0.14, 0.19))
     kept = _unstacked(box, hand)
     assert kept[0] == len(box) and kept[1] < 0.2 * len(hand)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 3.0, 6.0])
+@pytest.mark.parametrize("lift", [0.0, 0.0012, 0.0025, 0.0037])
+def test_unstack_whatever_the_lid_s_height_and_tilt(lift, tilt):
+    # the lid anywhere between the grid's levels (a face is a patch, not a height bin), and the
+    # stack tilted against the support (each face has its own plane)
+    tin = _cylinder(0.09, 0.0, 0.05 + lift)
+    can = _cylinder(0.04, 0.0525 + lift, 0.18, centre=(0.01, 0.0))
+    a = np.radians(tilt)
+    turn = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+    kept = _unstacked((tin @ turn.T).astype(np.float32), (can @ turn.T).astype(np.float32))
+    assert kept[0] == len(tin) and kept[1] < 0.05 * len(can)
+
+
+def test_unstack_keeps_an_object_standing_between_two_others():
+    # a tall can on the table between two boxes, 1 cm from each: the boxes' tops are two faces,
+    # and the can lies inside neither
+    left, right = _box((-0.16, -0.08, 0.0), (-0.05, 0.08, 0.10)), _box((0.05, -0.08, 0.0), (0.16, 0.08, 0.10))
+    can = _cylinder(0.04, 0.0, 0.30)
+    assert _unstacked(left, right, can) == [len(left), len(right), len(can)]
 
 
 def test_unstack_keeps_what_rises_from_a_face_s_edge():
