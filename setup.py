@@ -22,6 +22,7 @@ EXECUTABLES = {
 setup(
     name=PACKAGE,
     version="0.1.0",
+    python_requires=">=3.11",  # subprocess.Popen(process_group=...)
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

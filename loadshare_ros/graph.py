@@ -100,7 +100,8 @@ class Processes:
         """Start ``cmd``; a quiet one's log is dropped, but its stderr is kept for ``exited``."""
         if quiet:
             self._errors[name] = tempfile.TemporaryFile()
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL if quiet else None,
+        # stdin: in a background group of the terminal's session, a read would stop the node
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL if quiet else None,
                                 stderr=self._errors.get(name), process_group=0)
         self.procs.append((name, proc))
         return proc

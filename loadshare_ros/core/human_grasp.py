@@ -88,7 +88,7 @@ class NearIndex:
         distance: the query distance [m].
         lo: (3,) the grid's origin, two cells below the points' least corner [m].
         keys: sorted int64 keys of the occupied cells (empty when the points span more than
-            2^20 cells on an axis: then every query goes to the tree).
+            2^21 - 4 cells on an axis: then every query goes to the tree).
     """
 
     tree: cKDTree

@@ -524,16 +524,20 @@ def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) ->
     n, v, margin = plane[:3], config.voxel_size, config.cluster_tolerance
     p = graph.points.astype(np.float64)
     flat = level_points(graph, n, STACK_FACE_TILT)
-    uv = p @ frame_from_z(n)[:, :2]
     keep = np.ones(len(p), dtype=bool)
     while True:
-        faces = euclidean_clusters(graph, config.cluster_min_points, keep & flat)
+        faces = euclidean_clusters(graph, max(config.cluster_min_points, 3), keep & flat)
         for k in range(faces.max(initial=-1) + 1):
             face = faces == k
             centre = p[face].mean(axis=0)
-            normal = np.linalg.eigh(np.cov(p[face].T))[1][:, 0]  # the face's own plane: a tilt
-            height = (p - centre) @ (normal if normal @ n > 0 else -normal)  # of a few degrees
-            labels = euclidean_clusters(graph, config.cluster_min_points, keep & (height > v))
+            normal = np.linalg.eigh(np.cov(p[face].T))[1][:, 0]  # the face's own plane
+            normal = normal if normal @ n > 0 else -normal
+            if normal @ n < np.cos(np.radians(STACK_FACE_TILT)):  # a level edge, not a face
+                continue
+            # heights and the view from above in the face's frame: what stands on a tilted
+            # face leans with it
+            height, uv = (p - centre) @ normal, (p - centre) @ frame_from_z(normal)[:, :2]
+            labels = euclidean_clusters(graph, config.cluster_min_points, keep & ~face & (height > v))
             lo, hi = uv[face].min(axis=0) + margin, uv[face].max(axis=0) - margin
             pieces = [labels == j for j in range(labels.max() + 1)]
             # what is not within the face's bounds cannot be within its outline (the hull costs more)

@@ -42,6 +42,7 @@ from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, LoadshareNode, ru
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     joint_trajectory_from_arrays,
+    planner_qos,
     point_to_array,
     pose_array_to_arrays,
     pose_from_arrays,
@@ -64,7 +65,7 @@ class ArmExecutor(LoadshareNode):
         self._pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", LATCHED_QOS)
         self._pub_wrench = self.create_publisher(WrenchStamped, "expected_wrench", LATCHED_QOS)
         for topic, msg_type in INPUTS.items():
-            self.create_subscription(msg_type, topic, self._setter(topic), LATCHED_QOS)
+            self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for ranked_grasps and support_plane")
 

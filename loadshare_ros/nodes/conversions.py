@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
@@ -23,6 +24,7 @@ from loadshare_ros.core.pointcloud import (
     xyz_buffer,
     xyz_view,
 )
+from loadshare_ros.nodes.common import LATCHED_QOS, PER_FRAME_QOS
 
 
 def point_to_array(p: Point) -> np.ndarray:
@@ -246,6 +248,12 @@ def replans(topic: str, kept, new) -> bool:
     human_grasp), only once they moved (``plane_moved``, ``point_moved``)."""
     moved = {"support_plane": plane_moved, "human_grasp": point_moved}.get(topic)
     return moved is None or moved(kept, new)
+
+
+def planner_qos(topic: str) -> QoSProfile:
+    """The QoS of a planner's subscription to one of its inputs: latched, and for the topics
+    ``replans`` keeps the first of, a queue (``PER_FRAME_QOS``)."""
+    return PER_FRAME_QOS if topic in ("support_plane", "human_grasp") else LATCHED_QOS
 
 
 def point_moved(kept: PointStamped | None, new: PointStamped, distance: float = GRASP_MOVED_DISTANCE) -> bool:

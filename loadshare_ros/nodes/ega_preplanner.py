@@ -28,6 +28,7 @@ from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNo
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     plane_moved,
+    planner_qos,
     point_moved,
     point_to_array,
     pose_array_from_arrays,
@@ -48,8 +49,8 @@ class EgaPreplanner(LoadshareNode):
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
-        self.create_subscription(PoseStamped, "support_plane", self._on_plane, LATCHED_QOS)
-        self.create_subscription(PointStamped, "human_grasp", self._on_human, LATCHED_QOS)
+        self.create_subscription(PoseStamped, "support_plane", self._on_plane, planner_qos("support_plane"))
+        self.create_subscription(PointStamped, "human_grasp", self._on_human, planner_qos("human_grasp"))
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for object_cloud and support_plane")
 

@@ -24,6 +24,7 @@ from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     float_array,
+    planner_qos,
     point_to_array,
     pose_array_from_arrays,
     pose_array_to_arrays,
@@ -41,7 +42,7 @@ class QpPostPlanner(LoadshareNode):
         self._inputs: dict[str, object] = {}
         for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
                                 ("grasp_candidates", PoseArray), ("support_plane", PoseStamped)):
-            self.create_subscription(msg_type, topic, self._setter(topic), LATCHED_QOS)
+            self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         self._pub_ranked = self.create_publisher(PoseArray, "ranked_grasps", LATCHED_QOS)
         self._pub_costs = self.create_publisher(Float64MultiArray, "ranked_costs", LATCHED_QOS)
         self._pub_details = self.create_publisher(Float64MultiArray, "ranked_details", LATCHED_QOS)

@@ -174,6 +174,9 @@ def test_near_index_answers_as_the_tree(distance):
     expected = np.isfinite(cKDTree(reference).query(queries, distance_upper_bound=distance)[0])
     index = NearIndex.of(reference, distance)
     assert len(index.keys) > 100 and 0.2 < expected.mean() < 0.9
+    # the cells answer, not only the tree: every reference point's own cell, and some queries'
+    assert np.isin(NearIndex._keys(reference, index.lo, distance), index.keys).all()
+    assert np.isin(NearIndex._keys(queries, index.lo, distance), index.keys).mean() > 0.03
     np.testing.assert_array_equal(index.near(queries), expected)
     spread = np.concatenate([reference, [[-900.0, 0, 0], [900.0, 0, 0]]])  # 3.6 M cells of 0.5 mm
     wide = NearIndex.of(spread, 0.001)

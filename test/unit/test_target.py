@@ -555,7 +555,7 @@ def test_unstack_separates_a_can_standing_on_a_tin():
     assert kept[0] == len(box) and kept[1] < 0.2 * len(hand)
 
 
-@pytest.mark.parametrize("tilt", [0.0, 3.0, 6.0])
+@pytest.mark.parametrize("tilt", [0.0, 3.0, 6.0, 15.0])
 @pytest.mark.parametrize("lift", [0.0, 0.0012, 0.0025, 0.0037])
 def test_unstack_whatever_the_lid_s_height_and_tilt(lift, tilt):
     # the lid anywhere between the grid's levels (a face is a patch, not a height bin), and the
@@ -566,6 +566,14 @@ def test_unstack_whatever_the_lid_s_height_and_tilt(lift, tilt):
     turn = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
     kept = _unstacked((tin @ turn.T).astype(np.float32), (can @ turn.T).astype(np.float32))
     assert kept[0] == len(tin) and kept[1] < 0.05 * len(can)
+
+
+def test_unstack_keeps_a_dome_whole():
+    # a curved level face rises above its fitted plane: its crown is the face, not an object on it
+    u, v = np.meshgrid(np.arange(-0.2, 0.2, 0.005), np.arange(-0.2, 0.2, 0.005))
+    inside = u * u + v * v < 0.2**2
+    dome = np.stack([u[inside], v[inside], np.sqrt(0.5**2 - u[inside] ** 2 - v[inside] ** 2) - 0.35], axis=1)
+    assert _unstacked(dome.astype(np.float32)) == [len(dome)]
 
 
 def test_unstack_keeps_an_object_standing_between_two_others():
