@@ -217,6 +217,18 @@ def new_points(reference: NearIndex, points: np.ndarray) -> tuple[np.ndarray, np
     return new, distance
 
 
+def first_per_cell(points: np.ndarray, cell: float) -> np.ndarray:
+    """Indices of the first of the (N, 3) points in each occupied cell of a grid ``cell`` wide, in
+    the cells' lexicographic order: ``np.unique(cells, axis=0, return_index=True)``'s, by a
+    lexsort of the cell columns (4x faster than unique's sort of rows)."""
+    cells = np.floor(points / cell).astype(np.int64)
+    order = np.lexsort(cells.T[::-1])  # stable: the first point of a cell comes first
+    ordered = cells[order]
+    starts = np.ones(len(order), dtype=bool)
+    starts[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    return order[starts]
+
+
 def grasp_estimate(points: np.ndarray, distance: np.ndarray, k: int) -> np.ndarray:
     """(3,) mean of the ``k`` points with the smallest ``distance`` (all of them if fewer)."""
     if len(points) > k:
@@ -275,9 +287,7 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     union = np.concatenate(window)
     # One point per cell of a quarter of change_distance: the frames repeat the same surface, and
     # a point moves by at most the cell's diagonal (0.43 change_distance) for a query 3-4x faster.
-    _, first = np.unique(np.floor(union / (config.change_distance / 4)).astype(np.int64), axis=0,
-                         return_index=True)
-    union = union[first]
+    union = union[first_per_cell(union, config.change_distance / 4)]
     plane_point, plane_normal = plane if plane is not None else (None, None)
     cog = estimate_cog(p, config.cog_method, plane_point, plane_normal)
     reference = Reference(points=union, cloud=p.astype(np.float32), cog=cog,

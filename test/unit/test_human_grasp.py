@@ -19,6 +19,7 @@ from loadshare_ros.core.human_grasp import (
     HumanGraspConfig,
     NearIndex,
     centroid_spread,
+    first_per_cell,
     grasp_estimate,
     new_points,
     step,
@@ -183,6 +184,15 @@ def test_near_index_answers_as_the_tree(distance):
     assert len(wide.keys) == 0
     np.testing.assert_array_equal(wide.near(queries), np.isfinite(
         cKDTree(spread).query(queries, distance_upper_bound=0.001)[0]))
+
+
+def test_first_per_cell_is_uniques():
+    rng = np.random.default_rng(4)
+    repeated = rng.uniform(-0.3, 0.3, (50, 3)).repeat(3, axis=0)  # the same point thrice
+    points = np.concatenate([rng.uniform(-0.3, 0.3, (20000, 3)), repeated])
+    for cell in (0.005, 0.05, 1.0):
+        _, first = np.unique(np.floor(points / cell).astype(np.int64), axis=0, return_index=True)
+        np.testing.assert_array_equal(first_per_cell(points, cell), first)
 
 
 def test_bad_input_raises_and_keeps_state():
