@@ -242,20 +242,6 @@ def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
     return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
 
 
-def replans(topic: str, kept, new) -> bool:
-    """Whether a planner's new input message on ``topic`` replaces the one it ``kept`` (None: none
-    yet) and replans: always, but for the topics republished with every frame (support_plane,
-    human_grasp), only once they moved (``plane_moved``, ``point_moved``)."""
-    moved = {"support_plane": plane_moved, "human_grasp": point_moved}.get(topic)
-    return moved is None or moved(kept, new)
-
-
-def planner_qos(topic: str) -> QoSProfile:
-    """The QoS of a planner's subscription to one of its inputs: latched, and for the topics
-    ``replans`` keeps the first of, a queue (``PER_FRAME_QOS``)."""
-    return PER_FRAME_QOS if topic in ("support_plane", "human_grasp") else LATCHED_QOS
-
-
 def point_moved(kept: PointStamped | None, new: PointStamped, distance: float = GRASP_MOVED_DISTANCE) -> bool:
     """Whether a point message (the human grasp) moved more than ``distance`` [m] from the one a
     planner kept (or there is none, the frame changed, either is not finite): as ``plane_moved``."""
@@ -264,3 +250,22 @@ def point_moved(kept: PointStamped | None, new: PointStamped, distance: float = 
     p0, p1 = point_to_array(kept.point), point_to_array(new.point)
     finite = np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))
     return not finite or float(np.linalg.norm(p1 - p0)) > distance
+
+
+# The topics republished with every frame, and whether a planner's new message on one moved from
+# the one it kept
+PER_FRAME_TOPICS = {"support_plane": plane_moved, "human_grasp": point_moved}
+
+
+def replans(topic: str, kept, new) -> bool:
+    """Whether a planner's new input message on ``topic`` replaces the one it ``kept`` (None: none
+    yet) and replans: always, but for ``PER_FRAME_TOPICS`` only once they moved (``plane_moved``,
+    ``point_moved``)."""
+    moved = PER_FRAME_TOPICS.get(topic)
+    return moved is None or moved(kept, new)
+
+
+def planner_qos(topic: str) -> QoSProfile:
+    """The QoS of a planner's subscription to one of its inputs: latched, and for the topics
+    ``replans`` keeps the first of, a queue (``PER_FRAME_QOS``)."""
+    return PER_FRAME_QOS if topic in PER_FRAME_TOPICS else LATCHED_QOS
