@@ -3,8 +3,10 @@
 Inputs (reliable, transient local): human_grasp, object_cog (PointStamped), grasp_candidates
 (PoseArray), support_plane (PoseStamped). It replans whenever one of them, or a parameter,
 changes; the support plane and the human grasp (republished with every frame) only when they
-moved 1 cm (2 deg) from the ones planned with. Outputs: ranked_grasps, ranked_costs,
-ranked_details, robot_wrench, human_wrench, markers, /diagnostics.
+moved 1 cm (2 deg) from the ones planned with. The task frame is the CoG's with the axes of the
+support plane of the frame the CoG was latched in (the same stamp), whichever planes came first:
+a replay repeats to the bit. Outputs: ranked_grasps, ranked_costs, ranked_details, robot_wrench,
+human_wrench, markers, /diagnostics.
 """
 
 from __future__ import annotations
@@ -24,22 +26,28 @@ from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     float_array,
+    plane_moved,
     planner_qos,
     point_to_array,
     pose_array_from_arrays,
     pose_array_to_arrays,
     pose_to_arrays,
     replans,
+    stamp_ns,
     wrench_from_arrays,
 )
 
 DETAIL_COLUMNS = ("cost", "robot_share", "internal_force", "candidate_index")
+# support planes remembered by stamp, for the one of object_cog's frame: the detector latches the
+# CoG some frames after the planes of its frame came
+PLANE_HISTORY = 64
 
 
 class QpPostPlanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("qp_postplanner", PostPlannerConfig)
         self._inputs: dict[str, object] = {}
+        self._planes: dict[int, PoseStamped] = {}  # by stamp, the last PLANE_HISTORY
         for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
                                 ("grasp_candidates", PoseArray), ("support_plane", PoseStamped)):
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
@@ -55,17 +63,34 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            if not replans(topic, self._inputs.get(topic), msg):
+            task_plane = topic == "support_plane" and self._remember(msg)
+            if not (replans(topic, self._inputs.get(topic), msg) or task_plane):
                 return
             self._inputs[topic] = msg
             self.replan()
         return callback
+
+    def _remember(self, plane: PoseStamped) -> bool:
+        """Remember a support plane; whether it is the one of object_cog's frame."""
+        self._planes[stamp_ns(plane.header.stamp)] = plane
+        while len(self._planes) > PLANE_HISTORY:
+            del self._planes[next(iter(self._planes))]
+        cog = self._inputs.get("object_cog")
+        return cog is not None and stamp_ns(cog.header.stamp) == stamp_ns(plane.header.stamp)
+
+    def _task_plane(self) -> PoseStamped:
+        """The support plane of object_cog's frame, unless the kept one moved from it (or it never
+        came): the kept one."""
+        kept = self._inputs["support_plane"]
+        paired = self._planes.get(stamp_ns(self._inputs["object_cog"].header.stamp))
+        return paired if paired is not None and not plane_moved(paired, kept) else kept
 
     def on_config(self, config: PostPlannerConfig) -> None:
         self.replan()
 
     def _reset(self, request, response):
         self._inputs.clear()
+        self._planes.clear()
         response.success, response.message = True, "forgot all inputs"
         self.diagnostics.report(OK, "reset: waiting for new inputs")
         return response
@@ -77,7 +102,7 @@ class QpPostPlanner(LoadshareNode):
             self.diagnostics.report(OK, f"waiting for {', '.join(missing)}")
             return
         human, cog = self._inputs["human_grasp"], self._inputs["object_cog"]
-        cands, plane = self._inputs["grasp_candidates"], self._inputs["support_plane"]
+        cands, plane = self._inputs["grasp_candidates"], self._task_plane()
         frames = {m.header.frame_id for m in (human, cog, cands, plane)}
         if len(frames) != 1:
             self.diagnostics.report(ERROR, f"inputs in different frames {sorted(frames)}: not "

@@ -223,3 +223,27 @@ def test_a_killed_and_restarted_node_recovers_the_latched_inputs(ros_node, start
     assert spin_until(ros_node, lambda: late.costs and late.markers and late.ranked, timeout=30)
     np.testing.assert_allclose(np.array(late.costs[-1].data), before, rtol=1e-12)
     assert len(late.ranked[-1].poses) == len(before)
+
+
+def test_the_task_frame_takes_the_plane_of_the_cogs_frame(ros_node, start_node):
+    """Whichever support planes came first (a planner that matched late, or waited for a core),
+    the ranking uses the plane with object_cog's stamp once it has it: a replay repeats."""
+    _, inputs, out = start_planner(ros_node, start_node)
+    cand_pos, cand_quat = candidates()
+    tilted = AXES @ frame_from_z(np.array([0.0, np.sin(np.radians(1.0)), np.cos(np.radians(1.0))]))
+    earlier = PoseStamped(header=inputs.header(),
+                          pose=pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(tilted)))
+    earlier.header.stamp.sec = 5  # an earlier frame's plane, 1 deg off: within the replan tolerance
+    inputs.plane.publish(earlier)
+    inputs.point(inputs.cog, COG)  # stamped 7
+    inputs.point(inputs.human, HUMAN)
+    inputs.cands.publish(pose_array_from_arrays(inputs.header(), cand_pos, cand_quat))
+    assert spin_until(ros_node, lambda: out.costs)
+    first = np.array(out.costs[-1].data)
+    ref = expected_ranking(cand_pos)
+    assert not np.allclose(first, ref.costs[ref.order], rtol=1e-6)  # ranked in the tilted frame
+    seen = len(out.costs)
+    inputs.plane.publish(PoseStamped(header=inputs.header(), pose=pose_from_arrays(
+        COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))  # the CoG's frame's plane (stamp 7)
+    assert spin_until(ros_node, lambda: len(out.costs) > seen)
+    np.testing.assert_allclose(np.array(out.costs[-1].data), ref.costs[ref.order], rtol=1e-9)
