@@ -512,8 +512,8 @@ def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) ->
     object stands on a face when it is a connected piece above that plane and lies, seen from
     above, at least ``cluster.tolerance`` inside the face's outline: a can on a tin, not a
     chair's back rising from the edge of its seat, nor an object standing on the table between
-    two others. Such pieces and what lies beneath are told apart, the largest part kept, and
-    the search repeated on it until no object stands on another.
+    two others. Such pieces and what lies beneath are told apart, and each part again, until no
+    object stands on another: the largest of those objects is the target.
 
     Args:
         graph: the radius graph of the cluster's points at ``cluster.tolerance``.
@@ -524,8 +524,9 @@ def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) ->
     n, v, margin = plane[:3], config.voxel_size, config.cluster_tolerance
     p = graph.points.astype(np.float64)
     flat = level_points(graph, n, STACK_FACE_TILT)
-    keep = np.ones(len(p), dtype=bool)
-    while True:
+
+    def parts(keep: np.ndarray) -> list[np.ndarray]:
+        """The points of ``keep`` split at the first face something stands on (or all of it)."""
         faces = euclidean_clusters(graph, max(config.cluster_min_points, 3), keep & flat)
         for k in range(faces.max(initial=-1) + 1):
             face = faces == k
@@ -544,11 +545,17 @@ def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) ->
             pieces = [m for m in pieces if np.all((uv[m].min(axis=0) >= lo) & (uv[m].max(axis=0) <= hi))]
             standing = [m for m in pieces if _inside_margin(uv[face], uv[m]) >= margin]
             if standing:
-                below = keep & ~np.any(standing, axis=0)
-                keep = max([below, *standing], key=np.count_nonzero)
-                break
+                return [keep & ~np.any(standing, axis=0), *standing]
+        return [keep]
+
+    objects, todo = [], [np.ones(len(p), dtype=bool)]
+    while todo:  # each split leaves smaller parts (a face stays with what lies beneath)
+        split = parts(todo.pop())
+        if len(split) == 1:
+            objects += split
         else:
-            return keep
+            todo += split
+    return max(objects, key=np.count_nonzero)
 
 
 def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) -> Target:

@@ -548,6 +548,13 @@ def test_unstack_separates_a_can_standing_on_a_tin():
     left, right = (_cylinder(0.025, 0.0525, 0.15, centre=(c, 0.0)) for c in (-0.04, 0.04))
     kept = _unstacked(tin, left, right)
     assert kept[0] == len(tin) and kept[1] < 0.05 * len(left) and kept[2] < 0.05 * len(right)
+    # a tin, a small can on it and a tall jar on the can: the can and the jar together outweigh the
+    # tin, each alone does not: the target is the tin, the largest of the three
+    small = _cylinder(0.045, 0.0525, 0.09)
+    jar = _cylinder(0.02, 0.0925, 0.43)
+    kept = _unstacked(tin, small, jar)
+    assert len(small) + len(jar) > len(tin) > len(jar) > len(small)
+    assert kept[0] == len(tin) and kept[1] < 0.2 * len(small) and kept[2] == 0
     # and a hand resting on the middle of a box's top (why cluster.unstack is off by default)
     box = _box((0.0, 0.0, 0.0), (0.3, 0.2, 0.15))
     hand = _box((0.11, 0.06, 0.1525), (0.19, 0.14, 0.19))
