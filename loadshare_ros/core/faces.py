@@ -27,6 +27,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from loadshare_ros.core.frames import pca_plane
+
 # Rejection reasons of patches, in the order they are tested (diagnostics count each).
 FACE_REJECTIONS = ("too_few_points", "curved", "degenerate", "poorly_filled", "support_plane")
 
@@ -233,16 +235,8 @@ def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, a
         near = rem.compress(np.abs(plane[1] @ (rem - plane[0][:, None])) <= distance, axis=1)
         if near.shape[1] < 3:
             break
-        plane = _pca_plane(near)
+        plane = pca_plane(near)
     return plane
-
-
-def _pca_plane(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(centroid (3,), unit normal (3,)) of the total-least-squares plane of (3, N) points."""
-    centre = pts.sum(axis=1) / pts.shape[1]
-    d = pts - centre[:, None]
-    _, vecs = np.linalg.eigh(d @ d.T)
-    return centre, vecs[:, 0]
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -298,7 +292,7 @@ def _face(pts: np.ndarray, patch: np.ndarray, near: tuple[np.ndarray, np.ndarray
     # The plane and its bending from at most _FIT_POINTS evenly strided points: as exact for
     # a face, and the cost no longer grows with its size.
     sub = pts.take(patch[::max(1, len(patch) // _FIT_POINTS)], axis=1)
-    centre, normal = _pca_plane(sub)
+    centre, normal = pca_plane(sub)
     basis = _plane_basis(normal)
     c = centre[:, None]
     uv = basis @ (pts.take(patch, axis=1) - c)

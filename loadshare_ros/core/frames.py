@@ -1,4 +1,5 @@
-"""Rotations and frames: quaternions (x, y, z, w as in ROS) and skew matrices, batched."""
+"""Rotations and frames: quaternions (x, y, z, w as in ROS) and skew matrices, batched; the
+plane of a set of points."""
 
 from __future__ import annotations
 
@@ -104,3 +105,11 @@ def frame_from_z(z: np.ndarray, x_hint: np.ndarray | None = None) -> np.ndarray:
         x = np.eye(3)[np.argmin(np.abs(z))] - z[np.argmin(np.abs(z))] * z
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
+
+
+def pca_plane(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid (3,), unit normal (3,)) of the total-least-squares plane of (3, N) points."""
+    centre = pts.sum(axis=1) / pts.shape[1]
+    d = pts - centre[:, None]
+    _, vecs = np.linalg.eigh(d @ d.T)
+    return centre, vecs[:, 0]

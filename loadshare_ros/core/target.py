@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from loadshare_ros.core import _target
-from loadshare_ros.core.frames import frame_from_z
+from loadshare_ros.core.frames import frame_from_z, pca_plane
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
@@ -530,8 +530,7 @@ def unstack(graph: RadiusGraph, plane: np.ndarray, config: CloudFilterConfig) ->
         faces = euclidean_clusters(graph, max(config.cluster_min_points, 3), keep & flat)
         for k in range(faces.max(initial=-1) + 1):
             face = faces == k
-            centre = p[face].mean(axis=0)
-            normal = np.linalg.eigh(np.cov(p[face].T))[1][:, 0]  # the face's own plane
+            centre, normal = pca_plane(p[face].T)  # the face's own plane
             normal = normal if normal @ n > 0 else -normal
             if normal @ n < np.cos(np.radians(STACK_FACE_TILT)):  # a level edge, not a face
                 continue
