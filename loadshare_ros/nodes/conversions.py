@@ -269,3 +269,11 @@ def planner_qos(topic: str) -> QoSProfile:
     """The QoS of a planner's subscription to one of its inputs: latched, and for the topics
     ``replans`` keeps the first of, a queue (``PER_FRAME_QOS``)."""
     return PER_FRAME_QOS if topic in PER_FRAME_TOPICS else LATCHED_QOS
+
+
+def remember(history: dict, stamp: int, value, size: int) -> None:
+    """Keep ``value`` under its ``stamp`` in ``history``, the last ``size`` stamps (the nodes pair
+    a message with another topic's message of the same frame)."""
+    history[stamp] = value
+    while len(history) > size:
+        del history[next(iter(history))]

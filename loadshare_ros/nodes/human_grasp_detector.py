@@ -31,7 +31,13 @@ from loadshare_ros.nodes.common import (
     LoadshareNode,
     run,
 )
-from loadshare_ros.nodes.conversions import cloud_from_points, cloud_to_xyz, pose_to_arrays, stamp_ns
+from loadshare_ros.nodes.conversions import (
+    cloud_from_points,
+    cloud_to_xyz,
+    pose_to_arrays,
+    remember,
+    stamp_ns,
+)
 
 # support_plane: latched, with a queue deeper than a replay's target queue (graph.REPLAY_DEPTH),
 # so that a lagging detector still receives the plane of every frame it has to process
@@ -87,9 +93,7 @@ class HumanGraspDetector(LoadshareNode):
             self.diagnostics.report(ERROR, f"support_plane ignored: non-finite position {position}")
             return
         self._plane, self._plane_frame = (position, normal), msg.header.frame_id
-        self._planes[stamp_ns(msg.header.stamp)] = self._plane
-        while len(self._planes) > PLANE_HISTORY:
-            del self._planes[next(iter(self._planes))]
+        remember(self._planes, stamp_ns(msg.header.stamp), self._plane, PLANE_HISTORY)
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         start = time.perf_counter()

@@ -32,6 +32,7 @@ from loadshare_ros.nodes.conversions import (
     pose_array_from_arrays,
     pose_array_to_arrays,
     pose_to_arrays,
+    remember,
     replans,
     stamp_ns,
     wrench_from_arrays,
@@ -72,9 +73,7 @@ class QpPostPlanner(LoadshareNode):
 
     def _remember(self, plane: PoseStamped) -> bool:
         """Remember a support plane; whether it is the one of object_cog's frame."""
-        self._planes[stamp_ns(plane.header.stamp)] = plane
-        while len(self._planes) > PLANE_HISTORY:
-            del self._planes[next(iter(self._planes))]
+        remember(self._planes, stamp_ns(plane.header.stamp), plane, PLANE_HISTORY)
         cog = self._inputs.get("object_cog")
         return cog is not None and stamp_ns(cog.header.stamp) == stamp_ns(plane.header.stamp)
 
