@@ -1,9 +1,10 @@
 """Latency of the whole graph: a VGA recording published at 30 Hz into the five nodes, each in
 its own process over Fast DDS shared memory.
 
-After every node has started and the connection is warmed up (``WARMUP`` frames), per frame:
-the time from a cloud's publication to the ``target_cloud`` cloud_filter made of it (matched by
-header stamp), p50 and p95, and the frames that produced none (dropped). Then the time
+After every node has started and the connection is warmed up (until ``WARMUP`` frames in a
+row came back as targets), per frame: the time from a cloud's publication to the
+``target_cloud`` cloud_filter made of it (matched by header stamp), p50 and p95, and the frames
+that produced none (dropped). Then the time
 from the first frame in which the hand is on the object (ground truth) to ``ranked_grasps`` and
 to ``joint_trajectory``. Targets (issue 7): cloud_filter keeps up with 30 Hz without dropping;
 ranking and trajectory within 300 ms of the grasp being stable.
@@ -51,7 +52,8 @@ def cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-WARMUP = 5  # frames published before the measured ones
+WARMUP = 5  # warm-up frames in a row whose targets must come back before the measured ones
+WARMUP_MAX = 90  # [frames] at most (3 s)
 
 
 def restamped(data: bytes, seconds: float) -> bytes:
@@ -141,13 +143,23 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
                     name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
             time.sleep(0.1)
         wait_idle(procs, timeout=60)  # every node up, matched and done starting
-        # the first frames of a new connection can be lost, to an idle listener as well, while the
-        # transport sets up: a live camera has streamed long before; warm it up with the first
-        # frame, stamped earlier (the object alone, so the detector only sees it a little longer)
-        for i in range(WARMUP, 0, -1):
-            pub.publish(restamped(frames[0], -i / 30.0))
+        # the first frames of a new connection can be lost, to an idle listener as well, and the
+        # first publication of a target can take 300 ms, while the transport sets up: a live
+        # camera has streamed long before. Warm up with the first frame, stamped earlier (the
+        # object alone, so the detector only sees it a little longer), until WARMUP frames in a
+        # row came back as targets.
+        warm = []
+        for i in range(WARMUP_MAX, 0, -1):
+            warm.append(restamped(frames[0], -i / 30.0))
+            pub.publish(warm[-1])
             time.sleep(1.0 / 30.0)
+            # the newest frame's target is still on its way
+            if len(warm) > WARMUP and all(cdr_stamp_ns(d) in received for d in warm[-WARMUP - 1:-1]):
+                break
         time.sleep(0.3)
+        # counted from here: the warm-up frames lost while the connection set up are no drop
+        clouds_before = filter_counts.get("count.clouds", 0)
+        del filter_ms[:]
         sent: dict[int, float] = {}
         late_ms = []  # how late each frame left here: a stalled publisher sends a burst
         cpu_before, steal_before = cpu_seconds(procs), steal_seconds()
@@ -176,7 +188,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
         missed = [i for i, s in enumerate(sent) if s not in received]
         return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
-                "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0) - WARMUP,
+                "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0) - clouds_before,
                 "filter_ms": filter_ms, "late_ms": late_ms, "steal_s": steal,
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
@@ -218,7 +230,7 @@ def main() -> None:
     print("CPU stolen by the hypervisor while streaming per run [ms]: "
           + ", ".join(f"{1e3 * r['steal_s']:.0f}" for r in runs))
     print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
-          "replaced in its queue of 1 while it was busy, or lost in transport)")
+          f"replaced in its queue of {SENSOR_QOS.depth} while it was busy, or lost in transport)")
     callbacks = np.array([ms for r in runs for ms in r["filter_ms"]]).reshape(-1, 2)
     if len(callbacks):
         print(f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in "
@@ -235,8 +247,12 @@ def main() -> None:
     print("CPU per frame while streaming (median of runs): "
           + ", ".join(f"{name} {ms:.1f} ms" for name, ms in cpu.items()))
     period = 1000.0 / (30 * args.rate)
-    print(f"ratio p95 latency / frame period: {np.percentile(latency, 95) / period:.2f} "
-          f"(< 1 keeps up with {30 * args.rate:.0f} Hz)")
+    # keeping up is throughput: a frame's latency may pass a period (transport, a frame waiting in
+    # the queue of 2) as long as cloud_filter's work per frame fits in one
+    if "cloud_filter" in cpu:
+        print(f"ratio cloud_filter's CPU per frame / frame period: {cpu['cloud_filter'] / period:.2f} (< 1 "
+              f"keeps up with {30 * args.rate:.0f} Hz); p95 latency / frame period: "
+              f"{np.percentile(latency, 95) / period:.2f}")
 
 
 if __name__ == "__main__":
