@@ -56,8 +56,8 @@ def cell_params(bag: Path | None) -> list[Path]:
 
 def replay_overrides(camera_topic: str) -> list[str]:
     """QoS override parameters of a lossless replay: the camera input and the target cloud become
-    reliable with a queue of ``REPLAY_DEPTH`` frames instead of the live camera's best effort,
-    depth 1. As long as no node falls more than that behind (``replay_loss`` tells), every
+    reliable with a queue of ``REPLAY_DEPTH`` frames instead of the live camera's best effort
+    with the newest two. As long as no node falls more than that behind (``replay_loss`` tells), every
     recorded frame is processed whatever the machine's load, so the same recording gives the same
     decision (a live camera drops the frames a busy node cannot take). The player must publish
     reliable: a reliable reader does not match a best-effort writer."""
@@ -196,8 +196,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="run every node in this process on a multi-threaded executor")
     parser.add_argument("--camera-topic", default=None, help="remap /camera/depth/points")
     parser.add_argument("--live-qos", action="store_true",
-                        help="play the bag with the live camera's QoS (best effort, depth 1: a busy node "
-                        "drops frames) instead of a lossless replay")
+                        help="play the bag with the live camera's QoS (best effort, the newest two "
+                        "frames: a node that falls behind drops frames) instead of a lossless replay")
     parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
                         default=[n.executable for n in NODES],
                         help="run only these nodes of the graph (the others' inputs come from elsewhere)")

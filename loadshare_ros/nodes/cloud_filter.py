@@ -1,8 +1,8 @@
 """cloud_filter: the target object and its support plane from the depth camera's cloud.
 
 Input: /camera/depth/points (sensor_msgs/PointCloud2, any layout, read from its serialized
-bytes without copying the points; sensor QoS, depth 1, so a frame that arrives while one is
-being processed replaces the waiting one: stale frames are dropped, never queued). Outputs:
+bytes without copying the points; sensor QoS: of the frames that arrive while one is being
+processed the newest two wait, older ones are dropped, never queued). Outputs:
 target_cloud (x y z float32, unorganized, sensor QoS), support_plane (PoseStamped, latched:
 position = foot of the target's centroid on the plane, z axis = plane normal, up, towards the
 camera), /diagnostics with per-stage timings.

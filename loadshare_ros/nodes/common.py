@@ -19,9 +19,11 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from loadshare_ros.core.params import param_specs
 from loadshare_ros.node_table import NAMESPACE
 
-# Sensor data: best effort, keep only the newest frame, so a slow node drops stale clouds
-# instead of queueing them.
-SENSOR_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+# Sensor data: best effort, the newest two frames. A frame that comes while one is processed
+# waits, so a node that keeps up on average loses none to a moment without a core (another
+# node's burst, a driver sending two at once): it costs at most a period of latency. A node that
+# falls further behind drops the older frames instead of queueing them.
+SENSOR_QOS = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
                         reliability=qos_profile_sensor_data.reliability,
                         durability=qos_profile_sensor_data.durability)
 # The sensor-data entities take ROS 2's standard QoS override parameters

@@ -1,5 +1,5 @@
 """cloud_filter on real DDS: a real VGA cloud, every bad input of the issue, then good clouds
-again, and 30 Hz input without a backlog."""
+again, 30 Hz input without a backlog, and a burst that loses no frame it need not."""
 
 from __future__ import annotations
 
@@ -188,3 +188,26 @@ def test_small_objects_cell_gives_the_tin_under_the_can(start_node, ros_node):
     finite = np.isfinite(xyz).all(axis=1)
     objects = pcd.data.reshape(-1)["label"][finite][cKDTree(xyz[finite]).query(target)[1]] // 10
     assert np.bincount(objects).argmax() == 2 and np.mean(objects == 2) >= 0.9
+
+
+def test_a_burst_loses_only_frames_older_than_the_newest_two(start_node, ros_node, real_cloud):
+    """Frames sent at once (a driver's burst, or a moment the node had no core): the newest two
+    wait while one is processed, so a node that keeps up on average loses none to one late frame
+    (with a queue of one the second newest is lost: this fails)."""
+    start_node("cloud_filter")
+    h = Harness(ros_node)
+    assert spin_until(ros_node, lambda: h.pub.get_subscription_count() > 0, 30.0), "node not up"
+    h.good(real_cloud)
+    for _ in range(3):  # best effort: a burst may lose a frame in transport, try again
+        burst = [cloud_from_points(h.header(), real_cloud, layout="openni") for _ in range(10)]
+        for msg in burst:
+            h.pub.publish(msg)
+        stamps = [m.header.stamp.sec for m in burst]
+        newest = set(stamps[-2:])
+        spin_until(ros_node, lambda n=newest: {t.header.stamp.sec for t in h.targets} >= n, 5.0)
+        spin_until(ros_node, lambda: False, 0.3)  # anything older still coming would come now
+        processed = [t.header.stamp.sec for t in h.targets if t.header.stamp.sec in stamps]
+        if newest <= set(processed):
+            break
+    assert newest <= set(processed), (stamps, processed)
+    assert processed == sorted(processed), (stamps, processed)  # (no backlog: the 30 Hz test)
