@@ -10,6 +10,7 @@ to ``joint_trajectory``. Targets (issue 7): cloud_filter keeps up with 30 Hz wit
 ranking and trajectory within 300 ms of the grasp being stable.
 
     python bench/bench_graph.py [--bag bags/table_pose1] [--repeat 3] [--nodes cloud_filter ...]
+                                [--queue 2]
 """
 
 from __future__ import annotations
@@ -99,11 +100,15 @@ def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float
     return time.monotonic() - start
 
 
-def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tuple = NODES) -> dict:
+def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tuple = NODES,
+             queue: int = SENSOR_QOS.depth) -> dict:
     procs = Processes()
     params = [ROOT / "config" / "loadshare.yaml", *cell_params(bag)]
     for entry in nodes:
-        procs.start(entry.executable, node_command(entry, params, []))
+        # ROS 2's QoS override parameter, as a user would set it
+        override = ["-p", f"qos_overrides.{CAMERA_TOPIC}.subscription.depth:={queue}"]
+        procs.start(entry.executable,
+                    node_command(entry, params, override if entry.executable == "cloud_filter" else []))
     node = rclpy.create_node("bench_graph")
     pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
     received: dict[int, float] = {}
@@ -203,6 +208,8 @@ def main() -> None:
     parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "table_pose1")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--rate", type=float, default=1.0)
+    parser.add_argument("--queue", type=int, default=SENSOR_QOS.depth,
+                        help="cloud_filter's camera queue (its QoS override parameter)")
     parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
                         default=[n.executable for n in NODES], help="start only these nodes")
     args = parser.parse_args()
@@ -214,7 +221,7 @@ def main() -> None:
     runs = []
     try:
         for _ in range(args.repeat):
-            runs.append(run_once(args.bag, frames, touch, args.rate, nodes=nodes))
+            runs.append(run_once(args.bag, frames, touch, args.rate, nodes=nodes, queue=args.queue))
     finally:
         rclpy.try_shutdown()
     latency = np.concatenate([r["latency_ms"] for r in runs])
@@ -230,7 +237,7 @@ def main() -> None:
     print("CPU stolen by the hypervisor while streaming per run [ms]: "
           + ", ".join(f"{1e3 * r['steal_s']:.0f}" for r in runs))
     print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
-          f"replaced in its queue of {SENSOR_QOS.depth} while it was busy, or lost in transport)")
+          f"replaced in its queue of {args.queue} while it was busy, or lost in transport)")
     callbacks = np.array([ms for r in runs for ms in r["filter_ms"]]).reshape(-1, 2)
     if len(callbacks):
         print(f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in "
