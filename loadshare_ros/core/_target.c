@@ -44,6 +44,32 @@ static int pairs_reserve(Pairs *p, Py_ssize_t more) {
     return 0;
 }
 
+/* PyArg_ParseTuple's O& converters: a C-contiguous buffer of one element type (kind and size),
+ * so an array of another dtype is refused instead of read as this one. Released again when a
+ * later argument fails (Py_CLEANUP_SUPPORTED). */
+static int typed_buffer(PyObject *obj, Py_buffer *buf, char kind, Py_ssize_t size, const char *name) {
+    if (obj == NULL) {
+        PyBuffer_Release(buf);
+        return 1;
+    }
+    if (PyObject_GetBuffer(obj, buf, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return 0;
+    const char *f = buf->format ? buf->format : "B";
+    if (*f == '@' || *f == '=' || *f == (PY_LITTLE_ENDIAN ? '<' : '>')) f++; /* native order */
+    char got = f[0] && !f[1] ? (strchr("bhilqn", f[0]) ? 'i' : strchr("efd", f[0]) ? 'f' : f[0]) : 0;
+    if (got != kind || buf->itemsize != size) {
+        PyErr_Format(PyExc_TypeError, "expected a contiguous buffer of %s, got format '%s'", name, buf->format);
+        PyBuffer_Release(buf);
+        return 0;
+    }
+    return Py_CLEANUP_SUPPORTED;
+}
+
+static int as_int32(PyObject *o, void *b) { return typed_buffer(o, b, 'i', 4, "int32"); }
+static int as_int64(PyObject *o, void *b) { return typed_buffer(o, b, 'i', 8, "int64"); }
+static int as_float32(PyObject *o, void *b) { return typed_buffer(o, b, 'f', 4, "float32"); }
+static int as_float64(PyObject *o, void *b) { return typed_buffer(o, b, 'f', 8, "float64"); }
+static int as_bool(PyObject *o, void *b) { return typed_buffer(o, b, '?', 1, "bool"); }
+
 static uint64_t slot_of(int64_t key, int bits) {
     return ((uint64_t)key * 0x9E3779B97F4A7C15ull) >> (64 - bits);
 }
@@ -85,7 +111,7 @@ static uint64_t probe(const Table *t, int64_t key) {
 static PyObject *radius_pairs(PyObject *self, PyObject *args) {
     Py_buffer buf;
     double radius;
-    if (!PyArg_ParseTuple(args, "y*d", &buf, &radius)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&d", as_float32, &buf, &radius)) return NULL;
     const float *xyz = buf.buf;
     Py_ssize_t n = buf.len / (3 * (Py_ssize_t)sizeof(float));
     PyObject *result = NULL;
@@ -205,15 +231,17 @@ done:
 }
 
 /* voxel_centroids(x, y, z, key, seed) -> (keys, centroids): float32 coordinate columns and int64
- * voxel keys of N points (keys < 0 left out), and N bytes, nonzero for the seed points (b"": all
- * are). The voxels holding a seed point, with the centroid of all their points: their keys in the
+ * voxel keys of N points (keys < 0 left out), and N bools, true for the seed points (none given:
+ * all are). The voxels holding a seed point, with the centroid of all their points: their keys in the
  * order they first appear (int64 bytes), their centroids (float32 (V, 3) bytes). Each sum runs
  * over the points in their order, in double, as numpy's bincount: the same centroids to the bit.
  * The table is sized by the seeds: with few of them, it stays in cache while every point is
  * looked up. */
 static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     Py_buffer col[3], key, seed;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*", &col[0], &col[1], &col[2], &key, &seed)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&", as_float32, &col[0], as_float32, &col[1], as_float32, &col[2],
+                          as_int64, &key, as_bool, &seed))
+        return NULL;
     Py_ssize_t n = key.len / (Py_ssize_t)sizeof(int64_t), seeds = 0;
     PyObject *result = NULL;
     Table table = {0}; /* voxel key -> voxel number */
@@ -223,7 +251,7 @@ static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     if (key.len != n * (Py_ssize_t)sizeof(int64_t) || n >= INT32_MAX)
         PyErr_SetString(PyExc_ValueError, "key must be an int64 buffer of fewer than 2^31 points");
     else if (seed.len != 0 && seed.len != n)
-        PyErr_SetString(PyExc_ValueError, "seed must be empty or one byte per key");
+        PyErr_SetString(PyExc_ValueError, "seed must be empty or one bool per key");
     for (int a = 0; a < 3 && !PyErr_Occurred(); a++)
         if (col[a].len != n * (Py_ssize_t)sizeof(float))
             PyErr_SetString(PyExc_ValueError, "x, y, z must be float32 buffers, one value per key");
@@ -302,7 +330,8 @@ static int check_edges(Py_ssize_t n, const Py_buffer *first, const Py_buffer *se
 static PyObject *nearest_sums(PyObject *self, PyObject *args) {
     Py_ssize_t n, m;
     Py_buffer first, second, dist;
-    if (!PyArg_ParseTuple(args, "ny*y*y*n", &n, &first, &second, &dist, &m)) return NULL;
+    if (!PyArg_ParseTuple(args, "nO&O&O&n", &n, as_int32, &first, as_int32, &second, as_float32, &dist, &m))
+        return NULL;
     PyObject *result = NULL, *sums = NULL, *degree = NULL;
     float *best = NULL;
     Py_ssize_t edges = first.len / (Py_ssize_t)sizeof(int32_t);
@@ -361,7 +390,8 @@ done:
 static PyObject *neighbour_sums(PyObject *self, PyObject *args) {
     Py_buffer first, second, values;
     Py_ssize_t k;
-    if (!PyArg_ParseTuple(args, "y*y*y*n", &first, &second, &values, &k)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&O&n", as_int32, &first, as_int32, &second, as_float64, &values, &k))
+        return NULL;
     PyObject *sums = NULL;
     Py_ssize_t edges = first.len / (Py_ssize_t)sizeof(int32_t);
     if (k < 1 || k > 64 || values.len % (k * (Py_ssize_t)sizeof(double))) {
@@ -400,11 +430,11 @@ static int32_t find_root(int32_t *parent, int32_t i) {
 }
 
 /* components(first, second, keep) -> labels: connected components of the kept points (keep: n
- * bytes, nonzero = kept) over the edges joining two kept points; int32 bytes, numbered in the
+ * bools) over the edges joining two kept points; int32 bytes, numbered in the
  * order of their lowest point index (as scipy's connected_components), -1 where not kept. */
 static PyObject *components(PyObject *self, PyObject *args) {
     Py_buffer first, second, keep;
-    if (!PyArg_ParseTuple(args, "y*y*y*", &first, &second, &keep)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&O&", as_int32, &first, as_int32, &second, as_bool, &keep)) return NULL;
     Py_ssize_t n = keep.len, edges = first.len / (Py_ssize_t)sizeof(int32_t);
     PyObject *labels = NULL;
     int32_t *parent = NULL;

@@ -241,7 +241,7 @@ def voxel_centroids(cols: list[np.ndarray], key: np.ndarray, seed: np.ndarray | 
     Returns:
         (V, 3) float32 centroids, in the order of their voxel key.
     """
-    seed = b"" if seed is None else np.ascontiguousarray(seed, dtype=bool)
+    seed = np.ascontiguousarray(() if seed is None else seed, dtype=bool)  # empty: every voxel
     keys, centroids = _target.voxel_centroids(*cols, key.astype(np.int64, copy=False), seed)
     keys = np.frombuffer(keys, np.int64)
     centroids = np.frombuffer(centroids, np.float32).reshape(-1, 3)

@@ -232,13 +232,44 @@ def test_neighbour_kernels_check_their_edges():
     with pytest.raises(ValueError):
         _target.nearest_sums(6, first, second, dist[:1], 2)
     with pytest.raises(ValueError, match="2\\^31"):  # sizes that would overflow the allocations
-        _target.nearest_sums(2**62, b"", b"", b"", 1)
+        _target.nearest_sums(2**62, first[:0], second[:0], dist[:0], 1)
     with pytest.raises(ValueError, match="4096"):
         _target.nearest_sums(6, first, second, dist, 2**40)
     with pytest.raises(IndexError):
         _target.neighbour_sums(first, second, np.ones((3, 2)), 2)
     with pytest.raises(ValueError, match="rows of k"):
         _target.neighbour_sums(first, second, np.ones((5, 2)), 4)
+
+
+def test_kernels_refuse_buffers_of_another_type():
+    """An array of another dtype is refused, not read as the kernel's (int64 edges would be read
+    as twice as many int32 ones; float64 points as garbage float32s)."""
+    from loadshare_ros.core import _target
+
+    first, second = np.array([0, 1], np.int32), np.array([1, 2], np.int32)
+    dist, keep = np.ones(2, np.float32), np.ones(3, bool)
+    cols, key = [np.zeros(3, np.float32)] * 3, np.zeros(3, np.int64)
+    with pytest.raises(TypeError, match="int32"):
+        _target.nearest_sums(3, first.astype(np.int64), second, dist, 2)
+    with pytest.raises(TypeError, match="float32"):
+        _target.nearest_sums(3, first, second, dist.astype(np.float64), 2)
+    with pytest.raises(TypeError, match="bool"):
+        _target.components(first, second, keep.astype(np.uint8))
+    with pytest.raises(TypeError, match="float64"):
+        _target.neighbour_sums(first, second, np.ones((3, 2), np.float32), 2)
+    with pytest.raises(TypeError, match="float32"):
+        _target.radius_pairs(np.zeros((3, 3)), 0.1)
+    with pytest.raises(TypeError, match="int64"):
+        _target.voxel_centroids(*cols, key.astype(np.int32), keep)
+    with pytest.raises(TypeError, match="bool"):
+        _target.voxel_centroids(*cols, key, b"")
+    with pytest.raises(TypeError, match="int32"):
+        _target.components(b"\0" * 8, second, keep)
+    with pytest.raises(ValueError, match="contiguous"):  # a strided view is not read as if it were
+        _target.radius_pairs(np.zeros((3, 6), np.float32)[:, ::2], 0.1)
+    # the accepted types still give the same results
+    labels = np.frombuffer(_target.components(first, second, keep), np.int32)
+    np.testing.assert_array_equal(labels, [0, 0, 0])
 
 
 def test_neighbour_sums_are_the_adjacency_matrix_product():
