@@ -45,19 +45,20 @@ static int pairs_reserve(Pairs *p, Py_ssize_t more) {
 }
 
 /* PyArg_ParseTuple's O& converters: a C-contiguous buffer of one element type (kind and size),
- * so an array of another dtype is refused instead of read as this one. Released again when a
- * later argument fails (Py_CLEANUP_SUPPORTED). */
+ * so an array of another dtype is refused instead of read as this one (its shape is not checked:
+ * each kernel checks its lengths). Released again when a later argument fails
+ * (Py_CLEANUP_SUPPORTED). */
 static int typed_buffer(PyObject *obj, Py_buffer *buf, char kind, Py_ssize_t size, const char *name) {
     if (obj == NULL) {
         PyBuffer_Release(buf);
         return 1;
     }
     if (PyObject_GetBuffer(obj, buf, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return 0;
-    const char *f = buf->format ? buf->format : "B";
+    const char *format = buf->format ? buf->format : "B", *f = format;
     if (*f == '@' || *f == '=' || *f == (PY_LITTLE_ENDIAN ? '<' : '>')) f++; /* native order */
     char got = f[0] && !f[1] ? (strchr("bhilqn", f[0]) ? 'i' : strchr("efd", f[0]) ? 'f' : f[0]) : 0;
     if (got != kind || buf->itemsize != size) {
-        PyErr_Format(PyExc_TypeError, "expected a contiguous buffer of %s, got format '%s'", name, buf->format);
+        PyErr_Format(PyExc_TypeError, "expected a contiguous buffer of %s, got format '%s'", name, format);
         PyBuffer_Release(buf);
         return 0;
     }
@@ -121,6 +122,10 @@ static PyObject *radius_pairs(PyObject *self, PyObject *args) {
     Pairs out = {0};
     if (!(radius > 0.0) || n >= ((Py_ssize_t)1 << 30)) { /* slot numbers < 2^31 fit an int32 */
         PyErr_SetString(PyExc_ValueError, "radius must be > 0 and the points fewer than 2^30");
+        goto done;
+    }
+    if (buf.len && (buf.ndim != 2 || buf.shape[1] != 3)) {
+        PyErr_SetString(PyExc_ValueError, "points must be (N, 3) float32");
         goto done;
     }
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};

@@ -267,6 +267,8 @@ def test_kernels_refuse_buffers_of_another_type():
         _target.components(b"\0" * 8, second, keep)
     with pytest.raises(ValueError, match="contiguous"):  # a strided view is not read as if it were
         _target.radius_pairs(np.zeros((3, 6), np.float32)[:, ::2], 0.1)
+    with pytest.raises(ValueError, match="\\(N, 3\\)"):  # as the wrapper, the kernel checks the shape
+        _target.radius_pairs(np.zeros((6, 2), np.float32), 0.1)
     # the accepted types still give the same results
     labels = np.frombuffer(_target.components(first, second, keep), np.int32)
     np.testing.assert_array_equal(labels, [0, 0, 0])
