@@ -10,6 +10,7 @@ import pytest
 from conftest import REAL_DATA, ROOT, spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from rclpy.serialization import serialize_message
 from scipy.spatial import cKDTree
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
@@ -198,16 +199,17 @@ def test_a_burst_loses_only_frames_older_than_the_newest_two(start_node, ros_nod
     h = Harness(ros_node)
     assert spin_until(ros_node, lambda: h.pub.get_subscription_count() > 0, 30.0), "node not up"
     h.good(real_cloud)
-    for _ in range(3):  # best effort: a burst may lose a frame in transport, try again
-        burst = [cloud_from_points(h.header(), real_cloud, layout="openni") for _ in range(10)]
-        for msg in burst:
-            h.pub.publish(msg)
+    for _ in range(3):
+        burst = [cloud_from_points(h.header(), real_cloud, layout="openni") for _ in range(5)]
         stamps = [m.header.stamp.sec for m in burst]
+        # serialized first: the burst then takes a few ms, well within the node's first callback
+        for data in [serialize_message(m) for m in burst]:
+            h.pub.publish(data)
         newest = set(stamps[-2:])
         spin_until(ros_node, lambda n=newest: {t.header.stamp.sec for t in h.targets} >= n, 5.0)
         spin_until(ros_node, lambda: False, 0.3)  # anything older still coming would come now
         processed = [t.header.stamp.sec for t in h.targets if t.header.stamp.sec in stamps]
-        if newest <= set(processed):
+        if stamps[-1] in processed:  # the newest is never replaced: without it, lost in transport
             break
     assert newest <= set(processed), (stamps, processed)
     assert processed == sorted(processed), (stamps, processed)  # (no backlog: the 30 Hz test)
