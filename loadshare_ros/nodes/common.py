@@ -21,8 +21,8 @@ from loadshare_ros.node_table import NAMESPACE
 
 # Sensor data: best effort, the newest two frames. A frame that comes while one is processed
 # waits, so a node that keeps up on average loses none to a moment without a core (another
-# node's burst, a driver sending two at once): it costs at most a period of latency. A node that
-# falls further behind drops the older frames instead of queueing them.
+# node's burst, a driver sending two at once): one late frame costs up to a period of latency,
+# not the frame. A node that falls further behind drops the older frames instead of queueing.
 SENSOR_QOS = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
                         reliability=qos_profile_sensor_data.reliability,
                         durability=qos_profile_sensor_data.durability)
