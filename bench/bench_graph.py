@@ -39,11 +39,12 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from loadshare_ros.core.rosbag import BagReader  # noqa: E402
 from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
-from loadshare_ros.node_table import CAMERA_TOPIC, NODES  # noqa: E402
+from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
 
 
@@ -147,20 +148,35 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
                 pub.get_subscription_count() == 0 or targets.get_publisher_count() == 0 or not wanted <= {
                     name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
             time.sleep(0.1)
+        reset = node.create_client(Trigger, f"{NAMESPACE}/human_grasp_detector/reset")
+        if "human_grasp_detector" in wanted:
+            reset.wait_for_service(timeout_sec=30)
         wait_idle(procs, timeout=60)  # every node up, matched and done starting
         # the first frames of a new connection can be lost, to an idle listener as well, and the
         # first publication of a target can take 300 ms, while the transport sets up: a live
         # camera has streamed long before. Warm up with the first frame, stamped earlier (the
-        # object alone, so the detector only sees it a little longer), until WARMUP frames in a
-        # row came back as targets.
+        # object alone), until WARMUP frames in a row came back as targets.
         warm = []
         for i in range(WARMUP_MAX, 0, -1):
-            warm.append(restamped(frames[0], -i / 30.0))
-            pub.publish(warm[-1])
+            data = restamped(frames[0], -i / 30.0)
+            warm.append(cdr_stamp_ns(data))
+            pub.publish(data)
             time.sleep(1.0 / 30.0)
             # the newest frame's target is still on its way
-            if len(warm) > WARMUP and all(cdr_stamp_ns(d) in received for d in warm[-WARMUP - 1:-1]):
+            if len(warm) > WARMUP and all(s in received for s in warm[-WARMUP - 1:-1]):
                 break
+        deadline = time.monotonic() + 2.0  # the last one's target (its diagnostic follows it)
+        while time.monotonic() < deadline and warm[-1] not in received:
+            time.sleep(0.01)
+        if "human_grasp_detector" in wanted:
+            # a long warm-up would latch the object on copies of one frame: forget it, so that every
+            # run latches it on the bag's own frames
+            done = reset.call_async(Trigger.Request())
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline and not done.done():
+                time.sleep(0.01)
+            if not (done.done() and done.result().success):
+                raise RuntimeError("human_grasp_detector's ~/reset did not answer")
         time.sleep(0.3)
         # counted from here: the warm-up frames lost while the connection set up are no drop
         clouds_before = filter_counts.get("count.clouds", 0)
@@ -193,7 +209,8 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
         missed = [i for i, s in enumerate(sent) if s not in received]
         return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
-                "cpu_ms": cpu_ms, "filter_clouds": filter_counts.get("count.clouds", 0) - clouds_before,
+                "cpu_ms": cpu_ms, "warmup": len(warm),
+                "filter_clouds": filter_counts.get("count.clouds", 0) - clouds_before,
                 "filter_ms": filter_ms, "late_ms": late_ms, "steal_s": steal,
                 **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
     finally:
@@ -231,6 +248,9 @@ def main() -> None:
     print(f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
           f"dropped {dropped} of {sent}")
     print("frames dropped per run (index in the bag): " + "; ".join(str(r["missed"]) for r in runs))
+    print("warm-up frames per run: " + ", ".join(str(r["warmup"]) for r in runs)
+          + (f" (at most {WARMUP_MAX}: a run that reached it never had {WARMUP} in a row back)"
+             if any(r["warmup"] == WARMUP_MAX for r in runs) else ""))
     late = [[i for i, ms in enumerate(r["late_ms"]) if ms > 1000.0 / (30 * args.rate)] for r in runs]
     print("frames this publisher sent more than a period late (a burst) per run: "
           + "; ".join(map(str, late)) + f"; latest {max(max(r['late_ms']) for r in runs):.0f} ms")
@@ -257,9 +277,9 @@ def main() -> None:
     # keeping up is throughput: a frame's latency may pass a period (transport, a frame waiting in
     # the queue of 2) as long as cloud_filter's work per frame fits in one
     if "cloud_filter" in cpu:
-        print(f"ratio cloud_filter's CPU per frame / frame period: {cpu['cloud_filter'] / period:.2f} (< 1 "
-              f"keeps up with {30 * args.rate:.0f} Hz); p95 latency / frame period: "
-              f"{np.percentile(latency, 95) / period:.2f}")
+        print(f"ratio cloud_filter's CPU per frame / frame period: {cpu['cloud_filter'] / period:.2f} (>= 1 "
+              f"cannot keep up with {30 * args.rate:.0f} Hz; below, the other processes' share of the "
+              f"cores decides); p95 latency / frame period: {np.percentile(latency, 95) / period:.2f}")
 
 
 if __name__ == "__main__":
