@@ -146,7 +146,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         # matched both ways (a frame whose target finds no subscriber here is no drop)
         while time.monotonic() < deadline and (
                 pub.get_subscription_count() == 0 or targets.get_publisher_count() == 0 or not wanted <= {
-                    name for name, ns in node.get_node_names_and_namespaces() if ns == "/loadshare"}):
+                    name for name, ns in node.get_node_names_and_namespaces() if ns == NAMESPACE}):
             time.sleep(0.1)
         reset = node.create_client(Trigger, f"{NAMESPACE}/human_grasp_detector/reset")
         if "human_grasp_detector" in wanted:
@@ -275,7 +275,7 @@ def main() -> None:
           + ", ".join(f"{name} {ms:.1f} ms" for name, ms in cpu.items()))
     period = 1000.0 / (30 * args.rate)
     # keeping up is throughput: a frame's latency may pass a period (transport, a frame waiting in
-    # the queue of 2) as long as cloud_filter's work per frame fits in one
+    # the queue) as long as cloud_filter's work per frame fits in one
     if "cloud_filter" in cpu:
         print(f"ratio cloud_filter's CPU per frame / frame period: {cpu['cloud_filter'] / period:.2f} (>= 1 "
               f"cannot keep up with {30 * args.rate:.0f} Hz; below, the other processes' share of the "

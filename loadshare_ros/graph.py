@@ -57,9 +57,9 @@ def cell_params(bag: Path | None) -> list[Path]:
 def replay_overrides(camera_topic: str) -> list[str]:
     """QoS override parameters of a lossless replay: the camera input and the target cloud become
     reliable with a queue of ``REPLAY_DEPTH`` frames instead of the live camera's best effort
-    with the newest two. As long as no node falls more than that behind (``replay_loss`` tells), every
-    recorded frame is processed whatever the machine's load, so the same recording gives the same
-    decision (a live camera drops the frames a busy node cannot take). The player must publish
+    with the newest two. As long as no node falls more than that behind (``replay_loss`` tells),
+    every recorded frame is processed whatever the machine's load, so the same recording gives the
+    same decision (a live camera drops the frames a busy node cannot take). The player must publish
     reliable: a reliable reader does not match a best-effort writer."""
     target = f"{NAMESPACE}/target_cloud"
     args = []

@@ -237,10 +237,10 @@ done:
 
 /* voxel_centroids(x, y, z, key, seed) -> (keys, centroids): float32 coordinate columns and int64
  * voxel keys of N points (keys < 0 left out), and N bools, true for the seed points (none given:
- * all are). The voxels holding a seed point, with the centroid of all their points: their keys in the
- * order they first appear (int64 bytes), their centroids (float32 (V, 3) bytes). Each sum runs
- * over the points in their order, in double, as numpy's bincount: the same centroids to the bit.
- * The table is sized by the seeds: with few of them, it stays in cache while every point is
+ * all are). The voxels holding a seed point, with the centroid of all their points: their keys
+ * in the order they first appear (int64 bytes), their centroids (float32 (V, 3) bytes). Each sum
+ * runs over the points in their order, in double, as numpy's bincount: the same centroids to the
+ * bit. The table is sized by the seeds: with few of them, it stays in cache while every point is
  * looked up. */
 static PyObject *voxel_centroids(PyObject *self, PyObject *args) {
     Py_buffer col[3], key, seed;
@@ -435,8 +435,8 @@ static int32_t find_root(int32_t *parent, int32_t i) {
 }
 
 /* components(first, second, keep) -> labels: connected components of the kept points (keep: n
- * bools) over the edges joining two kept points; int32 bytes, numbered in the
- * order of their lowest point index (as scipy's connected_components), -1 where not kept. */
+ * bools) over the edges joining two kept points; int32 bytes, numbered in the order of their
+ * lowest point index (as scipy's connected_components), -1 where not kept. */
 static PyObject *components(PyObject *self, PyObject *args) {
     Py_buffer first, second, keep;
     if (!PyArg_ParseTuple(args, "O&O&O&", as_int32, &first, as_int32, &second, as_bool, &keep)) return NULL;
