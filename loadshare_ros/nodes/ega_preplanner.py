@@ -27,12 +27,11 @@ from loadshare_ros.core.pointcloud import CloudLayoutError
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
-    plane_moved,
     planner_qos,
-    point_moved,
     point_to_array,
     pose_array_from_arrays,
     pose_to_arrays,
+    replans,
 )
 
 FACE_COLOUR = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.9)
@@ -43,9 +42,9 @@ class EgaPreplanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("ega_preplanner", PrePlannerConfig)
         self._cloud: PointCloud2 | None = None
-        self._plane_msg: PoseStamped | None = None  # the plane planned with (plane_moved)
+        self._plane_msg: PoseStamped | None = None  # the plane planned with (replans)
         self._plane: tuple[np.ndarray, np.ndarray] | None = None  # its (point, normal)
-        self._human_msg: PointStamped | None = None  # the human grasp planned with (point_moved)
+        self._human_msg: PointStamped | None = None  # the human grasp planned with (replans)
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
@@ -68,7 +67,7 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _on_plane(self, msg: PoseStamped) -> None:
-        if not plane_moved(self._plane_msg, msg):
+        if not replans("support_plane", self._plane_msg, msg):
             return
         self._plane_msg = msg
         position, quat = pose_to_arrays(msg.pose)
@@ -82,7 +81,7 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _on_human(self, msg: PointStamped) -> None:
-        if not point_moved(self._human_msg, msg):
+        if not replans("human_grasp", self._human_msg, msg):
             return
         self._human_msg = msg
         self.replan()
