@@ -88,6 +88,16 @@ def steal_seconds() -> float:
         return 0.0
 
 
+def wait_until(predicate, timeout: float, step: float) -> bool:
+    """Poll ``predicate`` every ``step`` seconds until it is true or ``timeout`` seconds pass."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(step)
+    return True
+
+
 def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float = 0.05) -> float:
     """Wait until the node processes have finished starting (their CPU use over ``window`` below
     ``busy`` of one core: the arm executor loads the robot and its IK table for seconds); the
@@ -141,13 +151,13 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     try:
-        deadline = time.monotonic() + 60
         wanted = {n.executable for n in nodes}
         # matched both ways (a frame whose target finds no subscriber here is no drop)
-        while time.monotonic() < deadline and (
-                pub.get_subscription_count() == 0 or targets.get_publisher_count() == 0 or not wanted <= {
-                    name for name, ns in node.get_node_names_and_namespaces() if ns == NAMESPACE}):
-            time.sleep(0.1)
+        def matched() -> bool:
+            names = {name for name, ns in node.get_node_names_and_namespaces() if ns == NAMESPACE}
+            return pub.get_subscription_count() > 0 and targets.get_publisher_count() > 0 and wanted <= names
+
+        wait_until(matched, 60, 0.1)
         reset = node.create_client(Trigger, f"{NAMESPACE}/human_grasp_detector/reset")
         if "human_grasp_detector" in wanted:
             reset.wait_for_service(timeout_sec=30)
@@ -165,17 +175,12 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
             # the newest frame's target is still on its way
             if len(warm) > WARMUP and all(s in received for s in warm[-WARMUP - 1:-1]):
                 break
-        deadline = time.monotonic() + 2.0  # the last one's target (its diagnostic follows it)
-        while time.monotonic() < deadline and warm[-1] not in received:
-            time.sleep(0.01)
+        wait_until(lambda: warm[-1] in received, 2.0, 0.01)  # the last one's target, then its diagnostic
         if "human_grasp_detector" in wanted:
             # a long warm-up would latch the object on copies of one frame: forget it, so that every
             # run latches it on the bag's own frames
             done = reset.call_async(Trigger.Request())
-            deadline = time.monotonic() + 10.0
-            while time.monotonic() < deadline and not done.done():
-                time.sleep(0.01)
-            if not (done.done() and done.result().success):
+            if not (wait_until(done.done, 10.0, 0.01) and done.result().success):
                 raise RuntimeError("human_grasp_detector's ~/reset did not answer")
         time.sleep(0.3)
         # counted from here: the warm-up frames lost while the connection set up are no drop
@@ -202,9 +207,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         cpu_ms = {name: 1e3 * (cpu_after[name] - cpu_before[name]) / len(frames) for name in cpu_before}
         # this process too: it stands in for the camera driver, and shares the cores with the graph
         cpu_ms["(this publisher)"] = 1e3 * (sum(psutil.Process().cpu_times()[:2]) - own_before) / len(frames)
-        deadline = time.monotonic() + (30 if "arm_executor" in wanted else 0)
-        while time.monotonic() < deadline and len(outputs) < 2:
-            time.sleep(0.05)
+        wait_until(lambda: len(outputs) >= 2, 30 if "arm_executor" in wanted else 0, 0.05)
         time.sleep(0.5)
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
         missed = [i for i, s in enumerate(sent) if s not in received]
