@@ -91,7 +91,8 @@ def test_graph_timeout_stops_every_node():
     kids = children_when_up(graph)
     # the prefix took effect: the planners' processes run under SCHED_IDLE, the others not, all
     # in the graph's session (one autogroup: the policy ranks them against cloud_filter)
-    assert spin_until_true(lambda: all(p.cmdline()[0] == sys.executable for p in kids), timeout=10)
+    # (a process exec'ing from its prefix to python shows an empty command line for a moment)
+    assert spin_until_true(lambda: all(p.cmdline()[:1] == [sys.executable] for p in kids), timeout=10)
     module = {p.cmdline()[p.cmdline().index("-m") + 1]: p.pid for p in kids}
     policy = {name.rsplit(".", 1)[1]: os.sched_getscheduler(pid) for name, pid in module.items()}
     assert policy == {n.executable: os.SCHED_IDLE if n.idle else os.SCHED_OTHER for n in NODES}
