@@ -6,7 +6,7 @@ from setuptools import Extension, find_packages, setup
 
 PACKAGE = "loadshare_ros"
 
-# One console script per executable of the public interface (INTERFACES.md in the README).
+# One console script per executable of the public interface (docs/interface.md).
 EXECUTABLES = {
     "cloud_filter": "loadshare_ros.nodes.cloud_filter:main",
     "qp_postplanner": "loadshare_ros.nodes.qp_postplanner:main",

@@ -7,7 +7,7 @@ pinned to one CPU, OMP_NUM_THREADS=1, before the imports). First the largest clu
 compared (bounding box centre within 1 cm, point count within 10%), then every frame is timed,
 ours and the baseline interleaved so that both see the same machine load.
 
-Frames: the VGA clouds of ../shared/data/real/ (crop z <= 2 m: these PCL scenes have walls and
+Frames: the VGA clouds of test/data/real/ (crop z <= 2 m: these PCL scenes have walls and
 shelves at 2-2.6 m, which the baseline's unconstrained plane would take as the support) and the
 first frames of every simulated bag in bags/ (those with a ground-truth file; default
 parameters).
@@ -40,7 +40,7 @@ from loadshare_ros.core.pcd import read_pcd  # noqa: E402
 from loadshare_ros.core.pointcloud import Field, cloud_view, xyz_view  # noqa: E402
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target  # noqa: E402
 
-REAL = ROOT.parent / "shared" / "data" / "real"
+REAL = ROOT / "test" / "data" / "real"
 BAGS = ROOT / "bags"
 
 

@@ -1,5 +1,5 @@
 # cloud_filter's cell for small objects on a table (5-20 cm: cans, jars, mugs, as in the mOSD
-# clouds of ../shared/data/real). The defaults' 1 cm grid and 2 cm clustering distance suit the
+# clouds of test/data/real). The defaults' 1 cm grid and 2 cm clustering distance suit the
 # paper's objects (a box, a table, a chair), which stand alone; small ones are often stacked or
 # touching (a tin, a can standing on it, a jar on that), and the defaults join objects a
 # centimetre apart. Half the grid and half the distance keep the gaps, and cluster.unstack tells

@@ -43,10 +43,10 @@ NODES: tuple[NodeEntry, ...] = (
     NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig", idle=True),
 )
 
-CAMERA_TOPIC = "/camera/depth/points"  # INTERFACES.md: openni2 / depth_image_proc convention
+CAMERA_TOPIC = "/camera/depth/points"  # docs/interface.md: openni2 / depth_image_proc convention
 
 
-NAMESPACE = "/loadshare"  # INTERFACES.md: every node starts here unless -r __ns:= says otherwise
+NAMESPACE = "/loadshare"  # docs/interface.md: every node starts here unless -r __ns:= says otherwise
 
 
 def prefix(entry: NodeEntry) -> list[str]:

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL_DATA = ROOT.parent / "shared" / "data" / "real"
+REAL_DATA = ROOT / "test" / "data" / "real"
 PARAMS_FILE = ROOT / "config" / "loadshare.yaml"
 
 

@@ -4,7 +4,7 @@
 
   Frames (bh_base_link is bolted to the arm's flange, z out of the flange):
     grasp_frame  the TCP at the centre of the palm surface (z = 0.08 m from the flange).
-                 Axes follow the grasp convention of INTERFACES.md: z = approach direction (out of
+                 Axes follow the grasp convention of docs/interface.md: z = approach direction (out of
                  the palm, into the object), y = the fingers' closing direction (finger 3 sits at
                  -y, fingers 1 and 2 at +y), x = y cross z.
   Joints (4 actuated, as the BH8-282's four motors; 4 mimic):

@@ -7,7 +7,7 @@ URDF, the project's ``urdf/barrett_hand.urdf`` appended at the flange (``panda_l
 GeometryModel checked with coal. Everything is computed in the arm's base frame; poses in the
 cloud frame are mapped through the configured ``base_pose``.
 
-Feasibility of a grasp pose G (grasp convention of INTERFACES.md, the hand's ``grasp_frame`` is
+Feasibility of a grasp pose G (grasp convention of docs/interface.md, the hand's ``grasp_frame`` is
 placed on G, or on G turned half a turn about its approach axis, which the three-finger hand
 cannot tell apart): IK for G, then for the straight line back to the pre-grasp (G moved
 ``pregrasp_distance`` back along its approach z) and up to the lifted pose (G moved
@@ -595,7 +595,7 @@ class ArmModel:
 
         Args:
             index: the grasp's index in the ranking (kept in the plan).
-            grasp: (4, 4) grasp pose in the cloud frame (INTERFACES.md convention).
+            grasp: (4, 4) grasp pose in the cloud frame (docs/interface.md convention).
         Raises:
             GraspRejected: unreachable, joint_limits, collision or discontinuity.
         """

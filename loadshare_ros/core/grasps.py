@@ -1,6 +1,6 @@
 """EGA5 surface grasps on the rectangular faces of an object, validated with a simplified hand.
 
-Grasp pose (INTERFACES.md "Frames and conventions"): position = the grasp point on the face
+Grasp pose (docs/interface.md "Frames and conventions"): position = the grasp point on the face
 (centre of the palm contact); z = approach direction, from the hand into the object (minus the
 face's outward normal); y = the fingers' closing direction, along one side of the rectangle;
 x = y x z, along the other side.

@@ -2,7 +2,7 @@
 
 Inputs (reliable, transient local): object_cloud (PointCloud2, the object alone), support_plane
 (PoseStamped) and, optionally, human_grasp (PointStamped). Outputs (latched, header of the
-cloud): grasp_candidates (PoseArray, the INTERFACES.md grasp convention), ~/markers
+cloud): grasp_candidates (PoseArray, the docs/interface.md grasp convention), ~/markers
 (MarkerArray: face rectangles and candidate approach arrows) and /diagnostics with the counts of
 faces and of rejections by reason. The planning is ``loadshare_ros.core.grasps``; every input
 change replans, but the support plane and the human grasp (republished with every frame) only

@@ -1,6 +1,6 @@
 """``pcd_to_bag``: convert PCD files (one cloud each) into a rosbag2, losslessly.
 
-    pcd_to_bag bags/real_pcl ../shared/data/real/*.pcd
+    pcd_to_bag bags/real_pcl test/data/real/*.pcd
 
 Every PCD field is kept with its type and order (x y z, rgb/rgba, label...), organized clouds keep
 their (height, width), NaN stays NaN. PCD files carry no frame id nor intrinsics: the clouds are

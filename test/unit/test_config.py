@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ast
+import re
+import subprocess
 
 import pytest
 import yaml
@@ -71,3 +73,15 @@ def test_readme_documents_every_parameter(entry):
     readme = (ROOT / "README.md").read_text()
     missing = [s.name for s in param_specs(config_class(entry)) if f"| `{s.name}` |" not in readme]
     assert not missing, f"README.md lacks the parameters {missing} of {entry.executable}"
+
+
+def test_the_repository_names_no_path_outside_itself():
+    # a user clones the repository alone: nothing it ships may read a sibling folder
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+                             check=True).stdout.split()
+    outside = re.compile(r"\.\./shared|parent / \"shared\"|INTERFACES\.md")
+    offenders = [name for name in tracked if (ROOT / name).suffix not in {".pcd", ".mcap", ".png"}
+                 and (ROOT / name).is_file()
+                 and outside.search((ROOT / name).read_text(errors="replace"))]
+    assert not offenders, offenders
+    assert (ROOT / "docs" / "interface.md").is_file()

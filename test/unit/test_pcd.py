@@ -128,7 +128,7 @@ def test_compressed_size_mismatch():
         parse_pcd(raw)
 
 
-# finite point counts and labels from ../shared/data/real/SOURCES.md
+# finite point counts and labels from test/data/real/README.md
 REAL = {"table_scene_mug_stereo_textured.pcd": 209280, "milk_cartoon_all_small_clorox.pcd": 241407,
         "frame_20121214T142256.332395.pcd": 271328, "office1.pcd": 254456,
         "mosd_test5.pcd": 196454, "mosd_test35.pcd": 173116}

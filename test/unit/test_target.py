@@ -400,7 +400,7 @@ def test_extract_target_errors():
 
 
 # office1 is left out: 1.8-5.4 m deep, its floor and desk lie beyond the crop box of a Kinect
-# working at 1-3 m (see ../shared/data/real/SOURCES.md, "a harder case").
+# working at 1-3 m (test/data/real/README.md).
 REAL = ["frame_20121214T142256.332395.pcd", "milk_cartoon_all_small_clorox.pcd", "mosd_test5.pcd",
         "mosd_test35.pcd", "table_scene_mug_stereo_textured.pcd"]
 
