@@ -15,6 +15,11 @@ Most of a Kinect's disparity error is fixed for a static scene (it comes from ma
 speckle pattern), so the Gaussian part is a per-pixel field drawn once per sequence; from frame to
 frame a fraction p (``flicker``) of the pixels reads one disparity step off, up or down (variance
 p q^2, accounted for above). Besides matching the sensor, it keeps recordings compressible.
+``noise_persistence`` sets how much of the Gaussian variance is that fixed field: 1 is the model
+above, 0 draws the whole Gaussian part anew every frame; a real Kinect lies between the two.
+
+The ray cast depends only on the geometry, the noise only on the frame, so ``cast`` and
+``expose`` are separate: a sequence casts each distinct geometry once (``sequence.simulate``).
 """
 
 from __future__ import annotations
@@ -36,6 +41,8 @@ class KinectModel:
         sigma_a, sigma_b, sigma_z0: axial noise sigma(z) = a + b (z - z0)^2 [m].
         subpixel: disparity steps per pixel (1/8 px quantisation).
         flicker: fraction of pixels one disparity step off in each frame.
+        noise_persistence: fraction of the Gaussian noise variance fixed per pixel for a whole
+            sequence (1: a static field; 0: independent noise in every frame).
     """
 
     width: int = 640
@@ -52,6 +59,11 @@ class KinectModel:
     sigma_z0: float = 0.4
     subpixel: int = 8
     flicker: float = 0.02
+    noise_persistence: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.noise_persistence <= 1.0:
+            raise ValueError(f"noise_persistence must be in [0, 1], got {self.noise_persistence}")
 
     def sigma(self, z: np.ndarray) -> np.ndarray:
         """Total axial standard deviation [m] at depth z [m] (any shape)."""
@@ -94,20 +106,31 @@ class DepthFrame:
     shadow: np.ndarray
 
 
-def render(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]], world_T_camera: np.ndarray,
-           static_noise: np.ndarray | None, rng: np.random.Generator | None = None) -> DepthFrame:
-    """Ray-cast one depth frame of triangle meshes.
+@dataclasses.dataclass(frozen=True)
+class Raycast:
+    """The exact, noise-free result of casting every pixel's ray into a geometry.
+
+    Attributes:
+        z: (height * width,) float64 true depth [m], NaN where the ray hits nothing.
+        ids: (height * width,) int64 index of the mesh hit first, -1 for none.
+        shadow: (height * width,) bool, hit by the camera ray but not lit by the projector.
+    """
+
+    z: np.ndarray
+    ids: np.ndarray
+    shadow: np.ndarray
+
+
+def cast(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]],
+         world_T_camera: np.ndarray) -> Raycast:
+    """Cast the camera's and the projector's rays into triangle meshes.
 
     Args:
         model: the camera.
         meshes: per part, (vertices (V, 3) float [m] in the world frame, triangles (T, 3) int).
         world_T_camera: (4, 4) pose of the optical frame in the world.
-        static_noise: (height, width) standard normal field, the fixed part of the noise (drawn
-            once per sequence); None gives the exact ray-cast depth (no noise, no quantisation).
-        rng: draws the frame's flicker (seed it per frame for reproducibility); needed with noise.
-
     Returns:
-        The frame; ``part_ids`` index ``meshes``.
+        The exact depths; ``ids`` index ``meshes``.
     """
     import open3d as o3d  # heavy (~170 MB): only the simulator needs it
 
@@ -143,16 +166,37 @@ def render(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]], worl
     occluded = t_proj < dist - 1e-3
     shadow = np.zeros(n, dtype=bool)
     shadow[np.flatnonzero(valid)[occluded]] = True
-
     z = np.where(valid, t_hit / norm, np.nan)  # ray length over |ray| = depth along z
+    return Raycast(z, ids, shadow)
+
+
+def expose(model: KinectModel, raycast: Raycast, static_noise: np.ndarray | None,
+           rng: np.random.Generator | None = None) -> DepthFrame:
+    """One depth frame of a cast geometry: the sensor's noise, quantisation and range.
+
+    Args:
+        model: the camera.
+        raycast: the geometry's exact depths (``cast``).
+        static_noise: (height, width) standard normal field, the fixed part of the noise (drawn
+            once per sequence); None gives the exact ray-cast depth (no noise, no quantisation).
+        rng: draws the frame's flicker and its share of fresh noise (seed it per frame for
+            reproducibility); needed with noise.
+    """
+    z = raycast.z
     if static_noise is not None:
         z = _noisy_depth(model, z, static_noise.reshape(-1), rng)
-    lit = valid & ~shadow & (z >= model.min_range) & (z <= model.max_range)
+    lit = np.isfinite(raycast.z) & ~raycast.shadow & (z >= model.min_range) & (z <= model.max_range)
     z = np.where(lit, z, np.nan)
-    xyz = (rays_cam * z[:, None]).astype(np.float32)
+    xyz = (model.pixel_rays().reshape(-1, 3) * z[:, None]).astype(np.float32)
     shape = (model.height, model.width)
-    return DepthFrame(xyz.reshape(*shape, 3), np.where(lit, ids, -1).astype(np.int32).reshape(shape),
-                      shadow.reshape(shape))
+    return DepthFrame(xyz.reshape(*shape, 3), np.where(lit, raycast.ids, -1).astype(np.int32).reshape(shape),
+                      raycast.shadow.reshape(shape))
+
+
+def render(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]], world_T_camera: np.ndarray,
+           static_noise: np.ndarray | None, rng: np.random.Generator | None = None) -> DepthFrame:
+    """Ray-cast one depth frame of triangle meshes: ``expose(cast(...))`` (arguments as there)."""
+    return expose(model, cast(model, meshes, world_T_camera), static_noise, rng)
 
 
 def _noisy_depth(model: KinectModel, z: np.ndarray, static: np.ndarray,
@@ -161,7 +205,11 @@ def _noisy_depth(model: KinectModel, z: np.ndarray, static: np.ndarray,
     step = model.quantisation_step(z)
     sigma_g = np.sqrt(np.maximum(model.sigma(z) ** 2 - step**2 * (1.0 / 12.0 + model.flicker), 0.0))
     fb = model.fx * model.baseline
-    disparity = np.round(model.subpixel * fb / (z + static * np.nan_to_num(sigma_g)))
+    field = static
+    if model.noise_persistence < 1.0:  # the two fields are independent: the variances add to 1
+        fresh = rng.standard_normal(z.shape)
+        field = np.sqrt(model.noise_persistence) * static + np.sqrt(1.0 - model.noise_persistence) * fresh
+    disparity = np.round(model.subpixel * fb / (z + field * np.nan_to_num(sigma_g)))
     flick = rng.random(z.shape) < model.flicker
     disparity += np.where(flick, rng.integers(0, 2, z.shape) * 2 - 1, 0)
     with np.errstate(divide="ignore"):

@@ -23,7 +23,7 @@ from loadshare_ros.core.rosbag import (
     cloud_message,
     stamps_ns,
 )
-from loadshare_ros.sim.camera import DepthFrame, KinectModel, render
+from loadshare_ros.sim.camera import DepthFrame, KinectModel, Raycast, cast, expose
 from loadshare_ros.sim.scenes import Part, Scene
 
 GROUND_TRUTH_SCHEMA = "loadshare_ros/scene_ground_truth/1"
@@ -40,9 +40,12 @@ def simulate(scene: Scene, model: KinectModel, seed: int, frames: range | None =
     """
     static = np.random.default_rng(seed).standard_normal((model.height, model.width))
     fixed = [scene.floor.mesh(), *(p.mesh() for p in scene.parts)]
+    casts: dict[float | None, Raycast] = {}  # by hand distance: the geometry of every still frame
     for k in frames if frames is not None else range(scene.layout.count):
-        meshes = fixed + [p.mesh() for p in scene.hand(k)]
-        yield render(model, meshes, scene.world_T_camera, static, np.random.default_rng([seed, k]))
+        hand = scene.layout.hand_distance(k)
+        if hand not in casts:
+            casts[hand] = cast(model, fixed + [p.mesh() for p in scene.hand(k)], scene.world_T_camera)
+        yield expose(model, casts[hand], static, np.random.default_rng([seed, k]))
 
 
 def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = START_NS,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.sim import KinectModel, make_scene, render
+from loadshare_ros.sim.camera import cast, expose
 from loadshare_ros.sim.scenes import SCENES, FrameLayout, Part, transform
 from loadshare_ros.sim.sequence import ground_truth, ground_truth_path, simulate, write_scene_bag
 
@@ -54,6 +56,27 @@ def test_noise_over_depths_matches_the_model_closely():
     normalised = (noisy - clean)[ok] / MODEL.sigma(clean[ok])
     assert normalised.std() == pytest.approx(1.0, abs=0.03)
     assert abs(normalised.mean()) < 0.02
+
+
+@pytest.mark.parametrize("persistence", [1.0, 0.5, 0.0])
+def test_noise_persistence_sets_how_much_of_the_noise_repeats(persistence):
+    """Two frames of a still wall: the fixed field repeats, the fresh share does not; the total
+    error keeps sigma(z) whatever the mix."""
+    model = dataclasses.replace(MODEL, noise_persistence=persistence)
+    raycast = cast(model, [wall(2.0)], np.eye(4))
+    a, b = (expose(model, raycast, static(1), np.random.default_rng([2, k])).xyz[..., 2] for k in (0, 1))
+    ok = np.isfinite(a) & np.isfinite(b)
+    assert (a[ok] - 2.0).std() == pytest.approx(model.sigma(2.0), rel=0.2)
+    changed = np.mean(a[ok] != b[ok])
+    if persistence == 1.0:  # only the flicker: a step up or down in either frame
+        assert changed < 3 * model.flicker
+    else:
+        assert changed > 0.3
+    # the frames' errors correlate as much as the noise persists (the quantisation blurs it)
+    low, high = {1.0: (0.8, 1.0), 0.5: (0.1, 0.8), 0.0: (-0.1, 0.1)}[persistence]
+    assert low < np.corrcoef(a[ok], b[ok])[0, 1] < high
+    with pytest.raises(ValueError, match="noise_persistence"):
+        dataclasses.replace(MODEL, noise_persistence=1.5)
 
 
 def test_noise_free_render_is_exact():
