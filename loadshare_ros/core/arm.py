@@ -193,6 +193,24 @@ class Scene:
     points: np.ndarray | None = None
 
 
+def scene_of(plane_point: np.ndarray, plane_rotation: np.ndarray, points: np.ndarray | None = None) -> Scene:
+    """The arm's scene: the support plane and, when the object's points are known, its boxes.
+
+    Args:
+        plane_point: (3,) a point of the support plane [m].
+        plane_rotation: (3, 3) the support_plane pose's axes (z = the up normal).
+        points: (N, 3) object points [m] (non-finite rows are dropped), or None; with fewer than
+            3 the object is not checked.
+    """
+    plane_point, plane_rotation = np.asarray(plane_point, float), np.asarray(plane_rotation, float)
+    if points is None or len(points) < 3:
+        return Scene(plane_point, plane_rotation[:, 2])
+    points = np.asarray(points).reshape(-1, 3)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    centers, axes, halves = object_boxes(points, plane_point, plane_rotation)
+    return Scene(plane_point, plane_rotation[:, 2], centers, axes, halves, points)
+
+
 def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np.ndarray,
                  layer: float = BOX_LAYER, merge: float = BOX_MERGE,
                  max_boxes: int = MAX_OBJECT_BOXES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

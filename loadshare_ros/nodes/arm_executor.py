@@ -33,8 +33,8 @@ from loadshare_ros.core.arm import (
     GraspPlan,
     Scene,
     grasp_transforms,
-    object_boxes,
     reason_counts,
+    scene_of,
     wrench_in_grasp_frame,
 )
 from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
@@ -135,14 +135,9 @@ class ArmExecutor(LoadshareNode):
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))) or \
                 np.linalg.norm(quat) < 1e-9:
             raise ArmError("support_plane is not a finite pose")
-        rotation = quat_to_matrix(quat)
         cloud = self._inputs.get("object_cloud")
-        if cloud is None or cloud.width * cloud.height < 3:
-            return Scene(position, rotation[:, 2])
-        points = cloud_to_xyz(cloud).reshape(-1, 3)
-        points = points[np.all(np.isfinite(points), axis=1)]
-        centers, axes, halves = object_boxes(points, position, rotation)
-        return Scene(position, rotation[:, 2], centers, axes, halves, points)
+        points = cloud_to_xyz(cloud).reshape(-1, 3) if cloud is not None else None
+        return scene_of(position, quat_to_matrix(quat), points)
 
     def _publish_plan(self, header, plan: GraspPlan) -> None:
         pose = plan.pose
