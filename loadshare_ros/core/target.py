@@ -1,8 +1,9 @@
 """Target extraction from a depth cloud: the paper's filter chain, one function per stage.
 
 crop box -> voxel grid -> RANSAC support plane (removed with everything beneath it) ->
-statistical outlier removal -> Euclidean clustering -> the largest cluster is the target (with
-``cluster.unstack``, the largest of the objects stacked in it: ``unstack``).
+statistical outlier removal -> Euclidean clustering -> the largest cluster is the target, with
+the clusters that stand beneath it (``beneath``: legs cut from a top) and, with
+``cluster.unstack``, the largest of the objects stacked in it (``unstack``).
 
 Speed (a VGA Kinect frame at 30 Hz, one core) comes from choices that keep the result of the
 textbook chain:
@@ -42,6 +43,8 @@ PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC sco
 # costs more than the kd-tree, and few points have that many within the clustering tolerance
 MAX_GRAPH_NEIGHBOURS = 32
 STACK_FACE_TILT = 20.0  # [deg] a face an object stands on: its normals this close to the support's
+DEPTH_STEPS = 1.5  # depth steps that must fit in cluster.tolerance (see depth_compressed)
+BENEATH_SHARE = 0.9  # a cluster with this share of its points under the target's footprint joins it
 
 
 class TargetError(ValueError):
@@ -89,7 +92,15 @@ class CloudFilterConfig:
                                     "target [points]", 1, 1000000)
     cluster_unstack: bool = param(False, "cluster.unstack", "split the largest cluster into "
                                   "objects standing on each other, the target being the largest "
-                                  "of them (a can on a tin; see target.unstack): 1-3 ms a frame")
+                                  "of them (a can on a tin; see target.unstack)")
+    cluster_depth_step: float = param(0.0032, "cluster.depth_step", "the camera's depth step at 1 m "
+                                      "[m]; it grows as range^2 (a Kinect v1: z^2 / (8 f b), 3.2 mm "
+                                      "at 1 m, 2 cm at 2.5 m). Where 1.5 steps exceed "
+                                      "cluster.tolerance, depth differences count as that many "
+                                      "tolerances; 0: a metric tolerance at every range", 0.0, 0.1)
+    cluster_beneath: bool = param(True, "cluster.beneath", "the target also takes the clusters "
+                                  "that stand beneath it, seen from above (a table's or a stool's "
+                                  "legs that a far camera's depth steps cut from the top)")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -407,6 +418,28 @@ def radius_graph(points: np.ndarray, radius: float) -> RadiusGraph:
     return RadiusGraph(points, pairs, np.frombuffer(distance, np.float32))
 
 
+def depth_compressed(points: np.ndarray, tolerance: float, depth_step: float) -> np.ndarray:
+    """(N, 3) float32 points with their depth z mapped so that a depth step spans at most
+    1 / DEPTH_STEPS of ``tolerance``: the clustering's space.
+
+    A depth camera reports depth in steps of q(z) = depth_step z^2 (disparity quantisation);
+    beyond z0, where DEPTH_STEPS q(z0) = tolerance, a surface seen at a grazing angle breaks into
+    bands more than the tolerance apart. g(z) = z up to z0 and 2 z0 - z0^2 / z beyond (g' =
+    z0^2 / z^2 = tolerance / (DEPTH_STEPS q)) keeps lateral distances and compresses depth.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    if depth_step <= 0.0:
+        return points
+    z0 = np.float32(np.sqrt(tolerance / (DEPTH_STEPS * depth_step)))
+    z = points[:, 2]
+    far = z > z0
+    if not far.any():
+        return points
+    out = points.copy()
+    out[far, 2] = 2 * z0 - z0 * z0 / z[far]
+    return out
+
+
 def mean_knn_distance(graph: RadiusGraph, k: int) -> np.ndarray:
     """Mean distance of every point to its k nearest neighbours, itself included (Open3D's).
 
@@ -492,6 +525,41 @@ def level_points(graph: RadiusGraph, up: np.ndarray, max_tilt: float) -> np.ndar
     var_up = mean[:, 1] - mean[:, 0] ** 2
     var_all = mean[:, 5] - np.einsum("ij,ij->i", mean[:, 2:5], mean[:, 2:5])
     return (count >= 3) & (var_up < np.sin(np.radians(max_tilt)) ** 2 * var_all / 2)
+
+
+def beneath(points: np.ndarray, labels: np.ndarray, plane: np.ndarray, cell: float) -> np.ndarray:
+    """The clusters that stand beneath the largest one, seen from above: a table's legs.
+
+    Far from a depth camera, the gap between a table top and the legs set in under it exceeds the
+    clustering distance (the depth step grows as range^2), so a leg joins the top's cluster in
+    one frame and not in the next. A cluster whose points lie, seen along the support normal,
+    within the largest cluster's footprint (cells ``cell`` wide, grown by one) and no higher
+    than its top is part of the same object.
+
+    Args:
+        points: (N, 3) points [m]; labels: (N,) their clusters (0 the largest, -1 none).
+        plane: (4,) the support plane (unit normal up).
+    Returns:
+        (N,) bool: the largest cluster and those beneath it (BENEATH_SHARE of their points).
+    """
+    target = labels == 0
+    if labels.max(initial=-1) < 1:
+        return target
+    n = plane[:3]
+    uv = points @ frame_from_z(n)[:, :2]
+    cells = np.floor(uv / cell).astype(np.int64)
+    key = (cells[:, 0] << 32) + cells[:, 1]  # |cells| < 2^31: a footprint is never 2^31 cells wide
+    shifts = np.array([(i << 32) + j for i in (-1, 0, 1) for j in (-1, 0, 1)], dtype=np.int64)
+    footprint = np.unique((np.unique(key[target])[:, None] + shifts).ravel())
+    under = np.isin(key, footprint, assume_unique=False)
+    height = points @ n
+    lower = height <= height[target].max()
+    others = labels >= 1
+    size = np.bincount(labels[others], minlength=labels.max() + 1)
+    inside = np.bincount(labels[others & under & lower], minlength=len(size))
+    # nearly all its points: a leg's noise may stray a cell past the top's edge
+    whole = np.flatnonzero((size > 0) & (inside >= BENEATH_SHARE * size))
+    return target | np.isin(labels, whole[whole >= 1])
 
 
 def _inside_margin(outline: np.ndarray, uv: np.ndarray) -> float:
@@ -601,12 +669,18 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     if len(above) < config.cluster_min_points:
         raise TargetError("cluster", f"{len(above)} voxels above the support plane, fewer than "
                           f"cluster.min_points {config.cluster_min_points}", counts, timings)
-    graph = radius_graph(above, config.cluster_tolerance)
+    # the outlier filter and the clustering see depth compressed beyond the range where the
+    # camera's depth steps approach the tolerance
+    graph = radius_graph(depth_compressed(above, config.cluster_tolerance, config.cluster_depth_step),
+                         config.cluster_tolerance)
     keep = outlier_mask(mean_knn_distance(graph, config.outlier_neighbors), config.outlier_std_ratio)
     counts["outliers_kept"] = int(keep.sum())
     lap("outliers")
     labels = euclidean_clusters(graph, config.cluster_min_points, keep)
-    points = above[labels == 0]
+    if config.cluster_beneath:
+        points = above[beneath(above, labels, plane, config.cluster_tolerance)]
+    else:
+        points = above[labels == 0]
     lap("cluster")
     if config.cluster_unstack and len(points):
         # the cluster's own graph: cheaper than picking its pairs from the whole scene's

@@ -112,10 +112,12 @@ def test_table_candidates_on_the_top_edges(name):
     result, scene, rot, origin = plan(name)
     pos_w = result.positions @ rot.T + origin
     approach_w = result.rotations[:, :, 2] @ rot.T
-    assert len(result) >= 10
-    assert np.all(np.abs(pos_w[:, 2] - 0.4875) < 0.01), "every candidate on the top's 2.5 cm edge"
-    assert np.all(np.abs(approach_w[:, 2]) < 0.1), "approaching the edge horizontally"
-    assert np.all(result.opening < 0.1)  # closing across the top's thickness
+    on_edge = np.abs(pos_w[:, 2] - 0.4875) < 0.01
+    on_leg = np.min([np.abs(box_sdf(part, pos_w)) for part in scene.parts[1:]], axis=0) < 0.01
+    assert on_edge.sum() >= 10, "candidates on the top's 2.5 cm edge"
+    assert np.all(on_edge | on_leg), "every other candidate on a leg"
+    assert np.all(np.abs(approach_w[:, 2]) < 0.1), "approaching the edge or leg horizontally"
+    assert np.all(result.opening < 0.1)  # closing across the top's thickness or a leg
 
 
 def test_chair_candidates_on_seat_edges_and_backrest():

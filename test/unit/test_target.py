@@ -18,8 +18,10 @@ from loadshare_ros.core.target import (
     CloudFilterConfig,
     TargetError,
     VoxelGrid,
+    beneath,
     columns,
     crop_cells,
+    depth_compressed,
     euclidean_clusters,
     extract_target,
     fit_plane,
@@ -727,3 +729,65 @@ def test_tiny_and_degenerate_clouds_raise_target_errors_only():
     two = np.vstack([floor, [[0.0, 0.7, 1.5], [0.0, 0.68, 1.5]]]).astype(np.float32)
     with pytest.raises(TargetError, match="no cluster"):
         extract_target(two, dataclasses.replace(CONFIG, cluster_min_points=2))
+
+
+def test_depth_compressed_keeps_near_points_and_shrinks_far_depth_steps():
+    tol, step = CONFIG.cluster_tolerance, CONFIG.cluster_depth_step
+    z0 = np.sqrt(tol / (1.5 * step))
+    near = np.array([[0.1, -0.2, 0.5], [0.3, 0.1, z0 - 1e-3]], np.float32)
+    np.testing.assert_array_equal(depth_compressed(near, tol, step), near)
+    for z in (2.2, 2.5, 3.0):
+        q = step * z * z  # one depth step at z
+        pair = np.array([[0.2, -0.1, z], [0.2, -0.1, z + q]], np.float32)
+        out = depth_compressed(pair, tol, step)
+        np.testing.assert_array_equal(out[:, :2], pair[:, :2])  # lateral distances unchanged
+        assert (out[1, 2] - out[0, 2]) * 1.5 == pytest.approx(tol, rel=0.05)  # 1.5 steps: tol
+    zs = np.linspace(0.5, 4.0, 50, dtype=np.float32)
+    g = depth_compressed(np.column_stack([np.zeros_like(zs), np.zeros_like(zs), zs]), tol, step)[:, 2]
+    assert np.all(np.diff(g) > 0)  # the order along a ray is kept
+    np.testing.assert_array_equal(depth_compressed(near * 5, tol, 0.0), near * 5)
+
+
+def slab(lo, hi, spacing: float = 0.01) -> np.ndarray:
+    axes = [np.arange(a, b + 1e-9, spacing) for a, b in zip(lo, hi)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def test_beneath_takes_legs_under_the_top_not_what_stands_beside_or_above():
+    # world z up = the support normal; a 0.6 x 0.4 top at 0.5 m, legs inset and cut from it
+    top = slab((-0.3, -0.2, 0.49), (0.3, 0.2, 0.5))
+    legs = [slab((sx * 0.24 - 0.02, sy * 0.14 - 0.02, 0.0), (sx * 0.24 + 0.02, sy * 0.14 + 0.02, 0.44))
+            for sx in (-1, 1) for sy in (-1, 1)]
+    beside = slab((0.45, -0.1, 0.0), (0.6, 0.1, 0.3))  # a box standing next to the table
+    above = slab((-0.05, -0.05, 0.56), (0.05, 0.05, 0.62))  # floating above the top
+    parts = [top, *legs, beside, above]
+    points = np.concatenate(parts)
+    labels = np.concatenate([np.full(len(part), i) for i, part in enumerate(parts)])
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    kept = beneath(points, labels, plane, 0.02)
+    assert np.all(kept[labels <= 4]) and not np.any(kept[labels >= 5])
+    assert np.array_equal(beneath(points, np.where(labels == 0, 0, -1), plane, 0.02), labels == 0)
+
+
+def test_a_far_table_keeps_its_legs_in_every_frame():
+    """At 2.2 m the depth steps (1.5 cm) cut the top into bands and the legs from it: the target
+    changed by 15-30% from frame to frame, the object never latched. Now it is the whole table."""
+    from loadshare_ros.sim.scenes import FrameLayout, make_scene
+    from loadshare_ros.sim.sequence import KINECT, ground_truth, simulate
+
+    scene = make_scene("table_pose1", FrameLayout(3, 1, 1), ((0.0, -2.2, 1.3), (0.0, 0.0, 0.3)))
+    model = dataclasses.replace(KINECT, noise_persistence=0.0)
+    truth = ground_truth(scene, model, 1)
+    frames = [f.xyz for f in simulate(scene, model, 1, range(3))]
+    textbook = dataclasses.replace(CONFIG, cluster_depth_step=0.0, cluster_beneath=False)
+    for config, spread in ((CONFIG, 0.02), (textbook, None)):
+        sizes = np.array([len(extract_target(xyz, config).points) for xyz in frames])
+        if spread is None:
+            assert sizes.max() > 1.1 * sizes.min()  # the failure this guards against
+        else:
+            assert sizes.max() <= (1 + spread) * sizes.min()
+    target = extract_target(frames[0], CONFIG)
+    top = next(p for p in truth["object"]["parts"] if p["name"] == "top")
+    size = np.sort(np.ptp(target.points @ np.linalg.svd(target.points - target.points.mean(0))[2].T, axis=0))
+    assert size[-1] == pytest.approx(top["size"][0], abs=0.03)  # the whole top, far side included
+    assert size[-2] >= 0.45  # the legs' height (the top's width 0.55 lies across the view)
