@@ -14,12 +14,22 @@ import dataclasses
 
 import numpy as np
 
+from loadshare_ros.core.frames import matrix_to_quat
+
 # Box: the paper's cardboard box weighs about 4.2 N; a solid box of its size has this density.
 BOX_SIZE = (0.40, 0.30, 0.20)
 BOX_WEIGHT = 4.2  # [N]
 GRAVITY = 9.81  # [m/s^2]
 WOOD = 700.0  # [kg/m^3] MDF / beech
 HAND_APPROACH = 0.30  # [m] distance of the hand from its grasp pose on the first approach frame
+APPROACH_ELEVATION = float(np.degrees(np.arctan2(0.8, 0.6)))  # [deg] 53.13: along 0.6 outward + 0.8 up
+FOREARM_ANGLE = 35.0  # [deg] of the forearm above the horizontal
+# The recorded bags used these rounded (cos, sin) pairs; the defaults keep them so the bags stay
+# byte-identical (0.819, 0.574 is 1.2e-4 longer than a unit vector).
+_LEGACY_COS_SIN = {APPROACH_ELEVATION: (0.6, 0.8), FOREARM_ANGLE: (0.819, 0.574)}
+# Open Barrett hand: 0.36 m between the fingers' inner faces, less 0.015 m clearance each side.
+HAND_MAX_WIDTH = 0.33  # [m] widest part extent the fingers can close across
+HAND_MIN_EXTENT = 0.025  # [m] narrowest face extent a finger pad can press on
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -123,6 +133,11 @@ class Scene:
         grasp_normal: (3,) outward horizontal normal of the side face below that edge.
         grasp_part: name of the grasped part.
         layout: frame counts.
+        approach_elevation: [deg] above the horizontal of the hand's approach (outward and up).
+        forearm_angle: [deg] of the forearm above the horizontal.
+        world_T_base: (4, 4) pose of the robot's base (``panda_link0``) in the world, when the
+            scene comes with a cell (the population's); None otherwise.
+        draw: the parameters the scene was built from (``population.SceneDraw`` as a dict), or None.
     """
 
     name: str
@@ -133,6 +148,10 @@ class Scene:
     grasp_normal: np.ndarray
     grasp_part: str
     layout: FrameLayout
+    approach_elevation: float = APPROACH_ELEVATION
+    forearm_angle: float = FOREARM_ANGLE
+    world_T_base: np.ndarray | None = None
+    draw: dict | None = None
 
     @property
     def mass(self) -> float:
@@ -149,7 +168,16 @@ class Scene:
         d = self.layout.hand_distance(frame)
         if d is None:
             return ()
-        return hand_parts(self.grasp_point, self.grasp_normal, d)
+        return hand_parts(self.grasp_point, self.grasp_normal, d, self.approach_elevation, self.forearm_angle)
+
+    @property
+    def base_pose(self) -> np.ndarray | None:
+        """(7,) x y z [m] qx qy qz qw of the robot's base in ``camera_depth_optical_frame``
+        (inv(world_T_camera) @ world_T_base), None without a cell."""
+        if self.world_T_base is None:
+            return None
+        cam_T_base = np.linalg.inv(self.world_T_camera) @ self.world_T_base
+        return np.concatenate([cam_T_base[:3, 3], matrix_to_quat(cam_T_base[:3, :3])])
 
 
 def transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -177,27 +205,79 @@ def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     return transform(np.column_stack([x, np.cross(z, x), z]), np.asarray(position, float))
 
 
-def hand_parts(grasp_point: np.ndarray, normal: np.ndarray, distance: float) -> tuple[Part, ...]:
+def _cos_sin(angle_deg: float) -> tuple[float, float]:
+    if angle_deg in _LEGACY_COS_SIN:
+        return _LEGACY_COS_SIN[angle_deg]
+    a = np.radians(angle_deg)
+    return float(np.cos(a)), float(np.sin(a))
+
+
+def hand_parts(grasp_point: np.ndarray, normal: np.ndarray, distance: float,
+               elevation_deg: float = APPROACH_ELEVATION, forearm_deg: float = FOREARM_ANGLE
+               ) -> tuple[Part, ...]:
     """Palm, fingers and forearm of a hand closing on a top edge.
 
     The palm lies across the edge (half over the top face), the fingers wrap down the side face,
-    the forearm rises outwards at 35 degrees. ``distance`` [m] moves the whole hand away from the
-    grasp along (0.6 outward + 0.8 up); 0 is the grasp (1.5 mm clear of the surfaces).
+    the forearm rises outwards at ``forearm_deg`` above the horizontal. ``distance`` [m] moves the
+    whole hand away from the grasp along the outward normal tilted up by ``elevation_deg`` (default
+    0.6 outward + 0.8 up); 0 is the grasp (1.5 mm clear of the surfaces).
     """
     n = np.asarray(normal, float) / np.linalg.norm(normal)
     up = np.array([0.0, 0.0, 1.0])
     edge = np.cross(up, n)
     rot = np.column_stack([edge, n, up])
-    g = np.asarray(grasp_point, float) + distance * (0.6 * n + 0.8 * up)
+    c, s = _cos_sin(elevation_deg)
+    g = np.asarray(grasp_point, float) + distance * (c * n + s * up)
     gap = 0.0015
     palm = Part("hand_palm", "box", (0.085, 0.10, 0.025), transform(rot, g + up * (gap + 0.0125)), 1000.0)
     fingers = Part("hand_fingers", "box", (0.08, 0.02, 0.06),
                    transform(rot, g + n * (gap + 0.01) + up * (0.025 - 0.03)), 1000.0)
-    axis = 0.819 * n + 0.574 * up  # cos, sin of 35 degrees
+    c, s = _cos_sin(forearm_deg)
+    axis = c * n + s * up
     arm_rot = np.column_stack([edge, np.cross(axis, edge), axis])
     start = g + n * 0.05 + up * (gap + 0.0125)
     forearm = Part("forearm", "cylinder", (0.07, 0.07, 0.28), transform(arm_rot, start + axis * 0.15), 1000.0)
     return palm, fingers, forearm
+
+
+GRASPABLE_RULE = (f"a part fits the open hand when it can be closed across one of its axes (box: x, y, z; "
+                  f"cylinder: its diameter or its length) at most {HAND_MAX_WIDTH} m wide, on faces at "
+                  f"least {HAND_MIN_EXTENT} m in both extents; not vertically when it stands on the floor")
+
+
+def graspable(parts: tuple[Part, ...]) -> dict:
+    """Whether the open robot hand (Barrett: 0.36 m between the fingers' inner faces, 0.015 m
+    clearance each side) fits some part of the object: ``GRASPABLE_RULE``.
+
+    The fingers close along one axis of a part (box: an edge direction; cylinder: across the
+    diameter or along the axis); the width along it must be <= ``HAND_MAX_WIDTH`` and the two faces
+    they press on >= ``HAND_MIN_EXTENT`` in both extents (a cylinder's curved side counts as its
+    diameter x length). A part standing on the floor cannot be closed along the vertical (no finger
+    gets under it). A thin table top fits: the fingers close across its thickness.
+
+    Returns:
+        {"any": some part fits, "parts": the names of those, "narrowest": {part: the smallest
+        width [m] it can be closed across, or None}, "rule": GRASPABLE_RULE, "reason": why not, or
+        None}.
+    """
+    narrowest: dict[str, float | None] = {}
+    for p in parts:
+        widths = np.asarray(p.size, float)  # a cylinder's (d, d, length) works the same way
+        vertical = np.abs(p.pose[2, :3]) > 0.99  # which part axes are vertical
+        on_floor = p.mesh()[0][:, 2].min() < 1e-6
+        ok = [float(widths[a]) for a in range(3)
+              if widths[a] <= HAND_MAX_WIDTH and np.delete(widths, a).min() >= HAND_MIN_EXTENT
+              and not (on_floor and vertical[a])]
+        narrowest[p.name] = min(ok) if ok else None
+    fitting = [name for name, w in narrowest.items() if w is not None]
+    reason = None
+    if not fitting:
+        reason = ("no part fits the open hand: every way to close the fingers across a part is wider than "
+                  f"{HAND_MAX_WIDTH} m or presses on a face narrower than {HAND_MIN_EXTENT} m ("
+                  + "; ".join(f"{p.name} {' x '.join(f'{s:.3f}' for s in p.size)} m" for p in parts) + ")")
+    return {"any": bool(fitting), "parts": fitting,
+            "narrowest": {k: None if v is None else round(v, 6) for k, v in narrowest.items()},
+            "rule": GRASPABLE_RULE, "reason": reason}
 
 
 def _box(name: str, size, rotation: np.ndarray, origin: np.ndarray, center_local, density: float) -> Part:

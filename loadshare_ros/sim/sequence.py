@@ -24,7 +24,7 @@ from loadshare_ros.core.rosbag import (
     stamps_ns,
 )
 from loadshare_ros.sim.camera import DepthFrame, KinectModel, Raycast, cast, expose
-from loadshare_ros.sim.scenes import Part, Scene
+from loadshare_ros.sim.scenes import Part, Scene, graspable
 
 GROUND_TRUTH_SCHEMA = "loadshare_ros/scene_ground_truth/1"
 RATE_HZ = 30.0
@@ -70,7 +70,7 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
     up = cam_T_world[:3, :3] @ np.array([0.0, 0.0, 1.0])
     lay = scene.layout
     stamps = stamps_ns(lay.count, rate_hz, start_ns)
-    return {
+    truth = {
         "schema": GROUND_TRUTH_SCHEMA,
         "scene": scene.name,
         "seed": seed,
@@ -92,7 +92,14 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
         "human_grasp": {"point": cam(scene.grasp_point), "point_world": _round(scene.grasp_point),
                         "face_normal": cam_dir(scene.grasp_normal), "part": scene.grasp_part,
                         "hand_parts": [part(p) for p in scene.hand(lay.touch)]},
+        "graspable": graspable(scene.parts),
     }
+    if scene.draw is not None:  # a population scene: what it was drawn from, and its cell
+        truth["population"] = dict(scene.draw)
+        if scene.world_T_base is not None:
+            truth["population"]["cell"] = {"base_pose": _round(scene.base_pose),
+                                           "world_T_base": [_round(r) for r in scene.world_T_base]}
+    return truth
 
 
 def _round(v) -> list[float]:
