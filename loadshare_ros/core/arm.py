@@ -31,6 +31,7 @@ import coal
 import example_robot_data
 import numpy as np
 import pinocchio as pin
+from scipy import ndimage
 from scipy.linalg.lapack import dposv
 from scipy.spatial import ConvexHull, QhullError
 
@@ -60,7 +61,8 @@ HAND_HALF_OPENING = 0.18   # [m] half the distance of opposing straight fingers'
 FINGER_LENGTH = 0.126      # [m] proximal 0.07 + distal 0.056
 PALM_HALF_WIDTH = 0.045    # [m] half the palm across the closing direction
 FACE_LAYER = 0.02          # [m] object points this close to the grasp plane make the grasped face
-MAX_OBJECT_BOXES = 4       # bounding boxes stacked along the support normal (object_boxes)
+MAX_BOX_GROUPS = 4         # height ranges of the object's boxes (object_boxes)
+MAX_OBJECT_BOXES = 12      # boxes in all: a range's parts side by side get one each
 BOX_LAYER = 0.05           # [m] height slices of the object points
 BOX_MERGE = 0.03           # [m] slices whose extents differ by less share a box
 TRAJECTORY_DT = 0.05       # [s] time between trajectory samples
@@ -78,6 +80,11 @@ REASONS = ("unreachable", "joint_limits", "collision", "discontinuity")
 # A half turn about the grasp's z (approach) axis: swaps the hand's finger sides, same grasp.
 TURN_OVER = np.diag([-1.0, -1.0, 1.0, 1.0])
 PANDA_READY = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
+# The default home: the hand raised over the base (grasp frame 0.08 m ahead of it, 0.82 m up,
+# fingers down), clear of any object that stands beyond the base's footprint. From the Panda's
+# "ready" pose (the grasp frame 0.31 m ahead, 0.51 m up) the open fingers hang into an object
+# whose near corner stands 0.30 m from the base, as a cell that faces the object places it.
+HOME_RAISED = (0.0, -0.85, 0.0, -1.45, 0.0, 0.85, 0.785398)
 # The simulated scenes (sim/scenes.py): the Kinect at (0, -1.45, 1.15) m in the world looking at
 # (0, 0, 0.2), the object near the world origin, the human on its -x side in three scenes; the
 # pre-planner's candidates lie on the faces the camera sees (front and top). The arm base stands
@@ -137,8 +144,8 @@ class ArmConfig:
                               "error norm", 0.0, 10.0)
     ik_random_seed: int = param(0, "ik.random_seed", "seed of the random IK restarts (results are "
                                 "reproducible)", 0, 2**31 - 1)
-    home: tuple = param(PANDA_READY, "home", "home configuration of the 7 arm joints, start of "
-                        "every trajectory [rad]")
+    home: tuple = param(HOME_RAISED, "home", "home configuration of the 7 arm joints, start of "
+                        "every trajectory [rad]; the default raises the hand over the base")
     continuity_path_step: float = param(0.01, "continuity.path_step", "spacing of the IK "
                                         "solutions along the straight approach and lift [m]",
                                         1e-3, 0.1)
@@ -213,7 +220,7 @@ def scene_of(plane_point: np.ndarray, plane_rotation: np.ndarray, points: np.nda
 
 def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np.ndarray,
                  layer: float = BOX_LAYER, merge: float = BOX_MERGE,
-                 max_boxes: int = MAX_OBJECT_BOXES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 max_boxes: int = MAX_BOX_GROUPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bounding boxes of an object standing on the support plane, stacked by height.
 
     One bounding box is too coarse for a table or a chair (it fills the room above a seat and
@@ -222,13 +229,16 @@ def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np
     minimum-area rectangle around the points projected on the plane), and neighbouring slices
     whose extents differ by at most ``merge`` share a box; the most similar neighbours are
     merged until at most ``max_boxes`` remain. The boxes stack without gaps from the plane (the
-    object stands on it) to the highest point; a box-shaped object gets one box.
+    object stands on it) to the highest point; a box-shaped object gets one box. A slice group
+    that holds parts side by side, seen from above (legs ``merge`` or more apart), gets one box
+    per part, as long as there are at most MAX_OBJECT_BOXES boxes in all.
 
     Args:
         points: (N, 3) object points [m], N >= 3 finite.
         plane_point: (3,) a point of the support plane [m].
         plane_rotation: (3, 3) plane axes, column 2 = the upward normal.
-        layer: slice thickness [m]; merge: extent tolerance [m]; max_boxes: K at most.
+        layer: slice thickness [m]; merge: extent tolerance [m]; max_boxes: height ranges at
+            most.
     Returns:
         centres (K, 3) [m], rotations (K, 3, 3), half extents (K, 3) [m], in the points' frame.
     Raises:
@@ -258,13 +268,38 @@ def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np
         i = int(np.argmin(growth))
         a, b = groups[i], groups.pop(i + 1)
         a[1], a[2], a[3] = b[1], np.minimum(a[2], b[2]), np.maximum(a[3], b[3])
+    # a group that holds separate parts side by side (a table's legs) gets a box per part, so
+    # that the room between them stays free; the most parts first, while the boxes last
+    z_of = np.searchsorted([g[1] for g in groups], local[:, 2], side="left").clip(0, len(groups) - 1)
+    parts = [_side_by_side(uv[z_of == i], merge) for i in range(len(groups))]
+    for i in sorted(range(len(groups)), key=lambda i: -len(parts[i])):
+        if sum(len(p) for p in parts) - len(parts[i]) + 1 > MAX_OBJECT_BOXES:
+            parts[i] = [(groups[i][2], groups[i][3])]
+    boxes = [(g[0], g[1], lo, hi) for g, group_parts in zip(groups, parts) for lo, hi in group_parts]
     rot_local = np.eye(3)
     rot_local[:2, :2] = axes2
     rotation = plane_rotation @ rot_local
-    lo3 = np.array([[*g[2], g[0]] for g in groups])
-    hi3 = np.array([[*g[3], g[1]] for g in groups])
+    lo3 = np.array([[*b[2], b[0]] for b in boxes])
+    hi3 = np.array([[*b[3], b[1]] for b in boxes])
     centers = plane_point + ((lo3 + hi3) / 2) @ rotation.T
-    return centers, np.tile(rotation, (len(groups), 1, 1)), (hi3 - lo3) / 2
+    return centers, np.tile(rotation, (len(boxes), 1, 1)), (hi3 - lo3) / 2
+
+
+def _side_by_side(uv: np.ndarray, gap: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(lo (2,), hi (2,)) extents of the parts of (N, 2) points seen from above: the connected
+    components of the cells ``gap`` wide that hold points (8-neighbours); one for N = 0."""
+    if len(uv) < 2:
+        return [(uv.min(axis=0), uv.max(axis=0))] if len(uv) else []
+    lo = uv.min(axis=0)
+    cells = np.floor((uv - lo) / gap).astype(np.int64)
+    shape = cells.max(axis=0) + 1
+    if np.prod(shape) > 1_000_000:  # a footprint that large holds one part
+        return [(uv.min(axis=0), uv.max(axis=0))]
+    grid = np.zeros(shape, dtype=bool)
+    grid[cells[:, 0], cells[:, 1]] = True
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3)))
+    which = labels[cells[:, 0], cells[:, 1]] - 1
+    return [(uv[which == k].min(axis=0), uv[which == k].max(axis=0)) for k in range(count)]
 
 
 def _min_area_axes(xy: np.ndarray) -> np.ndarray:
