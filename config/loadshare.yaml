@@ -42,7 +42,7 @@
     ik.seeds: 12                    # home first, then the nearest of a seeded random table
     ik.damping: 0.05                # Levenberg-Marquardt damping times |error|^2
     ik.random_seed: 0
-    home: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]   # [rad] Panda "ready"
+    home: [0.0, -0.85, 0.0, -1.45, 0.0, 0.85, 0.785398]   # [rad] the hand raised over the base
     continuity.path_step: 0.01      # [m] IK spacing along the approach and lift
     continuity.max_joint_step: 0.25 # [rad] larger between neighbours is a flip
     check.step: 0.05                # [rad] collision-check spacing
