@@ -12,10 +12,9 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from loadshare_ros.core.frames import frame_from_z
-from loadshare_ros.core.loadshare import PostPlannerConfig, rank
 from loadshare_ros.core.rosbag import BagReader
 from loadshare_ros.node_table import CAMERA_TOPIC
+from loadshare_ros.sim.offline import true_costs
 
 BAGS = sorted(p.name[: -len(".ground_truth.json")] for p in (ROOT / "bags").glob("*.ground_truth.json"))
 COG_BOUND = {"box": 0.02}  # in-plane CoG error bounds [m]; 0.04 for the table and the chair
@@ -29,17 +28,6 @@ def run_graph(bag: str, out: Path) -> tuple[dict, str]:
                           cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return json.loads((out / f"{bag}.json").read_text()), proc.stdout
-
-
-def true_costs(truth: dict, positions: np.ndarray) -> np.ndarray:
-    """The costs of grasps at ``positions`` computed from the true CoG and human grasp."""
-    config = PostPlannerConfig()
-    axes = frame_from_z(np.array(truth["support_plane"]["normal"]))
-    cog = np.array(truth["object"]["cog"])
-    human = (np.array(truth["human_grasp"]["point"]) - cog) @ axes
-    ranking = rank(human[None], (positions - cog) @ axes, config.wrenches(), [config.human()],
-                   config.robot())
-    return ranking.costs
 
 
 def check_trajectory(trajectory, bag: str, truth: dict) -> None:
