@@ -272,9 +272,9 @@ def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np
     # that the room between them stays free; the most parts first, while the boxes last
     z_of = np.searchsorted([g[1] for g in groups], local[:, 2], side="left").clip(0, len(groups) - 1)
     parts = [_side_by_side(uv[z_of == i], merge) for i in range(len(groups))]
-    for i in sorted(range(len(groups)), key=lambda i: -len(parts[i])):
-        if sum(len(p) for p in parts) - len(parts[i]) + 1 > MAX_OBJECT_BOXES:
-            parts[i] = [(groups[i][2], groups[i][3])]
+    while sum(len(p) for p in parts) > MAX_OBJECT_BOXES:
+        i = max(range(len(groups)), key=lambda i: len(parts[i]))
+        parts[i] = [(groups[i][2], groups[i][3])]
     boxes = [(g[0], g[1], lo, hi) for g, group_parts in zip(groups, parts) for lo, hi in group_parts]
     rot_local = np.eye(3)
     rot_local[:2, :2] = axes2

@@ -13,6 +13,7 @@ import pytest
 from loadshare_ros.core.arm import (
     HAND_JOINTS,
     HAND_URDF,
+    MAX_OBJECT_BOXES,
     PANDA_READY,
     ArmConfig,
     ArmError,
@@ -378,3 +379,27 @@ def test_the_hand_closes_to_the_object_width_between_the_fingers(arm):
         np.testing.assert_allclose(plan.hand_closed[1:], expected[name], atol=1e-3)
         assert plan.hand_closed[0] == 0.0  # spread: fingers 1 and 2 stay opposite finger 3
     assert expected["ridge"] > expected["box only"]
+
+
+def test_object_boxes_of_a_table_leave_the_room_between_its_legs_free():
+    rng = np.random.default_rng(5)
+    top = shell(rng, np.array([0.45, 0.3, 0.0125]), 4000) + [0.0, 0.0, 0.475]
+    legs = [shell(rng, np.array([0.025, 0.025, 0.2375]), 500) + [sx * 0.38, sy * 0.24, 0.0]
+            for sx in (-1, 1) for sy in (-1, 1)]
+    centers, rotations, halves = object_boxes(np.vstack([top, *legs]), np.zeros(3), np.eye(3))
+    assert 5 <= len(centers) <= MAX_OBJECT_BOXES
+    under_top = np.array([0.0, 0.0, 0.25])  # between the legs
+    inside = [np.all(np.abs(r.T @ (under_top - c)) <= h) for c, r, h in zip(centers, rotations, halves)]
+    assert not any(inside)
+    for sx in (-1, 1):  # every leg is covered
+        leg = np.array([sx * 0.38, 0.24, 0.2])
+        assert any(np.all(np.abs(r.T @ (leg - c)) <= h + 1e-9) for c, r, h in zip(centers, rotations, halves))
+
+
+def test_object_boxes_of_many_posts_stay_within_the_box_budget():
+    rng = np.random.default_rng(6)
+    posts = [shell(rng, np.array([0.01, 0.01, 0.2]), 100) + [0.1 * i, 0.1 * j, 0.0]
+             for i in range(6) for j in range(6)]
+    centers, _, halves = object_boxes(np.vstack(posts), np.zeros(3), np.eye(3))
+    assert len(centers) <= MAX_OBJECT_BOXES
+    assert np.all(halves[:, 2] > 0.1)
