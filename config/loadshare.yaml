@@ -63,6 +63,7 @@
     face.min_fill: 0.6              # fraction of a face's rectangle covered by points
     face.max_planes: 16
     face.iterations: 128            # plane hypotheses per RANSAC round
+    face.mirror_hidden: true        # the hidden side mirrored: candidates on a hidden edge, hidden legs as obstacles
     candidate_spacing: 0.03         # [m] between candidates along a face
     approach_clearance: 0.1         # [m] sweep of the hand before the grasp pose
     support_margin: 0.005           # [m] least height of the hand above the support
@@ -97,3 +98,4 @@
     wait_timeout: 10.0      # [s] longest wait for them
     progress: true          # progress line when stdout is a terminal
     reliable: false         # publish reliable + keep all instead of the recorded QoS (lossless)
+    restamp: false          # stamp each header with the publish time, as a live driver does

@@ -163,6 +163,19 @@ def mirrored_centroid(points: np.ndarray, plane_point: np.ndarray, plane_normal:
     Raises:
         CogError: see ``support_box``; points behind the camera.
     """
+    completed = mirror_completed(points, plane_point, plane_normal, voxel)
+    _, first = np.unique(np.floor(completed / voxel).astype(np.int64), axis=0, return_index=True)
+    return completed[first].mean(axis=0)
+
+
+def mirror_completed(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray,
+                     voxel: float = 0.01) -> np.ndarray:
+    """The finite points, then their mirror images about the footprint box's two vertical planes
+    that the view says are hidden (see the module docstring; arguments as ``mirrored_centroid``).
+
+    Returns:
+        (M, 3) float64: the N finite input points first, in order, then the hidden images [m].
+    """
     p = _finite(points)
     if np.any(p[:, 2] <= 0.0):
         raise CogError("mirrored CoG needs points in front of the camera (z > 0)", len(p))
@@ -177,8 +190,7 @@ def mirrored_centroid(points: np.ndarray, plane_point: np.ndarray, plane_normal:
         nearest = rays.nearest_range(mirrored)
         hidden = np.linalg.norm(mirrored, axis=1) > nearest + tolerance
         completed = np.concatenate([completed, mirrored[hidden]])
-    _, first = np.unique(np.floor(completed / voxel).astype(np.int64), axis=0, return_index=True)
-    return completed[first].mean(axis=0)
+    return completed
 
 
 class _RayMap:

@@ -33,6 +33,7 @@ import dataclasses
 
 import numpy as np
 
+from loadshare_ros.core.cog import CogError, mirror_completed
 from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, as_rows, cross3, fit_faces
 from loadshare_ros.core.frames import matrix_to_quat
 from loadshare_ros.core.params import check_ranges, param
@@ -93,6 +94,9 @@ class PrePlannerConfig:
                                  "covered by points", 0.0, 1.0)
     face_max_planes: int = param(16, "face.max_planes", "RANSAC planes extracted at most", 1, 100)
     face_iterations: int = param(128, "face.iterations", "plane hypotheses per RANSAC round", 8, 100000)
+    face_mirror_hidden: bool = param(True, "face.mirror_hidden", "complete the object's hidden side "
+                                     "by its footprint's mirror symmetry (as cog.method mirrored): a "
+                                     "hidden top edge gets candidates, hidden legs are obstacles")
     candidate_spacing: float = param(0.03, "candidate_spacing", "distance between candidates "
                                      "along a face [m]", 0.001, 1.0)
     approach_clearance: float = param(0.10, "approach_clearance", "the hand is swept from this "
@@ -198,6 +202,14 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     except FaceError as exc:
         raise GraspError(str(exc), exc.n_points) from exc
     pts = as_rows(points)
+    if c.face_mirror_hidden:
+        # the hidden images come after the points, so that the faces' indices still hold
+        finite = np.count_nonzero(np.all(np.isfinite(pts), axis=0))
+        try:
+            hidden = mirror_completed(points, s_point, s_normal)[finite:]
+        except CogError:  # too few points or none above the support: nothing to mirror
+            hidden = np.zeros((0, 3))
+        pts = np.hstack([pts, as_rows(hidden)])
     rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
     rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
     thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels

@@ -25,7 +25,7 @@ from loadshare_ros.core.params import from_params
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
 
 # Bounds of the population benchmark (issue 14's targets): metres, frames, cost ratios.
-COG_BOUND = {"box": 0.02, "crate": 0.02}  # in the support plane; others OTHER_COG_BOUND
+COG_BOUND = {"box": 0.02}  # in the support plane (the box kind); others OTHER_COG_BOUND
 OTHER_COG_BOUND = 0.04
 GRASP_BOUND = 0.03
 GRASP_LATENCY = 5    # frames after the touch

@@ -120,6 +120,21 @@ def test_table_candidates_on_the_top_edges(name):
     assert np.all(result.opening < 0.1)  # closing across the top's thickness or a leg
 
 
+def test_a_tables_hidden_edge_gets_candidates_as_thick_as_its_visible_ones():
+    """The camera sees the top's near edges; the edge facing away holds no points. It is as thick
+    as the others, so it gets candidates there (the arm may stand on that side), on the true
+    surface (check_against_truth covers every candidate)."""
+    result, scene, rot, origin = plan("table_pose1")
+    pos_w = result.positions @ rot.T + origin
+    approach_w = result.rotations[:, :, 2] @ rot.T
+    cam = scene.world_T_camera[:3, 3]
+    top = scene.parts[0]
+    outward = -approach_w
+    facing_away = np.einsum("ij,ij->i", outward, cam - pos_w) < 0
+    on_edge = np.abs(box_sdf(top, pos_w)) < 0.01
+    assert np.count_nonzero(facing_away & on_edge & (np.abs(approach_w[:, 2]) < 0.1)) >= 5
+
+
 def test_chair_candidates_on_seat_edges_and_backrest():
     result, scene, rot, origin = plan("chair")
     pos_w = result.positions @ rot.T + origin
