@@ -195,6 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--composed", action="store_true",
                         help="run every node in this process on a multi-threaded executor")
     parser.add_argument("--camera-topic", default=None, help="remap /camera/depth/points")
+    parser.add_argument("--restamp", action="store_true",
+                        help="the player stamps every header with the time it is published, as a live "
+                        "driver does")
     parser.add_argument("--live-qos", action="store_true",
                         help="play the bag with the live camera's QoS (best effort, the newest two "
                         "frames: a node that falls behind drops frames) instead of a lossless replay")
@@ -274,7 +277,8 @@ def main(argv: list[str] | None = None) -> int:
             player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
                       "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
                       "-p", "wait_subscribers:=1", "-p", "progress:=false",
-                      "-p", f"reliable:={str(lossless).lower()}", *remaps]
+                      "-p", f"reliable:={str(lossless).lower()}",
+                      "-p", f"restamp:={str(args.restamp).lower()}", *remaps]
             player_proc = procs.start("bag_player", player, quiet=not args.verbose)
         start = time.monotonic()
         done = observer.wait_for_decision(timeout=args.timeout, stop=stop)

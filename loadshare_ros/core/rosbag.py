@@ -532,6 +532,21 @@ def _decompress_chunk(body, name: str, skipped: list[str]) -> bytes | None:
     return data
 
 
+def restamped(data: bytes, stamp_ns: int) -> bytes:
+    """Serialized CDR of a message whose first field is a std_msgs/Header, with its stamp set to
+    ``stamp_ns``: the stamp is the first 8 bytes after the 4-byte encapsulation header.
+
+    Raises:
+        BagError: too short to hold a stamp, or an unknown encapsulation.
+    """
+    if len(data) < 12 or data[1] not in (0, 1):
+        raise BagError("", f"cannot restamp a {len(data)}-byte message with encapsulation {data[:2]!r}")
+    buf = bytearray(data)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    struct.pack_into("<iI" if data[1] == 1 else ">iI", buf, 4, sec, nanosec)
+    return bytes(buf)
+
+
 def read_all(path: str | Path) -> tuple[BagInfo, list[tuple[str, int, bytes]]]:
     """Every readable message of a bag (for tests and tools; a VGA cloud is 4.9 MB)."""
     reader = BagReader(path)
@@ -559,6 +574,8 @@ class BagPlayerConfig:
     progress: bool = param(True, "progress", "print a progress line when stdout is a terminal")
     reliable: bool = param(False, "reliable", "publish reliable, keep all, whatever was recorded: no "
                            "message lost to a slow reliable subscriber (playback may then lag)")
+    restamp: bool = param(False, "restamp", "stamp each message's header with the time it is "
+                          "published, as a live driver does (the recorded stamps otherwise)")
 
     def __post_init__(self) -> None:
         check_ranges(self)

@@ -36,6 +36,7 @@ from loadshare_ros.core.rosbag import (
     NoCloudTopicError,
     QosSpec,
     UnknownMessageTypeError,
+    restamped,
 )
 from loadshare_ros.nodes.common import LoadshareNode
 
@@ -79,10 +80,14 @@ class BagPlayer(LoadshareNode):
             types = ", ".join(f"{t.name} ({t.msgtype})" for t in info.topics) or "none"
             raise NoCloudTopicError(info.path, f"no {POINTCLOUD2} topic (topics: {types})")
         self.publishers_ = {}
+        self._stamped: set[str] = set()  # the topics to restamp: messages that start with a header
         for topic in info.topics:
             cls = message_class(topic.msgtype)
             if cls is None:
                 raise UnknownMessageTypeError(info.path, topic.name, topic.msgtype)
+            if self.config.restamp and cls.get_fields_and_field_types().get("header") == "std_msgs/Header" \
+                    and next(iter(cls.get_fields_and_field_types())) == "header":
+                self._stamped.add(topic.name)
             spec = topic.qos[0] if topic.qos else (CLOUD_QOS if topic.msgtype == POINTCLOUD2 else DEFAULT_QOS)
             if self.config.reliable:  # a reliable writer also serves best-effort readers
                 spec = dataclasses.replace(spec, reliability="reliable", history="keep_all")
@@ -151,6 +156,8 @@ class BagPlayer(LoadshareNode):
                 rate = self.config.rate
             self._wait_until(stamp, anchor_wall, anchor_bag, rate)
             self._publish_clock(stamp)
+            if topic in self._stamped:
+                data = restamped(data, self.get_clock().now().nanoseconds)
             self.publishers_[topic].publish(data)
             self.published += 1
             now = time.monotonic()

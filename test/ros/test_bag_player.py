@@ -6,6 +6,7 @@ from __future__ import annotations
 import shutil
 import time
 
+import numpy as np
 import pytest
 from conftest import ROOT, spin_until
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -197,3 +198,22 @@ def test_invalid_parameters(start_node, param, value):
     proc = start_node("bag_player", "-p", f"bag:={BOX}", "-p", f"{param}:={value}")
     assert wait_exit(proc) == 1
     assert "invalid parameters" in proc.output
+
+
+def test_restamp_gives_every_cloud_the_time_it_was_published(start_node, ros_node):
+    """As a live driver: the header stamps are the publish times, in order; the rest of each
+    message is the recorded bytes."""
+    from loadshare_ros.core.rosbag import POINTCLOUD2, decode
+
+    _, messages = read_all(BOX)
+    expected = [data for topic, _, data in messages if topic == CLOUD_TOPIC]
+    before = time.time_ns()
+    got, proc = play(start_node, ros_node, BOX, "reliable:=true", "restamp:=true", "rate:=2.0")
+    assert spin_until(ros_node, lambda: len(got.msgs) >= len(expected), 60), proc.output
+    assert wait_exit(proc) == 0, proc.output
+    stamps = [decode(m, POINTCLOUD2).header.stamp for m in got.msgs]
+    ns = [s.sec * 1_000_000_000 + s.nanosec for s in stamps]
+    assert before <= ns[0] and ns[-1] <= time.time_ns() and ns == sorted(ns)
+    # 30 Hz at rate 2: 15 ms between frames
+    assert abs(float(np.median(np.diff(ns))) / 1e6 - 1000 / 60) < 5
+    assert [m[12:] for m in got.msgs] == [m[12:] for m in expected]

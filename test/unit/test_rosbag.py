@@ -255,3 +255,16 @@ def test_player_section_of_the_params_file_equals_the_defaults():
         assert value == spec.default and type(value) is type(spec.default), spec.name
     with pytest.raises(ValueError, match="rate must be >= 0.01"):
         BagPlayerConfig(rate=0.0)
+
+
+def test_restamped_sets_only_the_header_stamp():
+    from loadshare_ros.core.pointcloud import xyz_buffer
+    from loadshare_ros.core.rosbag import POINTCLOUD2, cloud_message, decode, restamped
+
+    data = cloud_message(xyz_buffer(np.zeros((4, 3), np.float32)), 1_700_000_000_123_456_789)
+    out = restamped(data, 1_800_000_000_000_000_007)
+    stamp = decode(out, POINTCLOUD2).header.stamp
+    assert (stamp.sec, stamp.nanosec) == (1_800_000_000, 7)
+    assert out[:4] == data[:4] and out[12:] == data[12:]
+    with pytest.raises(rosbag.BagError, match="cannot restamp"):
+        restamped(b"\x00\x01\x00\x00", 0)
