@@ -1,0 +1,58 @@
+"""Population scenes through the whole graph as a live camera feeds it: five node processes over
+DDS, the recording played at 30 Hz with the live QoS (best effort, the newest two frames, no
+lossless replay), the object alone for 2.7 s, then held; each scene's own cell file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
+from loadshare_ros.sim.offline import COG_BOUND, GRASP_BOUND, OTHER_COG_BOUND, true_costs
+
+# Scenes that the offline chain decides on (test/unit/test_offline.py's seeds): a table, a bench
+# and a box, with per-frame noise.
+SEEDS = (503, 508, 515)
+
+
+@pytest.fixture(scope="module")
+def decisions(tmp_path_factory) -> dict:
+    out = {}
+    for seed in SEEDS:
+        folder = tmp_path_factory.mktemp(f"population_{seed}")
+        assert make_scene_bag(["--random", "1", "--seed", str(seed), "--noise", "independent",
+                               "--alone", "80", "--approach", "6", "--hold", "24", str(folder)]) == 0
+        bag = next(p for p in folder.iterdir() if p.is_dir())
+        # 30 Hz, the live camera's QoS and fresh stamps: what a Kinect driver gives the graph
+        live = ["--rate", "1.0", "--live-qos", "--restamp", "--timeout", "90"]
+        proc = subprocess.run([sys.executable, "-m", "loadshare_ros.graph", "--bag", str(bag), *live,
+                               "--json", str(folder / "decision.json")],
+                              cwd=ROOT, capture_output=True, text=True, timeout=200)
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+        truth = json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
+        out[seed] = (json.loads((folder / "decision.json").read_text()), truth, proc.stdout)
+    return out
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_live_feed_of_a_population_scene_decides_within_the_bounds(seed, decisions):
+    snap, truth, stdout = decisions[seed]
+    kind = truth["population"]["kind"]
+    assert snap.get("joint_trajectory"), f"no decision on {kind} {seed}:\n{stdout[-2000:]}"
+    normal = np.array(truth["support_plane"]["normal"])
+    d = np.array(snap["object_cog"]) - np.array(truth["object"]["cog"])
+    in_plane = np.linalg.norm(d - (d @ normal) * normal)
+    assert in_plane <= COG_BOUND.get(kind, OTHER_COG_BOUND), f"CoG in-plane error {in_plane:.3f} m"
+    grasp = np.linalg.norm(np.array(snap["human_grasp"]) - np.array(truth["human_grasp"]["point"]))
+    assert grasp <= GRASP_BOUND, f"human grasp error {grasp:.3f} m"
+    ranked, selected = np.array(snap["ranked_grasps"][0]), np.array(snap["selected_grasp"][0])
+    costs = true_costs(truth, np.vstack([ranked, selected]))
+    ratio = costs[-1] / costs[:-1].min()
+    print(f"{kind} {seed}: CoG {100 * in_plane:.1f} cm, grasp {100 * grasp:.1f} cm, selected / best "
+          f"{ratio:.3f}")
+    assert ratio <= 1.1, f"selected grasp's true cost {ratio:.3f} x the best"
