@@ -5,7 +5,7 @@ segment_plane, remove_statistical_outlier, cluster_dbscan (min_points 1: Euclide
 with the same parameters, from the same (H, W, 3) array. Both run on one core (the process is
 pinned to one CPU, OMP_NUM_THREADS=1, before the imports). First the largest clusters are
 compared (bounding box centre within 1 cm, point count within 10%; ours without the two steps
-the textbook chain lacks, cluster.depth_step and cluster.beneath), then every frame is timed
+the textbook chain lacks: cluster.depth_step, .beneath, .join_distance), then every frame is timed
 with the shipped parameters, ours and the baseline interleaved so that both see the same load.
 
 Frames: the VGA clouds of test/data/real/ (crop z <= 2 m: these PCL scenes have walls and
@@ -147,7 +147,8 @@ def real_table() -> None:
 
 def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:
     # the textbook chain has neither the depth-compressed clustering nor the parts beneath
-    textbook = dataclasses.replace(config, cluster_depth_step=0.0, cluster_beneath=False)
+    textbook = dataclasses.replace(config, cluster_depth_step=0.0, cluster_beneath=False,
+                                   cluster_join_distance=0.0)
     try:
         ours = extract_target(xyz, textbook).points
     except TargetError as exc:

@@ -84,6 +84,7 @@
     cluster.min_points: 50          # smallest target [voxels]
     cluster.unstack: false          # true: the largest of objects standing on each other (a can on a tin)
     cluster.depth_step: 0.0032      # [m] the camera's depth step at 1 m (Kinect v1); grows as range^2
+    cluster.join_distance: 0.05     # [m] a cluster this close joins the target (a hand seen from above)
     cluster.beneath: true           # the target takes the clusters beneath it (legs under a top)
 
 /**/bag_player:

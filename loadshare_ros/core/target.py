@@ -98,6 +98,10 @@ class CloudFilterConfig:
                                       "at 1 m, 2 cm at 2.5 m). Where 1.5 steps exceed "
                                       "cluster.tolerance, depth differences count as that many "
                                       "tolerances; 0: a metric tolerance at every range", 0.0, 0.1)
+    cluster_join_distance: float = param(0.05, "cluster.join_distance", "a cluster that comes this "
+                                         "close to the target joins it [m] (a hand resting on the "
+                                         "object, seen from above: its back lies a hand's thickness "
+                                         "above the surface); 0: only the clusters beneath", 0.0, 1.0)
     cluster_beneath: bool = param(True, "cluster.beneath", "the target also takes the clusters "
                                   "that stand beneath it, seen from above (a table's or a stool's "
                                   "legs that a far camera's depth steps cut from the top)")
@@ -562,6 +566,17 @@ def beneath(points: np.ndarray, labels: np.ndarray, plane: np.ndarray, cell: flo
     return target | np.isin(labels, whole[whole >= 1])
 
 
+def touching(points: np.ndarray, labels: np.ndarray, target: np.ndarray, distance: float) -> np.ndarray:
+    """(N,) bool: the points of the clusters (labels >= 0) outside ``target`` that come within
+    ``distance`` [m] of it: a hand on the object whose back, seen from above, is its own cluster."""
+    others = (labels >= 0) & ~target
+    if distance <= 0.0 or not others.any() or not target.any():
+        return np.zeros(len(points), dtype=bool)
+    near, _ = cKDTree(points[target]).query(points[others], distance_upper_bound=distance)
+    close = np.unique(labels[others][np.isfinite(near)])
+    return others & np.isin(labels, close)
+
+
 def _inside_margin(outline: np.ndarray, uv: np.ndarray) -> float:
     """How far the (M, 2) points lie inside the convex hull of the (K, 2) outline points at the
     least [m]: negative when one lies outside."""
@@ -677,10 +692,9 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     counts["outliers_kept"] = int(keep.sum())
     lap("outliers")
     labels = euclidean_clusters(graph, config.cluster_min_points, keep)
-    if config.cluster_beneath:
-        points = above[beneath(above, labels, plane, config.cluster_tolerance)]
-    else:
-        points = above[labels == 0]
+    target = (beneath(above, labels, plane, config.cluster_tolerance) if config.cluster_beneath
+              else labels == 0)
+    points = above[target | touching(above, labels, target, config.cluster_join_distance)]
     lap("cluster")
     if config.cluster_unstack and len(points):
         # the cluster's own graph: cheaper than picking its pairs from the whole scene's

@@ -32,6 +32,7 @@ from loadshare_ros.core.target import (
     outlier_mask,
     radius_graph,
     surface_sample,
+    touching,
     unstack,
     voxel_centroids,
     voxel_grid,
@@ -779,7 +780,8 @@ def test_a_far_table_keeps_its_legs_in_every_frame():
     model = dataclasses.replace(KINECT, noise_persistence=0.0)
     truth = ground_truth(scene, model, 1)
     frames = [f.xyz for f in simulate(scene, model, 1, range(3))]
-    textbook = dataclasses.replace(CONFIG, cluster_depth_step=0.0, cluster_beneath=False)
+    textbook = dataclasses.replace(CONFIG, cluster_depth_step=0.0, cluster_beneath=False,
+                                   cluster_join_distance=0.0)
     for config, spread in ((CONFIG, 0.02), (textbook, None)):
         sizes = np.array([len(extract_target(xyz, config).points) for xyz in frames])
         if spread is None:
@@ -791,3 +793,14 @@ def test_a_far_table_keeps_its_legs_in_every_frame():
     size = np.sort(np.ptp(target.points @ np.linalg.svd(target.points - target.points.mean(0))[2].T, axis=0))
     assert size[-1] == pytest.approx(top["size"][0], abs=0.03)  # the whole top, far side included
     assert size[-2] >= 0.45  # the legs' height (the top's width 0.55 lies across the view)
+
+
+def test_touching_takes_a_hand_resting_on_the_target_not_a_neighbour():
+    top = slab((-0.2, -0.15, 0.29), (0.2, 0.15, 0.3))
+    hand = slab((-0.25, -0.04, 0.33), (-0.15, 0.04, 0.335))  # a palm's back 3 cm above the top
+    neighbour = slab((0.45, -0.1, 0.0), (0.6, 0.1, 0.3))  # 25 cm away
+    points = np.concatenate([top, hand, neighbour])
+    labels = np.concatenate([np.full(len(top), 0), np.full(len(hand), 1), np.full(len(neighbour), 2)])
+    joined = touching(points, labels, labels == 0, 0.05)
+    assert np.all(joined[labels == 1]) and not np.any(joined[labels != 1])
+    assert not touching(points, labels, labels == 0, 0.0).any()
