@@ -67,6 +67,7 @@ BOX_LAYER = 0.05           # [m] height slices of the object points
 BOX_MERGE = 0.03           # [m] slices whose extents differ by less share a box
 TRAJECTORY_DT = 0.05       # [s] time between trajectory samples
 SEED_TABLE_SIZE = 4000     # random configurations whose grasp frames seed the IK
+ALTERNATIVE_SEEDS = 8     # more IK seeds tried when the grasp configuration collides
 STALL_ITERATIONS = 5       # IK iterations without a 10% better error before the next seed
 MAX_IK_STEP = 0.5          # [rad] largest joint change per IK iteration
 # Panda joint 2 (shoulder) in the base frame, and an upper bound of the grasp frame's distance
@@ -668,8 +669,8 @@ class ArmModel:
         opened, closed = self.hand_open(), self.hand_closed(self._object_width(grasp))
         # one check at the grasp itself before walking the lines: rejects most colliding grasps
         # at a fraction of the cost
+        q_grasp = self._free_grasp(q_grasp, t_grasp, opened)
         at_grasp = np.concatenate([q_grasp, opened])
-        self._check([at_grasp[None]], ("grasp",), hand_touches_object=True)
         approach = self._line("pre-grasp", t_grasp, -cfg.pregrasp_distance * t_grasp[:3, 2], q_grasp)[::-1]
         lift = self._line("lift", t_grasp, cfg.lift_height * up, q_grasp)
 
@@ -695,6 +696,31 @@ class ArmModel:
             self._check(to_pregrasp, names, hand_touches_object=False)
         return GraspPlan(index, grasp, False, q_pre, q_grasp, lift[-1], closed,
                          self.trajectory(to_pregrasp + grasping, names + ("grasp", "closed", "lift")))
+
+    def _free_grasp(self, q_grasp: np.ndarray, t_grasp: np.ndarray, opened: np.ndarray) -> np.ndarray:
+        """A collision-free arm configuration at the grasp: ``q_grasp`` if it is one, else the
+        first of the other IK solutions from the next ``ALTERNATIVE_SEEDS`` table seeds (the
+        7-DOF arm reaches one pose with its elbow elsewhere: above a table's leg, not into it).
+
+        Raises:
+            GraspRejected: collision, when every solution tried collides (the first one's pair).
+        """
+        try:
+            self._check([np.concatenate([q_grasp, opened])[None]], ("grasp",), hand_touches_object=True)
+            return q_grasp
+        except GraspRejected as exc:
+            first = exc
+        nearest = self._nearest_seeds(t_grasp, self.config.ik_seeds + ALTERNATIVE_SEEDS)
+        for k in nearest[self.config.ik_seeds - 1:]:
+            result = self.solve_ik(t_grasp, [self._seed_q[k]])
+            if not result.success:
+                continue
+            try:
+                self._check([np.concatenate([result.q, opened])[None]], ("grasp",), hand_touches_object=True)
+                return result.q
+            except GraspRejected:
+                continue
+        raise first
 
     def _check(self, segments: list[np.ndarray], names: tuple[str, ...], hand_touches_object: bool) -> None:
         """Raise GraspRejected (collision) at the first colliding sample of the segments (each
