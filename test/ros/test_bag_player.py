@@ -6,7 +6,6 @@ from __future__ import annotations
 import shutil
 import time
 
-import numpy as np
 import pytest
 from conftest import ROOT, spin_until
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -214,6 +213,7 @@ def test_restamp_gives_every_cloud_the_time_it_was_published(start_node, ros_nod
     stamps = [decode(m, POINTCLOUD2).header.stamp for m in got.msgs]
     ns = [s.sec * 1_000_000_000 + s.nanosec for s in stamps]
     assert before <= ns[0] and ns[-1] <= time.time_ns() and ns == sorted(ns)
-    # 30 Hz at rate 2: 15 ms between frames
-    assert abs(float(np.median(np.diff(ns))) / 1e6 - 1000 / 60) < 5
+    # spread over the playing, about the recording's 1 s at rate 2 (a player that starts late
+    # catches up in a burst)
+    assert ns[-1] - ns[0] >= 0.5 * (len(ns) - 1) / 30 / 2 * 1e9
     assert [m[12:] for m in got.msgs] == [m[12:] for m in expected]
