@@ -473,6 +473,22 @@ def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarr
     return Ranking(order, costs, wrench0, share, internal, too_close, infeasible, limited)
 
 
+def rank_about(config: PostPlannerConfig, origin: np.ndarray, axes: np.ndarray, human: np.ndarray,
+               candidates: np.ndarray) -> Ranking:
+    """The post-planner's ranking of candidate grasp points for the human's grasp (``rank`` with
+    the config's task, agents, CoG sigma, clearance and solver).
+
+    Args:
+        origin: (3,) the object frame's origin, the CoG [m]; axes: (3, 3) its axes as columns
+            (z = the support normal); human: (3,) and candidates: (N, 3) grasp points [m], all in
+            the frame the origin and axes are given in (the cloud's).
+    """
+    origin, axes = np.asarray(origin, dtype=float), np.asarray(axes, dtype=float)
+    p_human = (np.asarray(human, dtype=float) - origin) @ axes
+    return rank(p_human[None], (np.asarray(candidates, dtype=float) - origin) @ axes, config.wrenches(),
+                [config.human()], config.robot(), config.cog_sigma, config.human_clearance, config.solver)
+
+
 def total_cost(system: NormalSystem, second_moment: np.ndarray) -> np.ndarray:
     """trace(M^-1 sum_k w_k w_k^T) (N,) from the task's second moment (6, 6).
 

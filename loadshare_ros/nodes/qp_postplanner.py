@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from loadshare_ros.core.frames import quat_to_matrix
-from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank
+from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank_about
 from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
@@ -110,16 +110,13 @@ class QpPostPlanner(LoadshareNode):
         cand_pos, cand_quat = pose_array_to_arrays(cands)
         try:
             origin, axes = self._object_frame(cog, plane)
-            p_human = (point_to_array(human.point) - origin) @ axes
             if not len(cand_pos):
                 raise LoadShareError("grasp_candidates is empty: nothing to rank")
             if not np.all(np.isfinite(cand_quat)):
                 raise LoadShareError("grasp_candidates has non-finite orientations")
             start = time.perf_counter()
             config = self.config
-            ranking = rank(p_human[None], (cand_pos - origin) @ axes, config.wrenches(),
-                           [config.human()], config.robot(), config.cog_sigma,
-                           config.human_clearance, config.solver)
+            ranking = rank_about(config, origin, axes, point_to_array(human.point), cand_pos)
             elapsed_ms = (time.perf_counter() - start) * 1e3
         except (LoadShareError, ValueError) as exc:
             self.diagnostics.report(ERROR, f"cannot rank: {exc}")

@@ -20,7 +20,7 @@ import yaml
 from loadshare_ros.core.frames import frame_from_z, quat_to_matrix
 from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
 from loadshare_ros.core.human_grasp import DetectorState, HumanGraspConfig, step
-from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank
+from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank_about
 from loadshare_ros.core.params import from_params
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
 
@@ -165,14 +165,10 @@ def decide(frames: Iterable[np.ndarray], configs: Configs, executor: bool = True
 
 def rank_in_object_frame(config: PostPlannerConfig, cog: np.ndarray, normal: np.ndarray,
                          human: np.ndarray, candidates: np.ndarray) -> Ranking:
-    """The post-planner's ranking: the object frame at ``cog`` with z along the support normal
-    (x from the camera's x, as the support_plane pose's axes), positions in the camera frame."""
+    """The post-planner's ranking in the object frame at ``cog``, z along the support normal and
+    x from the camera's x (the support_plane pose's axes), positions in the camera frame."""
     axes = frame_from_z(np.asarray(normal, float), x_hint=(1.0, 0.0, 0.0))
-    origin = np.asarray(cog, float)
-    p_human = (np.asarray(human, float) - origin) @ axes
-    return rank(p_human[None], (np.asarray(candidates, float) - origin) @ axes, config.wrenches(),
-                [config.human()], config.robot(), config.cog_sigma, config.human_clearance,
-                config.solver)
+    return rank_about(config, cog, axes, human, candidates)
 
 
 def _execute(out: Decision, configs: Configs) -> None:
