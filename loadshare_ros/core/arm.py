@@ -705,22 +705,23 @@ class ArmModel:
         Raises:
             GraspRejected: collision, when every solution tried collides (the first one's pair).
         """
-        try:
-            self._check([np.concatenate([q_grasp, opened])[None]], ("grasp",), hand_touches_object=True)
-            return q_grasp
-        except GraspRejected as exc:
-            first = exc
-        nearest = self._nearest_seeds(t_grasp, self.config.ik_seeds + ALTERNATIVE_SEEDS)
-        for k in nearest[self.config.ik_seeds - 1:]:
-            result = self.solve_ik(t_grasp, [self._seed_q[k]])
-            if not result.success:
-                continue
+        first = None
+        for q in self._grasp_solutions(q_grasp, t_grasp):
             try:
-                self._check([np.concatenate([result.q, opened])[None]], ("grasp",), hand_touches_object=True)
-                return result.q
-            except GraspRejected:
-                continue
+                self._check([np.concatenate([q, opened])[None]], ("grasp",), hand_touches_object=True)
+                return q
+            except GraspRejected as exc:
+                first = first or exc
         raise first
+
+    def _grasp_solutions(self, q_grasp: np.ndarray, t_grasp: np.ndarray):
+        """``q_grasp``, then the IK solutions of t_grasp from the table seeds after those tried."""
+        yield q_grasp
+        tried = self.config.ik_seeds - 1  # the home seed and these table seeds gave q_grasp
+        for k in self._nearest_seeds(t_grasp, tried + 1 + ALTERNATIVE_SEEDS)[tried:]:
+            result = self.solve_ik(t_grasp, [self._seed_q[k]])
+            if result.success:
+                yield result.q
 
     def _check(self, segments: list[np.ndarray], names: tuple[str, ...], hand_touches_object: bool) -> None:
         """Raise GraspRejected (collision) at the first colliding sample of the segments (each

@@ -562,8 +562,8 @@ def beneath(points: np.ndarray, labels: np.ndarray, plane: np.ndarray, cell: flo
     size = np.bincount(labels[others], minlength=labels.max() + 1)
     inside = np.bincount(labels[others & under & lower], minlength=len(size))
     # nearly all its points: a leg's noise may stray a cell past the top's edge
-    whole = np.flatnonzero((size > 0) & (inside >= BENEATH_SHARE * size))
-    return target | np.isin(labels, whole[whole >= 1])
+    whole = np.flatnonzero((size > 0) & (inside >= BENEATH_SHARE * size))  # size[0] = 0: never 0
+    return target | np.isin(labels, whole)
 
 
 def touching(points: np.ndarray, labels: np.ndarray, target: np.ndarray, distance: float) -> np.ndarray:

@@ -85,8 +85,9 @@ class BagPlayer(LoadshareNode):
             cls = message_class(topic.msgtype)
             if cls is None:
                 raise UnknownMessageTypeError(info.path, topic.name, topic.msgtype)
-            if self.config.restamp and cls.get_fields_and_field_types().get("header") == "std_msgs/Header" \
-                    and next(iter(cls.get_fields_and_field_types())) == "header":
+            fields = cls.get_fields_and_field_types()
+            if self.config.restamp and next(iter(fields), None) == "header" \
+                    and fields["header"] == "std_msgs/Header":
                 self._stamped.add(topic.name)
             spec = topic.qos[0] if topic.qos else (CLOUD_QOS if topic.msgtype == POINTCLOUD2 else DEFAULT_QOS)
             if self.config.reliable:  # a reliable writer also serves best-effort readers
