@@ -53,6 +53,7 @@
     gripper.max_opening: 0.36       # [m] between the opposed fingers' inner faces (Barrett BH8-282)
     gripper.finger_width: 0.025     # [m] along the face; also the least object depth behind it
     gripper.clearance: 0.015        # [m] gap between each open finger and the face's edge
+    gripper.max_clearance: 0.06     # [m] where the clearance collides, it is doubled up to this
     gripper.finger_depth: 0.04      # [m] fingertips' reach behind the face
     gripper.finger_thickness: 0.02  # [m] along the closing direction
     gripper.finger_spread: 0.05     # [m] between the two fingers on one side

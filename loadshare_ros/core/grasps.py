@@ -19,7 +19,8 @@ hand closes across.
 
 The hand is a Barrett-style model of boxes in the grasp frame (`hand_boxes`): a palm behind the
 contact and three fingers (two on +y, one on -y) opened to the face's width plus the clearance
-on each side, reaching ``gripper.finger_depth`` behind the face. Each box is swept along z from
+on each side (doubled, up to ``gripper.max_clearance``, where that collides), reaching
+``gripper.finger_depth`` behind the face. Each box is swept along z from
 ``approach_clearance`` before the grasp to the grasp pose; a candidate is rejected when the
 swept hand goes below the support plane (plus ``support_margin``), contains a point of the
 object outside the grasped face's region (against those points the boxes grow by the cloud's
@@ -78,6 +79,8 @@ class PrePlannerConfig:
                                         "face [m]; also the least object depth behind a face", 0.001, 0.2)
     gripper_clearance: float = param(0.015, "gripper.clearance", "gap between each open finger and "
                                      "the face's edge [m]", 0.0, 0.1)
+    gripper_max_clearance: float = param(0.06, "gripper.max_clearance", "where the clearance "
+                                         "collides, it is doubled up to this [m]", 0.0, 0.5)
     gripper_finger_depth: float = param(0.04, "gripper.finger_depth", "how far the fingertips reach "
                                         "behind the face when closing [m]", 0.005, 0.3)
     gripper_finger_thickness: float = param(0.02, "gripper.finger_thickness", "finger thickness "
@@ -125,7 +128,8 @@ class GraspPlan:
         rotations: (K, 3, 3) grasp frames (columns x, y, z, see the module docstring).
         quats: (K, 4) the same as quaternions (x, y, z, w).
         face: (K,) index into ``faces`` of each candidate's face.
-        opening: (K,) hand opening of each candidate (face width + 2 clearance) [m].
+        opening: (K,) hand opening of each candidate (face width + 2 clearance, the clearance
+            widened where needed, see ``gripper.max_clearance``) [m].
         faces: the faces planned on: the fitted large faces, the fitted thin ones, then the edges
             read along the large faces' borders.
         rejected_faces: count of rejected patches by reason (``faces.FACE_REJECTIONS``).
@@ -148,18 +152,18 @@ class GraspPlan:
         return len(self.positions)
 
 
-def hand_boxes(config: PrePlannerConfig, width: float, swept: float = 0.0) -> np.ndarray:
-    """The hand's boxes in the grasp frame when opened around a face of ``width``.
+def hand_boxes(config: PrePlannerConfig, opening: float, swept: float = 0.0) -> np.ndarray:
+    """The hand's boxes in the grasp frame when opened to ``opening``.
 
     Args:
-        width: the face's side along y [m].
+        opening: distance between the opposed fingers' inner faces [m].
         swept: extend every box this far back along -z (the approach sweep) [m].
     Returns:
         (4, 2, 3) boxes (min, max corners): palm, the two fingers on +y, the finger on -y [m].
     """
     c = config
     half_palm = c.gripper_palm_width / 2
-    inner = width / 2 + c.gripper_clearance
+    inner = opening / 2
     outer = inner + c.gripper_finger_thickness
     hw, sx = c.gripper_finger_width / 2, c.gripper_finger_spread / 2
     z0 = -c.gripper_palm_depth - swept
@@ -227,7 +231,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     margin = min(fit.spacing, c.gripper_clearance / 2)
     reach_z = (-c.gripper_finger_depth - margin, c.gripper_palm_depth + c.approach_clearance + margin)
     reach_xy = max(c.gripper_palm_width / 2, c.gripper_finger_spread / 2 + c.gripper_finger_width / 2,
-                   c.gripper_clearance + c.gripper_finger_thickness) + margin
+                   max(c.gripper_clearance, c.gripper_max_clearance) + c.gripper_finger_thickness) + margin
     out_pos, out_rot, out_face, out_open = [], [], [], []
     for fi, face in enumerate(faces):
         loc = face.local_rows(pts)  # once per face; non-finite points fail every comparison below
@@ -256,15 +260,22 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
             n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
             offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
             positions = face.centre + offsets[:, None] * rot[:, 0]
-            reason = _collisions(rot, face.centre, offsets, width, (to_face @ rot).T @ obstacles, s_point,
-                                 s_normal, human, c, margin)
+            local_obstacles = (to_face @ rot).T @ obstacles
+            # The narrowest opening that is free: the fingers open wider where the faces they
+            # close on are noisier than the clearance (a crate's wall seen from 2 m).
+            opening = np.zeros(n)
+            reasons = []  # per clearance tried; the first one's count the rejections
+            for clearance in _clearances(c, width):
+                reasons.append(_collisions(rot, face.centre, offsets, width + 2 * clearance, local_obstacles,
+                                           s_point, s_normal, human, c, margin))
+                opening[(opening == 0) & (reasons[-1] == 0)] = width + 2 * clearance
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
-                rejected_cands[name] += int(np.count_nonzero(reason == k))
-            ok = reason == 0
+                rejected_cands[name] += int(np.count_nonzero((reasons[0] == k) & (opening == 0)))
+            ok = opening > 0
             out_pos.append(positions[ok])
             out_rot.append(np.repeat(rot[None], np.count_nonzero(ok), axis=0))
             out_face.append(np.full(np.count_nonzero(ok), fi))
-            out_open.append(np.full(np.count_nonzero(ok), width + 2 * c.gripper_clearance))
+            out_open.append(opening[ok])
     positions = np.vstack(out_pos) if out_pos else np.zeros((0, 3))
     rotations = np.concatenate(out_rot) if out_rot else np.zeros((0, 3, 3))
     quats = matrix_to_quat(rotations) if len(rotations) else np.zeros((0, 4))
@@ -273,6 +284,16 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                      np.concatenate(out_open) if out_open else np.zeros(0),
                      tuple(faces), {k: fit.rejected[k] for k in FACE_REJECTIONS}, rejected_sides,
                      rejected_cands)
+
+
+def _clearances(config: PrePlannerConfig, width: float) -> list[float]:
+    """The clearances tried around a face of ``width``: ``gripper.clearance``, then doubled up to
+    ``gripper.max_clearance`` while the opening fits ``gripper.max_opening``."""
+    c = config
+    out = [c.gripper_clearance]
+    while 0 < 2 * out[-1] <= c.gripper_max_clearance + 1e-12 and width + 4 * out[-1] <= c.gripper_max_opening:
+        out.append(2 * out[-1])
+    return out
 
 
 def _same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
@@ -288,7 +309,9 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
     A table top's 2-3 cm edge holds only two or three rows of voxels: too few for a plane of its
     own, or taken by the top's band. Its thickness is read instead from the points within a band
     of the top's border that lie behind the top: per 2 cm slot along the border the deepest
-    point, and the median over the slots (so that a leg flush with the edge does not count).
+    point still attached to the face (``_attached_depth``: a crate's far wall, seen across the
+    open crate behind its near wall's rim, is not the rim), and the median over the slots (so
+    that a leg flush with the edge does not count).
     A side gives a face when that thickness is at most ``thin``, the slots along the side are
     filled (``face.min_fill``) and no face is already there.
 
@@ -308,12 +331,11 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
             if len(band) < max(c.face_min_points // 2, 3):
                 continue
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / 0.02).astype(np.int64)
-            deepest = np.zeros(slot.max() + 1)
-            np.maximum.at(deepest, slot, depth[band])
+            deepest = _attached_depth(slot, depth[band], 2 * d)
             filled = np.sort(deepest[deepest > 0])
             thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
             fill = np.count_nonzero(deepest > 0) / len(deepest)
-            if not 1.5 * d <= thickness <= thin or fill < c.face_min_fill:
+            if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
                 continue
             normal = sign * face.axes[b]
             axes = np.vstack([face.axes[a], cross3(normal, face.axes[a])])
@@ -326,6 +348,28 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
             if not any(_same_place(edge, f, d) for f in known + found):
                 found.append(edge)
     return found
+
+
+def _attached_depth(slot: np.ndarray, depth: np.ndarray, gap: float) -> np.ndarray:
+    """Per slot, the depth [m] where the points behind a border first stop (a gap > ``gap``).
+
+    Args:
+        slot: (N,) int slot index of each point (>= 0).
+        depth: (N,) depth of each point behind the face [m], > 0.
+    Returns:
+        (slot.max() + 1,) the deepest depth of each slot's first run of points that starts
+        within ``gap`` of the face; 0 where a slot has none.
+    """
+    order = np.lexsort((depth, slot))
+    s, z = slot[order], depth[order]
+    first = np.r_[True, s[1:] != s[:-1]]
+    run = np.cumsum(first | np.r_[True, np.diff(z) > gap]) - 1  # run id of each point
+    run_end = np.r_[np.flatnonzero(np.diff(run)), len(run) - 1]  # last point of each run
+    out = np.zeros(s.max() + 1)
+    starts = np.flatnonzero(first)
+    attached = z[starts] <= gap
+    out[s[starts[attached]]] = z[run_end[run[starts[attached]]]]
+    return out
 
 
 def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndarray,
@@ -344,7 +388,7 @@ def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndar
     return depth
 
 
-def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, width: float,
+def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, opening: float,
                 obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
                 human: np.ndarray | None, config: PrePlannerConfig, margin: float) -> np.ndarray:
     """First failing check of each candidate of one face and closing side (0 = none).
@@ -357,14 +401,14 @@ def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, width:
         rot: (3, 3) the candidates' common rotation (columns x, y, z).
         centre: (3,) the face's centre; candidate k sits at centre + offsets[k] * x [m].
         offsets: (K,) candidate offsets along x [m].
-        width: the face's side along y [m].
+        opening: the hand's opening (``hand_boxes``) [m].
         obstacles: (3, M) object points outside the grasped face's region, in the frame of
             ``rot`` at ``centre`` (rows x, y, z) [m].
         margin: the boxes grow by this much against the obstacle points [m].
     Returns:
         (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``.
     """
-    boxes = hand_boxes(config, width, swept=config.approach_clearance)
+    boxes = hand_boxes(config, opening, swept=config.approach_clearance)
     # Palm contact: points of the adjacent faces within the face band's thickness of the face
     # plane are its edge's noise, not obstacles.
     boxes[0, 1, 2] = -config.face_plane_distance

@@ -55,7 +55,7 @@ def check_against_truth(result, scene, rot, origin, config=CONFIG):
     surface = np.vstack([surface_samples(p) for p in scene.parts])
     for k in range(len(result)):
         r_w = rot @ result.rotations[k]
-        boxes = hand_boxes(config, result.opening[k] - 2 * config.gripper_clearance,
+        boxes = hand_boxes(config, result.opening[k],
                            swept=config.approach_clearance)
         corners = np.array([[b[i, 0], b[j, 1], b[m, 2]] for b in boxes for i in (0, 1) for j in (0, 1)
                             for m in (0, 1)])
@@ -117,7 +117,8 @@ def test_table_candidates_on_the_top_edges(name):
     assert on_edge.sum() >= 10, "candidates on the top's 2.5 cm edge"
     assert np.all(on_edge | on_leg), "every other candidate on a leg"
     assert np.all(np.abs(approach_w[:, 2]) < 0.1), "approaching the edge or leg horizontally"
-    assert np.all(result.opening < 0.1)  # closing across the top's thickness or a leg
+    # closing across the top's thickness or a leg (each finger at most max_clearance from it)
+    assert np.all(result.opening < 0.07 + 2 * CONFIG.gripper_max_clearance)
 
 
 def test_a_tables_hidden_edge_gets_candidates_as_thick_as_its_visible_ones():
@@ -153,14 +154,13 @@ def test_human_grasp_sphere_is_kept_clear():
     assert 0 < len(result) < len(free)
     for k in range(len(result)):
         h = (human - result.positions[k]) @ result.rotations[k]
-        width = result.opening[k] - 2 * CONFIG.gripper_clearance
-        boxes = hand_boxes(CONFIG, width, CONFIG.approach_clearance)
+        boxes = hand_boxes(CONFIG, result.opening[k], CONFIG.approach_clearance)
         gap = min(np.linalg.norm(h - np.clip(h, lo, hi)) for lo, hi in boxes)
         assert gap >= CONFIG.human_radius - 1e-9
 
 
 def test_hand_boxes_open_around_the_face():
-    boxes = hand_boxes(CONFIG, 0.2, swept=0.1)
+    boxes = hand_boxes(CONFIG, 0.2 + 2 * CONFIG.gripper_clearance, swept=0.1)
     inner = 0.1 + CONFIG.gripper_clearance
     assert np.all(boxes[1:3, 0, 1] >= inner - 1e-12) and boxes[3, 1, 1] <= -inner + 1e-12
     np.testing.assert_allclose(boxes[:, 0, 2], -CONFIG.gripper_palm_depth - 0.1)
@@ -231,9 +231,10 @@ def test_collision_check_equals_a_per_candidate_check():
     inner = width / 2 + CONFIG.gripper_clearance
     obstacles[0] = [offsets[9] + CONFIG.gripper_finger_width / 2 + margin / 2, -inner - 0.01, 0.0]
     obstacles[1] = [offsets[4], 0.0, -CONFIG.face_plane_distance + margin / 2]
-    reason = _collisions(rot, centre, offsets, width, obstacles.T, s_point, s_normal, human, CONFIG, margin)
+    opening = width + 2 * CONFIG.gripper_clearance
+    reason = _collisions(rot, centre, offsets, opening, obstacles.T, s_point, s_normal, human, CONFIG, margin)
 
-    boxes = hand_boxes(CONFIG, width, swept=CONFIG.approach_clearance)
+    boxes = hand_boxes(CONFIG, opening, swept=CONFIG.approach_clearance)
     boxes[0, 1, 2] = -CONFIG.face_plane_distance
     grown = boxes + np.array([[-margin], [margin]])[None]
     grown[0, 1, 2] = boxes[0, 1, 2]
@@ -254,3 +255,35 @@ def test_collision_check_equals_a_per_candidate_check():
             expected.append(0)
     np.testing.assert_array_equal(reason, expected)
     assert set(expected) == {0, 1, 2, 3}, expected  # every branch exercised
+
+
+@pytest.mark.parametrize("seed", [15, 18])  # a crate 1.0 m and 2.4 m from the camera
+def test_a_crate_is_grasped_on_its_walls_rims(seed):
+    """A crate's 12 mm wall: the rim's thickness is read from the points attached to the wall's
+    face (not the far wall seen across the open crate), and where the wall's noisy face meets
+    the closed-in finger the hand opens wider (``gripper.max_clearance``)."""
+    from loadshare_ros.core.target import extract_target
+    from loadshare_ros.sim import population
+    from loadshare_ros.sim.offline import load_configs, surface_distance
+    from loadshare_ros.sim.sequence import ground_truth, simulate
+
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == "crate"
+    configs = load_configs(population.cell_params(scene), executor=False)
+    model = dataclasses.replace(KINECT, noise_persistence=1.0)
+    frame = next(simulate(scene, model, seed, range(1)))
+    target = extract_target(frame.xyz, configs.cloud_filter)
+    result = plan_grasps(target.points, support(target), configs.preplanner)
+    rot = scene.world_T_camera[:3, :3]
+    approach_w = result.rotations[:, :, 2] @ rot.T
+    from_above = approach_w[:, 2] < -0.99
+    off = surface_distance(ground_truth(scene, model, seed), result.positions[from_above])
+    assert np.count_nonzero(off < 0.01) >= 5, "candidates on the rims, approached from above"
+    # A short wall's rim reads up to 2 cm high: its face's rectangle takes in the ends of the
+    # taller long walls flush with it (docs: limitations).
+    assert np.all(off < 0.02)
+    assert np.all(result.opening[from_above] < draw.thickness + 2 * CONFIG.gripper_max_clearance + 0.02)
+    narrow = plan_grasps(target.points, support(target), dataclasses.replace(
+        configs.preplanner, gripper_max_clearance=CONFIG.gripper_clearance))
+    assert len(narrow) < len(result), "the wider openings add candidates"
