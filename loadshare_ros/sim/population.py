@@ -14,7 +14,8 @@ footprint's farthest extent along d (max over its corners of c . d), its x axis 
 origin. The camera looks across the human-robot line from the side: its horizontal direction from
 the object is perpendicular to d (side drawn) turned by up to +-30 deg, 1.0-2.5 m away, 1.1-1.6 m
 high, looking at the footprint centre at 60-90 % of the object's height; a view is redrawn (same
-rng) until the object's bounding box lies in the VGA image and no corner is nearer than 0.6 m.
+rng) until the object's bounding box lies in the VGA image, no corner is nearer than 0.6 m and
+the camera sees the human's hand (``grasp_visible``: no part, e.g. a chair's backrest, hides it).
 So the grasped side's normal is always 60-120 deg from the direction to the camera (rule: 30-120).
 """
 
@@ -129,7 +130,8 @@ class SceneDraw:
         camera_azimuth_deg: the camera's direction from the object, from its nominal direction.
         camera_distance: horizontal, from the footprint centre; camera_height: above the floor.
         target_fraction: the camera looks at the footprint centre at this fraction of the height.
-        view_redraws: views drawn and rejected before this one (image bounds, 0.6 m).
+        view_redraws: views drawn and rejected before this one (image bounds, 0.6 m, the hand
+            hidden).
         noise_persistence: ``KinectModel.noise_persistence`` (1 static field, 0 independent).
     """
 
@@ -365,6 +367,31 @@ def view_fits(world_T_camera: np.ndarray, corners: np.ndarray, model: KinectMode
     return bool(((uv >= 0) & (uv <= [model.width - 1, model.height - 1])).all())
 
 
+def grasp_visible(world_T_camera: np.ndarray, point: np.ndarray, normal: np.ndarray,
+                  parts: tuple[Part, ...]) -> bool:
+    """Whether the camera sees the human's hand at ``point``: the segment from the camera to the
+    point 2 cm out along the grasped side's normal and 2 cm up crosses no part (a chair's
+    backrest hides its seat's far edge)."""
+    eye = world_T_camera[:3, 3]
+    hand = np.asarray(point, float) + 0.02 * np.asarray(normal, float) + np.array([0.0, 0.0, 0.02])
+    ray = hand - eye
+    for part in parts:  # Moller-Trumbore against every triangle of the part at once
+        vertices, tris = part.mesh()
+        v0, e1, e2 = vertices[tris[:, 0]], *(vertices[tris[:, k]] - vertices[tris[:, 0]] for k in (1, 2))
+        h = np.cross(ray, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        ok = np.abs(det) > 1e-12
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = eye - v0
+        u = inv * np.einsum("ij,ij->i", s, h)
+        q = np.cross(s, e1)
+        v = inv * (q @ ray)
+        t = inv * np.einsum("ij,ij->i", e2, q)
+        if np.any(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < 1)):
+            return False
+    return True
+
+
 def human_side_angle(normal: np.ndarray, world_T_camera: np.ndarray) -> float:
     """[deg] between the grasped side's outward normal and the horizontal direction from the
     footprint centre (the origin) to the camera."""
@@ -409,7 +436,7 @@ def draw(seed: int, noise_persistence: float | None = None) -> SceneDraw:
                          camera_height=0.0, target_fraction=0.0, view_redraws=0, noise_persistence=1.0)
         parts = object_parts(base)
         corners = bbox_corners(parts, yaw_deg)
-        _, normal = grasp(base, parts)
+        point, normal = grasp(base, parts)
         for _ in range(MAX_VIEWS):
             cand = dataclasses.replace(
                 base, camera_side=int(rng.choice([-1, 1])),
@@ -419,7 +446,7 @@ def draw(seed: int, noise_persistence: float | None = None) -> SceneDraw:
                 target_fraction=float(rng.uniform(*view["target_fraction"])), view_redraws=redraws)
             cam = _camera(cand, parts, normal)
             angle_ok = HUMAN_SIDE_DEG[0] <= human_side_angle(normal, cam) <= HUMAN_SIDE_DEG[1]
-            if angle_ok and view_fits(cam, corners):
+            if angle_ok and view_fits(cam, corners) and grasp_visible(cam, point, normal, parts):
                 p = float(rng.uniform(0.0, 1.0))
                 return dataclasses.replace(cand, noise_persistence=p if noise_persistence is None
                                            else float(noise_persistence))

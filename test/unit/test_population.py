@@ -168,6 +168,27 @@ def test_human_side_faces_across_the_camera_and_grasp_is_on_a_top_edge():
             d.approach_elevation_deg, abs=1e-9)
 
 
+def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
+    for scene in SCENES:
+        assert P.grasp_visible(scene.world_T_camera, scene.grasp_point, scene.grasp_normal, scene.parts)
+    d = DRAWS[first_seed("chair")]
+    parts = P.object_parts(d)
+    back = next(p for p in parts if p.name == "backrest")
+    seat = next(p for p in parts if p.name == "seat")
+    toward_back = back.center[:2] - seat.center[:2]
+    toward_back /= np.linalg.norm(toward_back)
+    edge = np.array([*(seat.center[:2] - 0.5 * seat.size[1] * toward_back), seat.center[2] + seat.size[2] / 2])
+    out = np.array([*(-toward_back), 0.0])
+    # the seat's edge opposite the backrest: seen from behind the backrest, low, it is hidden;
+    # from its own side it is seen
+    behind = np.eye(4)
+    behind[:3, 3] = [*(seat.center[:2] + 1.5 * toward_back), 0.7]
+    front = np.eye(4)
+    front[:3, 3] = [*(seat.center[:2] - 1.5 * toward_back), 0.7]
+    assert not P.grasp_visible(behind, edge, out, parts)
+    assert P.grasp_visible(front, edge, out, parts)
+
+
 def test_hand_defaults_reproduce_the_recorded_approach():
     point, normal = np.array([0.1, 0.2, 0.3]), np.array([0.0, -1.0, 0.0])
     assert APPROACH_ELEVATION == pytest.approx(53.130102, abs=1e-6) and FOREARM_ANGLE == 35.0
