@@ -177,7 +177,8 @@ def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
     seat = next(p for p in parts if p.name == "seat")
     toward_back = back.center[:2] - seat.center[:2]
     toward_back /= np.linalg.norm(toward_back)
-    edge = np.array([*(seat.center[:2] - 0.5 * seat.size[1] * toward_back), seat.center[2] + seat.size[2] / 2])
+    top = seat.center[2] + seat.size[2] / 2
+    edge = np.array([*(seat.center[:2] - 0.5 * seat.size[1] * toward_back), top])
     out = np.array([*(-toward_back), 0.0])
     # the seat's edge opposite the backrest: seen from behind the backrest, low, it is hidden;
     # from its own side it is seen
