@@ -1,20 +1,33 @@
 """How another stack (a MoveIt picker, a force controller) listens to loadshare_ros's ranking.
 
-The ranking is published reliable + transient local: subscribe with the same QoS and you receive
-the last ranking even if you start after it was published.
+``/loadshare/ranking`` carries the whole ranking in one stamped message: a sensor_msgs/PointCloud2
+with one point per ranked grasp, best first, and one FLOAT64 field per column (x y z qx qy qz qw
+cost robot_share internal_force fx fy fz tx ty tz candidate_index; docs/interface.md). It is
+published reliable + transient local: subscribe with the same QoS and you receive the last
+ranking even if you start after it was published. Only numpy and the message types are needed.
 
     python examples/ranked_grasps_listener.py [--once]
 """
 
 import argparse
 
+import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray
+from sensor_msgs.msg import PointCloud2, PointField
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def rows(msg: PointCloud2) -> np.ndarray:
+    """The ranking as a structured array, one row per grasp, fields by name."""
+    if any(f.datatype != PointField.FLOAT64 or f.count != 1 for f in msg.fields):
+        raise ValueError("every ranking field is one FLOAT64")
+    order = ">" if msg.is_bigendian else "<"
+    dtype = np.dtype({"names": [f.name for f in msg.fields], "formats": [order + "f8"] * len(msg.fields),
+                      "offsets": [f.offset for f in msg.fields], "itemsize": msg.point_step})
+    return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
 
 
 def main() -> None:
@@ -23,33 +36,23 @@ def main() -> None:
     args, ros_args = parser.parse_known_args()
     rclpy.init(args=ros_args)
     node = rclpy.create_node("ranked_grasps_listener")
-    latest = {}
-
-    def on_costs(msg: Float64MultiArray) -> None:
-        latest["costs"] = list(msg.data)
-
-    def on_grasps(msg: PoseArray) -> None:
-        latest["grasps"] = msg
-
-    node.create_subscription(Float64MultiArray, "/loadshare/ranked_costs", on_costs, LATCHED)
-    node.create_subscription(PoseArray, "/loadshare/ranked_grasps", on_grasps, LATCHED)
+    received, printed = [], 0
+    node.create_subscription(PointCloud2, "/loadshare/ranking", received.append, LATCHED)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not (args.once and printed):
             rclpy.spin_once(node, timeout_sec=0.1)
-            grasps, costs = latest.get("grasps"), latest.get("costs")
-            if grasps is None or costs is None or len(costs) != len(grasps.poses):
-                continue  # the two topics arrive separately: wait for a matching pair
-            if grasps.poses:
-                best = grasps.poses[0]  # index 0 = best (ascending cost)
-                p, q = best.position, best.orientation
-                print(f"{len(grasps.poses)} grasps in {grasps.header.frame_id}; best at "
-                      f"({p.x:.3f}, {p.y:.3f}, {p.z:.3f}), quaternion ({q.x:.3f}, {q.y:.3f}, "
-                      f"{q.z:.3f}, {q.w:.3f}), cost {costs[0]:.3f}", flush=True)
-            else:
-                print("no grasp can be ranked", flush=True)
-            latest.clear()
-            if args.once:
-                break
+            while received:
+                msg = received.pop(0)
+                grasps = rows(msg)
+                printed += 1
+                if not len(grasps):
+                    print("no grasp can be ranked", flush=True)
+                    continue
+                best = grasps[0]  # index 0 = best (ascending cost)
+                print(f"{len(grasps)} grasps in {msg.header.frame_id}; best at ({best['x']:.3f}, "
+                      f"{best['y']:.3f}, {best['z']:.3f}), quaternion ({best['qx']:.3f}, {best['qy']:.3f}, "
+                      f"{best['qz']:.3f}, {best['qw']:.3f}), cost {best['cost']:.3f}, robot share "
+                      f"{best['robot_share']:.2f}", flush=True)
     except KeyboardInterrupt:
         pass
     finally:

@@ -46,6 +46,12 @@ NODES: tuple[NodeEntry, ...] = (
 CAMERA_TOPIC = "/camera/depth/points"  # docs/interface.md: openni2 / depth_image_proc convention
 
 
+# The fields of qp_postplanner's ``ranking`` (a PointCloud2 table, one FLOAT64 point per ranked
+# candidate, best first, the candidates' header): the pose, the QP's figures and the robot's
+# optimal wrench (force, torque about the grasp point, header frame axes) at the first task pose.
+RANKING_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "cost", "robot_share", "internal_force",
+                  "fx", "fy", "fz", "tx", "ty", "tz", "candidate_index")
+
 NAMESPACE = "/loadshare"  # docs/interface.md: every node starts here unless -r __ns:= says otherwise
 
 

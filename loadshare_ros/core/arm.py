@@ -640,16 +640,17 @@ class ArmModel:
         angle = math.asin(min(gap / FINGER_LENGTH, 1.0))
         return np.array([0.0, angle, angle, angle])
 
-    def plan(self, index: int, grasp: np.ndarray) -> GraspPlan:
+    def plan(self, index: int, grasp: np.ndarray, start: np.ndarray | None = None) -> GraspPlan:
         """The motion to one grasp pose, or GraspRejected saying why not.
 
-        The grasp configuration is solved first (home seed, then the seed table); the approach
+        The grasp configuration is solved first (seeded with the start, then the seed table); the approach
         and the lift are straight Cartesian lines walked from it in steps of at most
         ``continuity.path_step``, each IK seeded with its neighbour's solution.
 
         Args:
             index: the grasp's index in the ranking (kept in the plan).
             grasp: (4, 4) grasp pose in the cloud frame (docs/interface.md convention).
+            start: (7,) the arm's configuration the motion starts from [rad] (None: ``home``).
         Raises:
             GraspRejected: unreachable, joint_limits, collision or discontinuity.
         """
@@ -659,7 +660,7 @@ class ArmModel:
         base_inv = np.linalg.inv(cfg.base_transform())
         t_grasp = base_inv @ grasp
         up = base_inv[:3, :3] @ (np.asarray(scene.plane_normal) / np.linalg.norm(scene.plane_normal))
-        home = np.asarray(cfg.home, dtype=float)
+        home = np.asarray(cfg.home if start is None else start, dtype=float)
 
         reach = float(np.linalg.norm(t_grasp[:3, 3] - SHOULDER))
         if reach > MAX_REACH:  # no IK needed to know
@@ -677,11 +678,11 @@ class ArmModel:
         q_pre = approach[0]
         grasping = [_with_hand(approach, opened), np.array([at_grasp, np.concatenate([q_grasp, closed])]),
                     _with_hand(lift, closed)]
-        start = np.concatenate([home, opened])
-        if self.in_collision(start):
-            raise GraspRejected("collision", f"home configuration: {self._pair_text(start)}")
+        begin = np.concatenate([home, opened])
+        if self.in_collision(begin):
+            raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
         self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
-        direct = [np.array([start, np.concatenate([q_pre, opened])])]
+        direct = [np.array([begin, np.concatenate([q_pre, opened])])]
         try:
             self._check(direct, ("home", "pregrasp"), hand_touches_object=False)
             to_pregrasp, names = direct, ("home", "pregrasp")
@@ -691,7 +692,7 @@ class ArmModel:
             t_pre = t_grasp.copy()
             t_pre[:3, 3] -= cfg.pregrasp_distance * t_grasp[:3, 2]
             down = self._line("above pre-grasp", t_pre, VIA_HEIGHT * up, q_pre)[::-1]
-            to_pregrasp = [np.array([start, np.concatenate([down[0], opened])]), _with_hand(down, opened)]
+            to_pregrasp = [np.array([begin, np.concatenate([down[0], opened])]), _with_hand(down, opened)]
             names = ("home", "above_pregrasp", "pregrasp")
             self._check(to_pregrasp, names, hand_touches_object=False)
         return GraspPlan(index, grasp, False, q_pre, q_grasp, lift[-1], closed,
@@ -872,21 +873,27 @@ class ArmModel:
 
     # ---- selection ------------------------------------------------------------------------
 
-    def select(self, grasps: np.ndarray, scene: Scene,
-               max_candidates: int | None = None) -> tuple[GraspPlan | None, list[tuple[int, str, str]]]:
+    def select(self, grasps: np.ndarray, scene: Scene, max_candidates: int | None = None,
+               start: np.ndarray | None = None) -> tuple[GraspPlan | None, list[tuple[int, str, str]]]:
         """Walk the ranking and plan the first feasible grasp.
 
         Args:
             grasps: (N, 4, 4) grasp poses in the cloud frame, best first.
             scene: support plane and object box, cloud frame.
             max_candidates: stop after this many (None: all).
+            start: (7,) the arm's measured configuration [rad], where the motion starts (None:
+                the ``home`` parameter).
         Returns:
             (the plan of the first feasible grasp or None, the (index, reason, detail) of every
             grasp rejected before it).
         Raises:
-            ArmError: a pose or the scene is not finite.
+            ArmError: a pose, the scene or the start is not finite, or the start is not 7 joints.
         """
         grasps = np.asarray(grasps, dtype=float)
+        if start is not None:
+            start = np.asarray(start, dtype=float)
+            if start.shape != (len(ARM_JOINTS),) or not np.all(np.isfinite(start)):
+                raise ArmError(f"the start configuration must be {len(ARM_JOINTS)} finite joint angles")
         if grasps.ndim != 3 or grasps.shape[1:] != (4, 4) or not np.all(np.isfinite(grasps)):
             raise ArmError("grasp poses must be finite (N, 4, 4) transforms")
         values = [scene.plane_point, scene.plane_normal]
@@ -900,14 +907,14 @@ class ArmModel:
         rejections: list[tuple[int, str, str]] = []
         for i in range(len(grasps) if max_candidates is None else min(len(grasps), max_candidates)):
             try:
-                return self.plan(i, grasps[i]), rejections
+                return self.plan(i, grasps[i], start), rejections
             except GraspRejected as exc:
                 first = exc
             if first.detail.endswith(OUT_OF_REACH):  # the turned-over pose is just as far
                 rejections.append((i, first.reason, first.detail))
                 continue
             try:  # the hand is symmetric under a half turn about its approach axis
-                plan = self.plan(i, grasps[i] @ TURN_OVER)
+                plan = self.plan(i, grasps[i] @ TURN_OVER, start)
                 return dataclasses.replace(plan, turned=True), rejections
             except GraspRejected:
                 rejections.append((i, first.reason, first.detail))

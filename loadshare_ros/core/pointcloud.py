@@ -194,6 +194,24 @@ def openni_buffer(points: np.ndarray) -> CloudBuffer:
     return _pack(points, 4, XYZ_FIELDS)
 
 
+def table_buffer(columns: Sequence[str], values: np.ndarray) -> CloudBuffer:
+    """A table as an unorganized cloud: one point per row, one FLOAT64 field per named column.
+
+    Args:
+        columns: the field names, in order (x y z first where the rows have a position, so that
+            RViz draws them).
+        values: (N, len(columns)) the rows.
+    """
+    values = np.asarray(values, dtype="<f8")
+    if values.ndim != 2 or values.shape[1] != len(columns):
+        raise ValueError(f"values must be (N, {len(columns)}), got {values.shape}")
+    fields = tuple(Field(name, 8 * k, FLOAT64) for k, name in enumerate(columns))
+    step = 8 * len(columns)
+    data = np.ascontiguousarray(values).tobytes()
+    return CloudBuffer(fields, step, step * len(values), 1, len(values), data,
+                       is_dense=bool(np.isfinite(values).all()))
+
+
 def _pack(points: np.ndarray, stride: int, fields: tuple[Field, ...]) -> CloudBuffer:
     points = np.asarray(points)
     if points.ndim not in (2, 3) or points.shape[-1] != 3:

@@ -1,18 +1,24 @@
 """arm_executor: the best ranked grasp the arm can reach, and the joint trajectory to it.
 
-Inputs (reliable, transient local): ranked_grasps (PoseArray, best first) and robot_wrench
-(WrenchStamped) from qp_postplanner, support_plane (PoseStamped) from cloud_filter, and
-object_cloud (PointCloud2) from human_grasp_detector for the object's bounding boxes (optional:
-without it the object is not collision-checked). All must share ranked_grasps' frame.
-Outputs (reliable, transient local, header of ranked_grasps): selected_grasp (PoseStamped, the
-pose the hand takes: the first feasible ranked pose, possibly turned half a turn about its
-approach axis), joint_trajectory (home -> pre-grasp -> grasp -> hand closed -> lift; the 7 arm
-and 4 actuated hand joints), expected_wrench (frame_id ``grasp_frame``: robot_wrench, which the
-post-planner computes for ranked grasp #0, moved to the selected grasp's origin and expressed in
-its axes), /diagnostics with the rejections by reason. Nothing feasible: no output, an ERROR
-naming the reasons. The support plane, republished with every cloud, triggers a replan only
-when it moved 1 cm (2 deg) from the one planned with. ``~/reset`` forgets every input and the
-selection. The planning is ``loadshare_ros.core.arm``.
+Inputs (reliable, transient local): ranked_grasps (PoseArray, best first), ranking (its table,
+the robot's optimal wrench per grasp) and robot_wrench (WrenchStamped, grasp #0's) from
+qp_postplanner, support_plane (PoseStamped) from cloud_filter, and object_cloud (PointCloud2)
+from human_grasp_detector for the object's bounding boxes (optional: without it the object is
+not collision-checked). All must share ranked_grasps' frame. The motion starts from the arm's
+latest ``/joint_states`` (sensor_msgs/JointState, any QoS, the 7 arm joints by name), or from
+the ``home`` parameter while none came; the diagnostics say which.
+
+Outputs (reliable, transient local): selected_grasp (PoseStamped, header of ranked_grasps: the
+first feasible ranked pose, possibly turned half a turn about its approach axis);
+joint_trajectory (start -> pre-grasp -> grasp -> hold while the hand closes -> lift, the 7 arm
+joints only, header stamp zero: "start now" to joint_trajectory_controller); hand_trajectory
+(the 4 actuated hand joints on the same time base: open, closing at the grasp, closed on the
+lift; stamp zero); expected_wrench (frame_id ``grasp_frame``, stamp of ranked_grasps: the
+selected grasp's own optimal wrench, from its row of ranking, or robot_wrench when grasp #0 is
+selected, expressed at the grasp frame); /diagnostics with the rejections by reason. Nothing
+feasible: no output, an ERROR naming the reasons. The support plane, republished with every
+cloud, triggers a replan only when it moved 1 cm (2 deg) from the one planned with.
+``~/reset`` forgets every input and the selection. The planning is ``loadshare_ros.core.arm``.
 """
 
 from __future__ import annotations
@@ -22,11 +28,12 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import JointState, PointCloud2
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from loadshare_ros.core.arm import (
+    ARM_JOINTS,
     ArmConfig,
     ArmError,
     ArmModel,
@@ -38,8 +45,9 @@ from loadshare_ros.core.arm import (
     wrench_in_grasp_frame,
 )
 from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, LoadshareNode, run
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, SENSOR_QOS, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
+    cloud_to_array,
     cloud_to_xyz,
     joint_trajectory_from_arrays,
     planner_qos,
@@ -52,7 +60,8 @@ from loadshare_ros.nodes.conversions import (
 )
 
 INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_cloud": PointCloud2,
-          "robot_wrench": WrenchStamped}
+          "robot_wrench": WrenchStamped, "ranking": PointCloud2}
+WRENCH_FIELDS = ("x", "y", "z", "fx", "fy", "fz", "tx", "ty", "tz")
 
 
 class ArmExecutor(LoadshareNode):
@@ -61,20 +70,33 @@ class ArmExecutor(LoadshareNode):
         self._arm = ArmModel(self.config)
         self._inputs: dict[str, object] = {}
         self._plan: GraspPlan | None = None
+        self._joints: np.ndarray | None = None  # the arm's latest measured configuration
         self._pub_grasp = self.create_publisher(PoseStamped, "selected_grasp", LATCHED_QOS)
         self._pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", LATCHED_QOS)
+        self._pub_hand = self.create_publisher(JointTrajectory, "hand_trajectory", LATCHED_QOS)
         self._pub_wrench = self.create_publisher(WrenchStamped, "expected_wrench", LATCHED_QOS)
         for topic, msg_type in INPUTS.items():
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
+        # best effort matches a driver's reliable or best-effort joint states alike
+        self.create_subscription(JointState, "/joint_states", self._on_joint_states, SENSOR_QOS)
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for ranked_grasps and support_plane")
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        """Keep the arm's joints of a joint state (a hand's or another arm's joints alone: none)."""
+        index = {name: k for k, name in enumerate(msg.name)}
+        if not all(n in index and index[n] < len(msg.position) for n in ARM_JOINTS):
+            return
+        q = np.array([msg.position[index[n]] for n in ARM_JOINTS], dtype=float)
+        if np.all(np.isfinite(q)):
+            self._joints = q
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
             if not replans(topic, self._inputs.get(topic), msg):
                 return
             self._inputs[topic] = msg
-            if topic == "robot_wrench":
+            if topic in ("robot_wrench", "ranking"):
                 self._publish_wrench()
             else:
                 self.replan()
@@ -103,12 +125,13 @@ class ArmExecutor(LoadshareNode):
                 raise ArmError("ranked_grasps is empty: nothing to execute")
             grasps = grasp_transforms(positions, quats)
             start = time.perf_counter()
-            plan, rejections = self._arm.select(grasps, scene)
+            plan, rejections = self._arm.select(grasps, scene, start=self._joints)
             elapsed_ms = (time.perf_counter() - start) * 1e3
         except ValueError as exc:  # ArmError, or a cloud whose layout does not describe its data
             self.diagnostics.report(ERROR, f"cannot plan: {exc}")
             return
         counts = {f"rejected.{k}": v for k, v in reason_counts(rejections).items()}
+        counts["start"] = "home parameter" if self._joints is None else "joint_states"
         if plan is None:
             reasons = "; ".join(f"#{i} {reason}: {detail}" for i, reason, detail in rejections[:5])
             self.diagnostics.report(ERROR, f"no feasible grasp among {len(grasps)}: {reasons}",
@@ -143,26 +166,53 @@ class ArmExecutor(LoadshareNode):
         pose = plan.pose
         self._pub_grasp.publish(PoseStamped(header=header, pose=pose_from_arrays(
             pose[:3, 3], matrix_to_quat(pose[:3, :3]))))
-        traj = plan.trajectory
-        self._pub_traj.publish(joint_trajectory_from_arrays(header, traj.joint_names, traj.times,
-                                                            traj.positions, traj.velocities))
+        traj, arm = plan.trajectory, len(ARM_JOINTS)
+        now = JointTrajectory().header  # stamp zero: the controller starts it on arrival
+        for pub, columns in ((self._pub_traj, slice(0, arm)), (self._pub_hand, slice(arm, None))):
+            pub.publish(joint_trajectory_from_arrays(now, traj.joint_names[columns], traj.times,
+                                                     traj.positions[:, columns], traj.velocities[:, columns]))
         self._publish_wrench()
 
+    def _optimum(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The robot's optimal (force, torque, the point the torque is about) for the selected
+        grasp: its row of ``ranking`` (the ranking of ranked_grasps: same header, same pose), or
+        robot_wrench when grasp #0 is selected. None (and a diagnostic) when neither has it."""
+        ranked, ranking = self._inputs["ranked_grasps"], self._inputs.get("ranking")
+        i = self._plan.index
+        position = point_to_array(ranked.poses[i].position)
+        if ranking is not None and ranking.header == ranked.header:
+            try:
+                table = cloud_to_array(ranking, WRENCH_FIELDS).reshape(-1)
+            except ValueError as exc:  # a layout that does not describe its data
+                self.diagnostics.report(ERROR, f"ranking: {exc}")
+                return None
+            if len(table) == len(ranked.poses):
+                row = np.array([table[name][i] for name in WRENCH_FIELDS], dtype=float)
+                if np.allclose(row[:3], position, atol=1e-6):
+                    return row[3:6], row[6:9], row[:3]
+        wrench = self._inputs.get("robot_wrench")
+        if i == 0 and wrench is not None:
+            if wrench.header.frame_id != ranked.header.frame_id:
+                self.diagnostics.report(ERROR, f"robot_wrench is in frame '{wrench.header.frame_id}', "
+                                        f"ranked_grasps in '{ranked.header.frame_id}'")
+                return None
+            return point_to_array(wrench.wrench.force), point_to_array(wrench.wrench.torque), position
+        if ranking is not None or wrench is not None:
+            self.diagnostics.report(ERROR, f"no optimal wrench for the selected grasp #{i}: ranking "
+                                    "does not match ranked_grasps, and robot_wrench is grasp #0's")
+        return None
+
     def _publish_wrench(self) -> None:
-        wrench, ranked = self._inputs.get("robot_wrench"), self._inputs.get("ranked_grasps")
-        if wrench is None or self._plan is None or not ranked.poses:
+        ranked = self._inputs.get("ranked_grasps")
+        if self._plan is None or ranked is None or not ranked.poses:
             return
-        if wrench.header.frame_id != ranked.header.frame_id:
-            self.diagnostics.report(ERROR, f"robot_wrench is in frame '{wrench.header.frame_id}', "
-                                    f"ranked_grasps in '{ranked.header.frame_id}'")
+        optimum = self._optimum()
+        if optimum is None:
             return
-        force, torque = point_to_array(wrench.wrench.force), point_to_array(wrench.wrench.torque)
+        force, torque, about = optimum
         if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
-            self.diagnostics.report(ERROR, "robot_wrench is not finite")
+            self.diagnostics.report(ERROR, "the selected grasp's optimal wrench is not finite")
             return
-        # robot_wrench is the optimum for ranked grasp #0 (torque about its point): the same
-        # wrench, moved to the grasp actually selected.
-        about = point_to_array(ranked.poses[0].position)
         f, tau = wrench_in_grasp_frame(force, torque, about, self._plan.pose)
         out = WrenchStamped(wrench=wrench_from_arrays(f, tau))
         out.header.stamp = ranked.header.stamp

@@ -5,8 +5,9 @@ Inputs (reliable, transient local): human_grasp, object_cog (PointStamped), gras
 changes; the support plane and the human grasp (republished with every frame) only when they
 moved 1 cm (2 deg) from the ones planned with. The task frame is the CoG's with the axes of the
 support plane of the frame the CoG was latched in (the same stamp), whichever planes came first:
-a replay repeats to the bit. Outputs: ranked_grasps, ranked_costs, ranked_details, robot_wrench,
-human_wrench, markers, /diagnostics.
+a replay repeats to the bit. Outputs: ranking (the whole ranking in one stamped message, see
+``node_table.RANKING_FIELDS``), and for RViz and simple listeners ranked_grasps, ranked_costs,
+ranked_details, robot_wrench, human_wrench, markers; /diagnostics.
 """
 
 from __future__ import annotations
@@ -16,15 +17,19 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank_about
+from loadshare_ros.core.pointcloud import table_buffer
+from loadshare_ros.node_table import RANKING_FIELDS
 from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
+    cloud_from_buffer,
     float_array,
     plane_moved,
     planner_qos,
@@ -52,6 +57,7 @@ class QpPostPlanner(LoadshareNode):
         for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
                                 ("grasp_candidates", PoseArray), ("support_plane", PoseStamped)):
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
+        self._pub_ranking = self.create_publisher(PointCloud2, "ranking", LATCHED_QOS)
         self._pub_ranked = self.create_publisher(PoseArray, "ranked_grasps", LATCHED_QOS)
         self._pub_costs = self.create_publisher(Float64MultiArray, "ranked_costs", LATCHED_QOS)
         self._pub_details = self.create_publisher(Float64MultiArray, "ranked_details", LATCHED_QOS)
@@ -142,10 +148,14 @@ class QpPostPlanner(LoadshareNode):
                          axes: np.ndarray | None) -> None:
         if ranking is None:  # nothing to rank: an empty ranking replaces the old one
             order, details = np.zeros(0, dtype=int), np.zeros((0, len(DETAIL_COLUMNS)))
+            robot = np.zeros((0, 6))
         else:
             order = ranking.order
             details = np.column_stack([ranking.costs[order], ranking.robot_share[order],
                                        ranking.internal_force[order], order])
+            robot = ranking.wrenches[order, -1] @ np.kron(np.eye(2), axes.T)  # object -> header frame
+        table = np.column_stack([cand_pos[order], cand_quat[order], details[:, :3], robot, order])
+        self._pub_ranking.publish(cloud_from_buffer(header, table_buffer(RANKING_FIELDS, table)))
         self._pub_ranked.publish(pose_array_from_arrays(header, cand_pos[order], cand_quat[order]))
         self._pub_costs.publish(float_array(details[:, 0], ("rank",)))
         self._pub_details.publish(float_array(details, ("rank", ",".join(DETAIL_COLUMNS))))

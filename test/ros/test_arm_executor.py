@@ -9,12 +9,16 @@ import pytest
 from conftest import spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState, PointCloud2
 from trajectory_msgs.msg import JointTrajectory
 
-from loadshare_ros.core.arm import ArmConfig, ArmModel
+from loadshare_ros.core.arm import ARM_JOINTS, HAND_JOINTS, HOME_RAISED, ArmConfig, ArmModel
 from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
+from loadshare_ros.core.pointcloud import table_buffer
+from loadshare_ros.node_table import RANKING_FIELDS
 from loadshare_ros.nodes.common import LATCHED_QOS
 from loadshare_ros.nodes.conversions import (
+    cloud_from_buffer,
     pose_array_from_arrays,
     pose_from_arrays,
     pose_to_arrays,
@@ -49,7 +53,11 @@ class Harness:
         self.ranked = node.create_publisher(PoseArray, "/loadshare/ranked_grasps", LATCHED_QOS)
         self.plane = node.create_publisher(PoseStamped, "/loadshare/support_plane", LATCHED_QOS)
         self.wrench = node.create_publisher(WrenchStamped, "/loadshare/robot_wrench", LATCHED_QOS)
-        self.selected, self.traj, self.expected, self.diag = [], [], [], []
+        self.ranking = node.create_publisher(PointCloud2, "/loadshare/ranking", LATCHED_QOS)
+        self.joints = node.create_publisher(JointState, "/joint_states", 10)
+        self.selected, self.traj, self.hand, self.expected, self.diag = [], [], [], [], []
+        node.create_subscription(JointTrajectory, "/loadshare/hand_trajectory", self.hand.append,
+                                 LATCHED_QOS)
         node.create_subscription(PoseStamped, "/loadshare/selected_grasp", self.selected.append, LATCHED_QOS)
         node.create_subscription(JointTrajectory, "/loadshare/joint_trajectory", self.traj.append,
                                  LATCHED_QOS)
@@ -74,6 +82,13 @@ class Harness:
         self.ranked.publish(pose_array_from_arrays(header(frame), positions,
                                                    np.tile(QUAT, (len(positions), 1))))
 
+    def send_ranking(self, positions, wrenches):
+        """qp_postplanner's table of the grasps ``send_grasps`` sent: (N, 6) optimal wrenches."""
+        positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        n = len(positions)
+        table = np.column_stack([positions, np.tile(QUAT, (n, 1)), np.ones((n, 3)), wrenches, np.arange(n)])
+        self.ranking.publish(cloud_from_buffer(header(), table_buffer(RANKING_FIELDS, table)))
+
     def wait_error(self, text: str, timeout=30.0) -> DiagnosticStatus:
         def found():
             return any(s.level == DiagnosticStatus.ERROR and text in s.message for s in self.diag)
@@ -96,18 +111,25 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     force, torque = np.array([0.0, -4.9, 0.0]), np.array([0.1, 0.0, 0.0])
     h.wrench.publish(WrenchStamped(header=header(), wrench=wrench_from_arrays(force, torque)))
     h.send_grasps([FAR, TOP])
-    assert spin_until(h.node, lambda: h.traj and h.selected and h.expected, 60), \
-        [s.message for s in h.diag]
+    assert spin_until(h.node, lambda: h.traj and h.hand and h.selected, 60), [s.message for s in h.diag]
+    # robot_wrench is grasp #0's optimum: without the ranking's row of #1, no expected wrench
+    h.wait_error("no optimal wrench for the selected grasp #1")
+    assert not h.expected
     position, quat = pose_to_arrays(h.selected[-1].pose)
     np.testing.assert_allclose(position, TOP, atol=1e-9)
     assert h.selected[-1].header.frame_id == FRAME and h.selected[-1].header.stamp.sec == 11
-    traj = h.traj[-1]
+    traj, hand = h.traj[-1], h.hand[-1]
     arm = ArmModel(ArmConfig(base_pose=tuple(BASE_POSE)))
-    assert tuple(traj.joint_names) == arm.joint_names
-    q = np.array([p.positions for p in traj.points])
-    v = np.array([p.velocities for p in traj.points])
+    # a controller's message: the arm's joints only, stamp zero (start on arrival)
+    assert tuple(traj.joint_names) == ARM_JOINTS and tuple(hand.joint_names) == HAND_JOINTS
+    for msg in (traj, hand):
+        assert msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0
+    q = np.array([np.r_[p.positions, k.positions] for p, k in zip(traj.points, hand.points, strict=True)])
+    v = np.array([np.r_[p.velocities, k.velocities] for p, k in zip(traj.points, hand.points)])
     t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points])
+    assert [k.time_from_start for k in hand.points] == [p.time_from_start for p in traj.points]
     assert np.all(np.diff(t) > 0)
+    np.testing.assert_allclose(q[0, :7], HOME_RAISED)  # no joint state published: from home
     assert np.all(q >= arm.lower - 1e-9) and np.all(q <= arm.upper + 1e-9)
     assert np.all(np.abs(v) <= arm.velocity_limit * (1 + 1e-9))
     # the trajectory passes through the selected grasp pose
@@ -126,14 +148,39 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     status = selected_status()[-1]
     values = {kv.key: kv.value for kv in status.values}
     assert values["selected_index"] == "1" and values["rejected.unreachable"] == "1"
-    # the expected wrench is robot_wrench in the grasp frame, its torque moved from grasp #0 to #1
+    assert values["start"] == "home parameter"
+    # the expected wrench is grasp #1's own optimum (its row of the ranking), in its frame
+    own = np.array([0.0, 0.0, 4.9, 0.0, 0.3, 0.0])
+    h.send_ranking([FAR, TOP], [np.r_[force, torque], own])
+    assert spin_until(h.node, lambda: h.expected, 30), [s.message for s in h.diag]
     w = h.expected[-1]
-    assert w.header.frame_id == "grasp_frame"
+    assert w.header.frame_id == "grasp_frame" and w.header.stamp.sec == 11
     r = quat_to_matrix(quat)
     f = np.array([w.wrench.force.x, w.wrench.force.y, w.wrench.force.z])
     tau = np.array([w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z])
-    np.testing.assert_allclose(r @ f, force, atol=1e-9)
-    np.testing.assert_allclose(r @ tau, torque + np.cross(FAR - TOP, force), atol=1e-9)
+    np.testing.assert_allclose(r @ f, own[:3], atol=1e-9)
+    np.testing.assert_allclose(r @ tau, own[3:], atol=1e-9)
+
+
+def test_the_motion_starts_from_the_published_joint_state(harness):
+    h = harness
+    q0 = np.array(HOME_RAISED) + np.array([0.3, 0.1, -0.2, 0.2, 0.1, -0.1, 0.2])
+    # a driver's order, the hand's joints among the arm's
+    names = [*HAND_JOINTS[:2], *ARM_JOINTS[::-1], *HAND_JOINTS[2:]]
+    positions = [0.0, 0.0, *q0[::-1], 0.0, 0.0]
+    assert spin_until(h.node, lambda: h.joints.get_subscription_count() > 0, 10)
+
+    def stream() -> bool:  # as a driver does, for a second before the grasps come
+        h.joints.publish(JointState(name=names, position=positions))
+        h.joints.publish(JointState(name=list(HAND_JOINTS), position=[0.5] * 4))  # the hand alone: q0 kept
+        return False
+    spin_until(h.node, stream, 1.0)
+    h.send_plane()
+    h.send_grasps([TOP])
+    assert spin_until(h.node, lambda: h.traj, 60), [s.message for s in h.diag]
+    np.testing.assert_allclose(h.traj[-1].points[0].positions, q0, atol=1e-12)
+    assert spin_until(h.node, lambda: any(kv.key == "start" and kv.value == "joint_states"
+                                          for s in h.diag for kv in s.values), 10)
 
 
 def test_survives_empty_nan_wrong_frame_and_unreachable_inputs(harness):

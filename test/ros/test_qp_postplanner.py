@@ -13,13 +13,15 @@ from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStampe
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
 from loadshare_ros.core.loadshare import PostPlannerConfig, rank
+from loadshare_ros.node_table import RANKING_FIELDS
 from loadshare_ros.nodes.common import LATCHED_QOS
-from loadshare_ros.nodes.conversions import pose_array_from_arrays, pose_from_arrays
+from loadshare_ros.nodes.conversions import cloud_to_array, pose_array_from_arrays, pose_from_arrays
 
 FRAME = "camera_depth_optical_frame"
 # A table seen by the camera: the support normal is -y (up) in the optical frame, tilted.
@@ -72,6 +74,8 @@ class Outputs:
         node.create_subscription(Float64MultiArray, "/loadshare/ranked_costs", self.costs.append, qos)
         node.create_subscription(Float64MultiArray, "/loadshare/ranked_details", self.details.append, qos)
         node.create_subscription(WrenchStamped, "/loadshare/robot_wrench", self.robot.append, qos)
+        self.ranking = []
+        node.create_subscription(PointCloud2, "/loadshare/ranking", self.ranking.append, qos)
         node.create_subscription(MarkerArray, "/loadshare/markers", self.markers.append, qos)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
 
@@ -120,6 +124,21 @@ def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node)
     f = out.robot[-1].wrench.force
     lift = np.array([f.x, f.y, f.z]) @ AXES[:, 2]
     assert lift == pytest.approx(ref.robot_share[ref.order[0]] * 9.81, rel=1e-6)
+
+    # The whole ranking in one stamped message: the same rows, the robot's optimum per grasp.
+    assert spin_until(ros_node, lambda: out.ranking)
+    table = out.ranking[-1]
+    assert table.header == out.ranked[-1].header
+    assert [f.name for f in table.fields] == list(RANKING_FIELDS)
+    rows = cloud_to_array(table, RANKING_FIELDS).reshape(-1)
+    positions = np.column_stack([rows["x"], rows["y"], rows["z"]])
+    np.testing.assert_allclose(positions, cand_pos[ref.order], atol=1e-12)
+    np.testing.assert_allclose(rows["cost"], ref.costs[ref.order], rtol=1e-12)
+    np.testing.assert_array_equal(rows["candidate_index"], ref.order)
+    robot = np.column_stack([rows[n] for n in ("fx", "fy", "fz", "tx", "ty", "tz")])
+    np.testing.assert_allclose(robot[0, :3], [f.x, f.y, f.z], atol=1e-12)  # robot_wrench is row 0's
+    expected = ref.wrenches[ref.order, -1] @ np.kron(np.eye(2), AXES.T)
+    np.testing.assert_allclose(robot, expected, atol=1e-12)
 
     # A late subscriber (RViz, another stack) still gets the last ranking and markers.
     late = Outputs(ros_node)
