@@ -11,8 +11,13 @@
   <maintainer email="maintainers@loadshare.invalid">loadshare_ros maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <!-- Every module loadshare_ros/ imports, by its rosdep key (test/unit/test_package.py checks
+       the list against the imports). The "-pip" keys name PyPI packages in rosdistro's
+       python.yaml; requirements.txt pins the tested versions of all of them. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
@@ -28,10 +33,14 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>pinocchio</exec_depend>
+  <exec_depend>coal</exec_depend>
   <exec_depend>example-robot-data</exec_depend>
-  <!-- Not in rosdep's Jazzy keys as pip wheels: osqp, open3d (simulator and benchmarks only) and
-       rosbags come from requirements.txt. -->
+  <exec_depend>python3-osqp-pip</exec_depend>
+  <!-- rosbags reads and writes the bags; its zstd and lz4 backends come with it -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
+  <!-- the scene simulator (loadshare_ros/sim, make_scene_bag) and the benchmarks -->
+  <test_depend>python3-open3d-pip</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-psutil</test_depend>
   <test_depend>ament_index_python</test_depend>

@@ -2,12 +2,22 @@
 
     ros2 launch loadshare_ros loadshare.launch.py camera_topic:=/kinect/depth/points
 
-The nodes and their parameter file come from loadshare_ros.node_table, the same plain data that
-`loadshare_graph` reads, so the two cannot drift apart. Export FASTRTPS_DEFAULT_PROFILES_FILE
-(config/fastdds_shm.xml) first: large clouds need the shared-memory transport.
+Arguments: ``camera_topic`` (the depth camera's PointCloud2), ``params_file``, ``namespace``
+(relative, default ``loadshare``: inside a PushRosNamespace or a group the nodes land under it),
+``use_sim_time`` (true when a bag player publishes /clock). The nodes and their parameter file
+come from loadshare_ros.node_table, the same plain data that `loadshare_graph` reads, so the two
+cannot drift apart. Export FASTRTPS_DEFAULT_PROFILES_FILE (config/fastdds_shm.xml) first: large
+clouds need the shared-memory transport.
 """
 
-from loadshare_ros.node_table import launch_nodes
+from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, launch_nodes
+
+ARGUMENTS = {
+    "camera_topic": (CAMERA_TOPIC, "the depth camera's PointCloud2 topic"),
+    "params_file": (None, "the loadshare_ros parameter file (default: the package's config/loadshare.yaml)"),
+    "namespace": (NAMESPACE.lstrip("/"), "the nodes' namespace, relative to any pushed namespace"),
+    "use_sim_time": ("false", "take time from /clock (a bag played with --clock)"),
+}
 
 
 def generate_launch_description():
@@ -16,20 +26,17 @@ def generate_launch_description():
     from launch.actions import DeclareLaunchArgument
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
+    from launch_ros.parameter_descriptions import ParameterValue
     from launch_ros.substitutions import FindPackageShare
 
-    camera = LaunchConfiguration("camera_topic")
-    params = LaunchConfiguration("params_file")
-    default_params = [FindPackageShare("loadshare_ros"), "/config/loadshare.yaml"]
-    actions = [
-        DeclareLaunchArgument("camera_topic", default_value="/camera/depth/points",
-                              description="the depth camera's PointCloud2 topic"),
-        DeclareLaunchArgument("params_file", default_value=default_params,
-                              description="the loadshare_ros parameter file"),
-    ]
+    defaults = {"params_file": [FindPackageShare("loadshare_ros"), "/config/loadshare.yaml"]}
+    actions = [DeclareLaunchArgument(name, default_value=defaults.get(name, default), description=text)
+               for name, (default, text) in ARGUMENTS.items()]
+    arg = {name: LaunchConfiguration(name) for name in ARGUMENTS}
+    sim_time = {"use_sim_time": ParameterValue(arg["use_sim_time"], value_type=bool)}
     for spec in launch_nodes():
-        remappings = [(spec["camera_remap"], camera)] if spec["camera_remap"] else []
+        remappings = [(spec["camera_remap"], arg["camera_topic"])] if spec["camera_remap"] else []
         actions.append(Node(package="loadshare_ros", executable=spec["executable"],
-                            namespace=spec["namespace"], parameters=[params],
+                            namespace=arg["namespace"], parameters=[arg["params_file"], sim_time],
                             remappings=remappings, prefix=spec["prefix"], output="screen"))
     return LaunchDescription(actions)

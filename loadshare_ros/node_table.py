@@ -63,9 +63,9 @@ def prefix(entry: NodeEntry) -> list[str]:
 
 
 def launch_nodes() -> list[dict]:
-    """What the launch file starts: one dict per node (executable, namespace, the camera topic
-    to remap or None, the prefix command)."""
-    return [{"executable": n.executable, "namespace": NAMESPACE,
+    """What the launch file starts: one dict per node (executable, the camera topic to remap or
+    None, the prefix command)."""
+    return [{"executable": n.executable,
              "camera_remap": CAMERA_TOPIC if n.reads_camera else None,
              "prefix": " ".join(prefix(n))} for n in NODES]
 

@@ -559,7 +559,7 @@ def read_all(path: str | Path) -> tuple[BagInfo, list[tuple[str, int, bytes]]]:
 @dataclasses.dataclass(frozen=True)
 class BagPlayerConfig:
     """Parameters of the ``bag_player`` node (``config/loadshare.yaml``). Topics are renamed with
-    ROS remapping (``-r /camera/depth/points:=/kinect/points``), as with ``ros2 bag play``."""
+    ROS remapping (``-r /camera/depth/points:=/kinect/depth/points``), as with ``ros2 bag play``."""
 
     bag: str = param("", "bag", "rosbag2 directory, or .mcap / .db3 file, to play")
     rate: float = param(1.0, "rate", "playback speed relative to the recording", 0.01, 1000.0)

@@ -1,7 +1,7 @@
 """bag_player: replays a rosbag2 recording (mcap or sqlite3) onto live topics.
 
     ros2 run loadshare_ros bag_player --ros-args -p bag:=bags/box -p rate:=0.5 -p loop:=true \\
-        -r /camera/depth/points:=/kinect/points
+        -r /camera/depth/points:=/kinect/depth/points
 
 Each topic is published with the offered QoS it was recorded with, with the recorded relative
 timing scaled by ``rate``; messages go out as the recorded CDR bytes (no decode, no copy into a

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 
 import psutil
 import yaml
@@ -22,13 +23,45 @@ from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, launch_node
 TARGET = f"{NAMESPACE}/target_cloud"
 
 
-def test_launch_file_starts_the_node_table():
+class Recorded:
+    """Stands in for a launch class (the index has no launch wheels): records its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+def test_launch_file_starts_the_node_table(monkeypatch):
     spec = importlib.util.spec_from_file_location("launch_file", ROOT / "launch" / "loadshare.launch.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)  # needs no launch package: that is imported when launching
     assert module.launch_nodes is launch_nodes
     assert [n["executable"] for n in launch_nodes()] == [n.executable for n in NODES]
-    assert all(n["namespace"] == "/loadshare" for n in launch_nodes())
+    # generate_launch_description() with recording stand-ins for the launch classes
+    fakes = {"launch": ["LaunchDescription"], "launch.actions": ["DeclareLaunchArgument"],
+             "launch.substitutions": ["LaunchConfiguration"], "launch_ros.actions": ["Node"],
+             "launch_ros.parameter_descriptions": ["ParameterValue"],
+             "launch_ros.substitutions": ["FindPackageShare"]}
+    for name, classes in fakes.items():
+        fake = types.ModuleType(name)
+        for cls in classes:
+            setattr(fake, cls, type(cls, (Recorded,), {}))
+        monkeypatch.setitem(sys.modules, name, fake)
+    monkeypatch.setitem(sys.modules, "launch_ros", types.ModuleType("launch_ros"))
+    actions = module.generate_launch_description().args[0]
+    declared = {a.args[0]: a.kwargs["default_value"] for a in actions
+                if type(a).__name__ == "DeclareLaunchArgument"}
+    assert declared["namespace"] == "loadshare"  # relative: a pushed namespace prefixes it
+    assert declared["camera_topic"] == CAMERA_TOPIC and declared["use_sim_time"] == "false"
+    assert "params_file" in declared
+    nodes = [a.kwargs for a in actions if type(a).__name__ == "Node"]
+    assert [n["executable"] for n in nodes] == [e.executable for e in NODES]
+    for node, entry in zip(nodes, NODES):
+        assert node["namespace"].args == ("namespace",)
+        params, sim_time = node["parameters"]
+        assert params.args == ("params_file",)
+        assert sim_time["use_sim_time"].args[0].args == ("use_sim_time",)
+        camera = [("camera_topic",)] if entry.reads_camera else []
+        assert [r[1].args for r in node["remappings"]] == camera
     # the planners yield the CPU to the perception nodes, in the launch file as in loadshare_graph
     # and every node with single-threaded numpy
     env = "env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1"
