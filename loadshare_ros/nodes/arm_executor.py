@@ -18,7 +18,8 @@ selected grasp's own optimal wrench, from its row of ranking, or robot_wrench wh
 selected, expressed at the grasp frame); /diagnostics with the rejections by reason. Nothing
 feasible: no output, an ERROR naming the reasons. The support plane, republished with every
 cloud, triggers a replan only when it moved 1 cm (2 deg) from the one planned with.
-``~/reset`` forgets every input and the selection. The planning is ``loadshare_ros.core.arm``.
+``~/reset`` forgets every input and the selection, as does a support plane stamped more than
+``common.STAMP_JUMP`` before the newest one (a looped bag). The planning is ``loadshare_ros.core.arm``.
 """
 
 from __future__ import annotations
@@ -45,7 +46,16 @@ from loadshare_ros.core.arm import (
     wrench_in_grasp_frame,
 )
 from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, SENSOR_QOS, LoadshareNode, run
+from loadshare_ros.nodes.common import (
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    SENSOR_QOS,
+    WARN,
+    LoadshareNode,
+    StampClock,
+    run,
+)
 from loadshare_ros.nodes.conversions import (
     cloud_to_array,
     cloud_to_xyz,
@@ -71,6 +81,7 @@ class ArmExecutor(LoadshareNode):
         self._inputs: dict[str, object] = {}
         self._plan: GraspPlan | None = None
         self._joints: np.ndarray | None = None  # the arm's latest measured configuration
+        self._stamps = StampClock()
         self._pub_grasp = self.create_publisher(PoseStamped, "selected_grasp", LATCHED_QOS)
         self._pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", LATCHED_QOS)
         self._pub_hand = self.create_publisher(JointTrajectory, "hand_trajectory", LATCHED_QOS)
@@ -93,6 +104,9 @@ class ArmExecutor(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
+            if topic == "support_plane" and self._stamps.jumped_back(msg.header.stamp):
+                self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot the inputs "
+                             "and the selected grasp")
             if not replans(topic, self._inputs.get(topic), msg):
                 return
             self._inputs[topic] = msg
@@ -106,11 +120,15 @@ class ArmExecutor(LoadshareNode):
         self._arm = ArmModel(config)
         self.replan()
 
-    def _reset(self, request, response):
+    def _forget(self, level: bytes, why: str) -> None:
         self._inputs.clear()
         self._plan = None
+        self.diagnostics.report(level, why)
+
+    def _reset(self, request, response):
+        self._stamps.clear()
+        self._forget(OK, "reset: waiting for ranked_grasps and support_plane")
         response.success, response.message = True, "forgot the inputs and the selected grasp"
-        self.diagnostics.report(OK, "reset: waiting for ranked_grasps and support_plane")
         return response
 
     def replan(self) -> None:

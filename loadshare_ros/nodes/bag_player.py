@@ -147,11 +147,13 @@ class BagPlayer(LoadshareNode):
     def _play_once(self, info, tty: bool) -> None:
         start = info.start_ns + int(self.config.start_offset * 1e9)
         rate = self.config.rate
-        anchor_wall, anchor_bag = time.monotonic(), start
+        anchor_wall, anchor_bag = None, start
         last_print = 0.0
         for topic, stamp, data in self._prefetched(start):
             if not rclpy.ok():
                 return
+            if anchor_wall is None:  # paced from the first message read, not from before the
+                anchor_wall = time.monotonic()  # reader's first chunk: no burst at each pass
             if self.config.rate != rate:  # changed at run time: keep the position, change the pace
                 anchor_wall, anchor_bag = time.monotonic(), max(anchor_bag, stamp)
                 rate = self.config.rate

@@ -46,6 +46,29 @@ PER_FRAME_QOS = QoSProfile(depth=30, history=HistoryPolicy.KEEP_LAST, reliabilit
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
+# A per-frame stamp this far behind the newest one seen starts a new recording (a looped bag, a
+# restarted driver): the stateful nodes forget what they latched (``StampClock``).
+STAMP_JUMP = 1.0  # [s]
+
+
+class StampClock:
+    """The newest header stamp of a node's per-frame input, and whether a stamp jumped back."""
+
+    def __init__(self) -> None:
+        self.newest: int | None = None  # [ns]
+
+    def jumped_back(self, stamp) -> float:
+        """How far [s] ``stamp`` (builtin_interfaces/Time) lies behind the newest stamp, when that
+        is more than ``STAMP_JUMP`` (it becomes the newest); 0.0 otherwise."""
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        behind = 0.0 if self.newest is None else (self.newest - ns) / 1e9
+        if self.newest is None or ns > self.newest or behind > STAMP_JUMP:
+            self.newest = ns
+        return behind if behind > STAMP_JUMP else 0.0
+
+    def clear(self) -> None:
+        self.newest = None
+
 
 class LoadshareNode(Node):
     """A node whose parameters are the fields of a core config dataclass.

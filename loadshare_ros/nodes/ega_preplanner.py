@@ -6,7 +6,8 @@ cloud): grasp_candidates (PoseArray, the docs/interface.md grasp convention), ~/
 (MarkerArray: face rectangles and candidate approach arrows) and /diagnostics with the counts of
 faces and of rejections by reason. The planning is ``loadshare_ros.core.grasps``; every input
 change replans, but the support plane and the human grasp (republished with every frame) only
-when they moved 1 cm (2 deg) from the ones planned with. ``~/reset`` forgets the inputs.
+when they moved 1 cm (2 deg) from the ones planned with. ``~/reset`` forgets the inputs, as
+does a support plane stamped more than ``common.STAMP_JUMP`` before the newest one (a looped bag).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
 from loadshare_ros.core.pointcloud import CloudLayoutError
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
 from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     planner_qos,
@@ -45,6 +46,7 @@ class EgaPreplanner(LoadshareNode):
         self._plane_msg: PoseStamped | None = None  # the plane planned with (replans)
         self._plane: tuple[np.ndarray, np.ndarray] | None = None  # its (point, normal)
         self._human_msg: PointStamped | None = None  # the human grasp planned with (replans)
+        self._stamps = StampClock()
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
@@ -56,10 +58,14 @@ class EgaPreplanner(LoadshareNode):
     def on_config(self, config: PrePlannerConfig) -> None:
         self.replan()
 
-    def _reset(self, request, response):
+    def _forget(self, level: bytes, why: str) -> None:
         self._cloud, self._plane_msg, self._plane, self._human_msg = None, None, None, None
+        self.diagnostics.report(level, why)
+
+    def _reset(self, request, response):
+        self._stamps.clear()
+        self._forget(OK, "reset: waiting for object_cloud and support_plane")
         response.success, response.message = True, "forgot the object cloud, support plane and human grasp"
-        self.diagnostics.report(OK, "reset: waiting for object_cloud and support_plane")
         return response
 
     def _on_cloud(self, msg: PointCloud2) -> None:
@@ -67,6 +73,8 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _on_plane(self, msg: PoseStamped) -> None:
+        if self._stamps.jumped_back(msg.header.stamp):
+            self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot all inputs")
         if not replans("support_plane", self._plane_msg, msg):
             return
         self._plane_msg = msg

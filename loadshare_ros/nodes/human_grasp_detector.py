@@ -4,7 +4,9 @@ Inputs: target_cloud (PointCloud2, sensor data QoS) and support_plane (PoseStamp
 both from cloud_filter; each cloud is paired with the plane of the same stamp. Outputs
 (reliable, transient local, headers from the cloud): object_cloud (x y z float32, the object
 alone), object_cog and human_grasp (PointStamped), /diagnostics. ``~/reset``
-(std_srvs/Trigger) forgets the object and the grasp. The state machine is
+(std_srvs/Trigger) forgets the object and the grasp, as does a cloud stamped more than
+``common.STAMP_JUMP`` before the newest one (a looped bag, a restarted driver); a cloud a little
+older than the last is dropped. The state machine is
 ``loadshare_ros.core.human_grasp``.
 """
 
@@ -29,6 +31,7 @@ from loadshare_ros.nodes.common import (
     SENSOR_QOS,
     WARN,
     LoadshareNode,
+    StampClock,
     run,
 )
 from loadshare_ros.nodes.conversions import (
@@ -60,6 +63,7 @@ class HumanGraspDetector(LoadshareNode):
         # publishes it first), the latest one when that is gone
         self._planes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._last: tuple[str, int] | None = None  # frame_id and stamp of the last good cloud
+        self._stamps = StampClock()
         self._pub_cloud = self.create_publisher(PointCloud2, "object_cloud", LATCHED_QOS)
         self._pub_cog = self.create_publisher(PointStamped, "object_cog", LATCHED_QOS)
         self._pub_grasp = self.create_publisher(PointStamped, "human_grasp", LATCHED_QOS)
@@ -75,6 +79,7 @@ class HumanGraspDetector(LoadshareNode):
     def _forget(self) -> None:
         self._state = DetectorState()
         self._last = None
+        self._stamps.clear()
 
     def _reset(self, request, response):
         self._forget()
@@ -98,6 +103,13 @@ class HumanGraspDetector(LoadshareNode):
     def _on_cloud(self, msg: PointCloud2) -> None:
         start = time.perf_counter()
         header, stamp = msg.header, stamp_ns(msg.header.stamp)
+        jump = self._stamps.jumped_back(header.stamp)
+        if jump:
+            self.diagnostics.count("stamp_jumps")
+            self.diagnostics.report(WARN, f"target_cloud stamp jumped back {jump:.1f} s (a looped bag or "
+                                    "a restarted camera): the object reference is forgotten")
+            self._forget()
+            self._stamps.jumped_back(header.stamp)
         if self._last is not None and header.frame_id != self._last[0]:
             self.diagnostics.report(WARN, f"target_cloud frame_id changed from {self._last[0]!r} to "
                                     f"{header.frame_id!r}: the object reference is forgotten")

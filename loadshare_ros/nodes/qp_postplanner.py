@@ -3,11 +3,13 @@
 Inputs (reliable, transient local): human_grasp, object_cog (PointStamped), grasp_candidates
 (PoseArray), support_plane (PoseStamped). It replans whenever one of them, or a parameter,
 changes; the support plane and the human grasp (republished with every frame) only when they
-moved 1 cm (2 deg) from the ones planned with. The task frame is the CoG's with the axes of the
-support plane of the frame the CoG was latched in (the same stamp), whichever planes came first:
-a replay repeats to the bit. Outputs: ranking (the whole ranking in one stamped message, see
-``node_table.RANKING_FIELDS``), and for RViz and simple listeners ranked_grasps, ranked_costs,
-ranked_details, robot_wrench, human_wrench, markers; /diagnostics.
+moved 1 cm (2 deg) from the ones planned with. A support plane stamped more than
+``common.STAMP_JUMP`` before the newest one (a looped bag) forgets every input, as ``~/reset``.
+The task frame is the CoG's with the axes of the support plane of the frame the CoG was latched
+in (the same stamp), whichever planes came first: a replay repeats to the bit. Outputs: ranking
+(the whole ranking in one stamped message, see ``node_table.RANKING_FIELDS``), and for RViz and
+simple listeners ranked_grasps, ranked_costs, ranked_details, robot_wrench, human_wrench,
+markers; /diagnostics.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Rank
 from loadshare_ros.core.pointcloud import table_buffer
 from loadshare_ros.node_table import RANKING_FIELDS
 from loadshare_ros.nodes import markers
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
 from loadshare_ros.nodes.conversions import (
     cloud_from_buffer,
     float_array,
@@ -54,6 +56,7 @@ class QpPostPlanner(LoadshareNode):
         super().__init__("qp_postplanner", PostPlannerConfig)
         self._inputs: dict[str, object] = {}
         self._planes: dict[int, PoseStamped] = {}  # by stamp, the last PLANE_HISTORY
+        self._stamps = StampClock()
         for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
                                 ("grasp_candidates", PoseArray), ("support_plane", PoseStamped)):
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
@@ -70,6 +73,8 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
+            if topic == "support_plane" and self._stamps.jumped_back(msg.header.stamp):
+                self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot all inputs")
             task_plane = topic == "support_plane" and self._remember(msg)
             if not (replans(topic, self._inputs.get(topic), msg) or task_plane):
                 return
@@ -93,11 +98,15 @@ class QpPostPlanner(LoadshareNode):
     def on_config(self, config: PostPlannerConfig) -> None:
         self.replan()
 
-    def _reset(self, request, response):
+    def _forget(self, level: bytes, why: str) -> None:
         self._inputs.clear()
         self._planes.clear()
+        self.diagnostics.report(level, why)
+
+    def _reset(self, request, response):
+        self._stamps.clear()
+        self._forget(OK, "reset: waiting for new inputs")
         response.success, response.message = True, "forgot all inputs"
-        self.diagnostics.report(OK, "reset: waiting for new inputs")
         return response
 
     def replan(self) -> None:

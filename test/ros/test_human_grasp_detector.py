@@ -166,3 +166,25 @@ def test_survives_bad_input_and_processes_the_next_good_cloud(harness):
     h.send(cloud_from_points(h.header(frame_id="other_frame", step=-5), box_cloud(rng)),
            wait_for=h.expect(DiagnosticStatus.WARN, "backwards"))
     assert all(m.header.frame_id == FRAME for m in h.received["object_cog"])
+
+
+def test_a_stamp_jumping_back_starts_over_without_a_reset(harness):
+    """A looped bag: the stamps jump back to the recording's start. The detector forgets the
+    object and latches it again (before, it dropped every frame of the second pass)."""
+    h, rng = harness, np.random.default_rng(3)
+    for _ in range(10):
+        h.send(cloud_from_points(h.header(step=15), box_cloud(rng)))  # half a second apart
+    assert spin_until(h.node, lambda: h.received["object_cog"])
+    for _ in range(3):
+        h.send(cloud_from_points(h.header(step=15), box_cloud(rng, hand=True)))
+    assert spin_until(h.node, lambda: h.received["human_grasp"])
+    h.stamp = 0  # 6.5 s back
+    jumped = h.expect(DiagnosticStatus.WARN, "jumped back")
+    h.send(cloud_from_points(h.header(step=15), box_cloud(rng)), jumped, "the jump")
+    for _ in range(9):
+        h.send(cloud_from_points(h.header(step=15), box_cloud(rng)))
+    assert spin_until(h.node, lambda: len(h.received["object_cog"]) == 2)
+    assert len(h.received["human_grasp"]) == 1
+    # a frame a little older than the last (reordered, not a new recording) is still dropped
+    h.stamp -= 20
+    h.send(cloud_from_points(h.header(), box_cloud(rng)), h.expect(DiagnosticStatus.WARN, "frame dropped"))

@@ -266,3 +266,24 @@ def test_the_task_frame_takes_the_plane_of_the_cogs_frame(ros_node, start_node):
         COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))  # the CoG's frame's plane (stamp 7)
     assert spin_until(ros_node, lambda: len(out.costs) > seen)
     np.testing.assert_allclose(np.array(out.costs[-1].data), ref.costs[ref.order], rtol=1e-9)
+
+
+def test_a_support_plane_stamped_back_in_time_forgets_the_inputs(ros_node, start_node):
+    """A looped bag: the next support plane is stamped seconds before the newest one. The
+    post-planner forgets the latched inputs (they belong to the first pass) and waits for new
+    ones, which it ranks."""
+    _, inputs, out = start_planner(ros_node, start_node)
+    cand_pos, cand_quat = candidates()
+    inputs.publish_all(cand_pos, cand_quat)
+    assert spin_until(ros_node, lambda: out.ranked)
+    plane = pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))
+    back = PoseStamped(header=inputs.header(), pose=plane)
+    back.header.stamp.sec = 2  # 5 s before the inputs' stamp 7
+    inputs.plane.publish(back)
+    assert spin_until(ros_node, lambda: any(
+        s.level == DiagnosticStatus.WARN and "jumped back" in s.message for s in out.diag))
+    waiting = "waiting for human_grasp, object_cog, grasp_candidates"
+    assert spin_until(ros_node, lambda: any(waiting in s.message for s in out.diag))
+    n = len(out.ranked)
+    inputs.publish_all(cand_pos, cand_quat)  # the second pass's inputs, stamp 7 again
+    assert spin_until(ros_node, lambda: len(out.ranked) > n)
