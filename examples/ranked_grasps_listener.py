@@ -2,7 +2,7 @@
 
 ``/loadshare/ranking`` carries the whole ranking in one stamped message: a sensor_msgs/PointCloud2
 with one point per ranked grasp, best first, and one FLOAT64 field per column (x y z qx qy qz qw
-cost robot_share internal_force fx fy fz tx ty tz candidate_index; docs/interface.md). It is
+cost robot_share internal_force opening fx fy fz tx ty tz candidate_index; the README). It is
 published reliable + transient local: subscribe with the same QoS and you receive the last
 ranking even if you start after it was published. Only numpy and the message types are needed.
 

@@ -46,11 +46,15 @@ NODES: tuple[NodeEntry, ...] = (
 CAMERA_TOPIC = "/camera/depth/points"  # docs/interface.md: openni2 / depth_image_proc convention
 
 
+# The fields of ega_preplanner's ``candidates`` (a PointCloud2 table, one FLOAT64 point per
+# candidate, in grasp_candidates' order and header): the pose and the hand's opening [m].
+CANDIDATE_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "opening")
 # The fields of qp_postplanner's ``ranking`` (a PointCloud2 table, one FLOAT64 point per ranked
-# candidate, best first, the candidates' header): the pose, the QP's figures and the robot's
-# optimal wrench (force, torque about the grasp point, header frame axes) at the first task pose.
+# candidate, best first, the candidates' header): the pose, the QP's figures, the opening (NaN
+# without a matching ``candidates`` table) and the robot's optimal wrench (force, torque about the
+# grasp point, header frame axes) at the first task pose.
 RANKING_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "cost", "robot_share", "internal_force",
-                  "fx", "fy", "fz", "tx", "ty", "tz", "candidate_index")
+                  "opening", "fx", "fy", "fz", "tx", "ty", "tz", "candidate_index")
 
 NAMESPACE = "/loadshare"  # docs/interface.md: every node starts here unless -r __ns:= says otherwise
 

@@ -2,7 +2,8 @@
 
 Inputs (reliable, transient local): object_cloud (PointCloud2, the object alone), support_plane
 (PoseStamped) and, optionally, human_grasp (PointStamped). Outputs (latched, header of the
-cloud): grasp_candidates (PoseArray, the docs/interface.md grasp convention), ~/markers
+cloud): grasp_candidates (PoseArray, the docs/interface.md grasp convention), candidates (the
+same grasps as a PointCloud2 table with the hand's opening, ``node_table.CANDIDATE_FIELDS``), ~/markers
 (MarkerArray: face rectangles and candidate approach arrows) and /diagnostics with the counts of
 faces and of rejections by reason. The planning is ``loadshare_ros.core.grasps``; every input
 change replans, but the support plane and the human grasp (republished with every frame) only
@@ -24,9 +25,11 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
-from loadshare_ros.core.pointcloud import CloudLayoutError
+from loadshare_ros.core.pointcloud import CloudLayoutError, table_buffer
+from loadshare_ros.node_table import CANDIDATE_FIELDS
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
 from loadshare_ros.nodes.conversions import (
+    cloud_from_buffer,
     cloud_to_xyz,
     planner_qos,
     point_to_array,
@@ -48,6 +51,7 @@ class EgaPreplanner(LoadshareNode):
         self._human_msg: PointStamped | None = None  # the human grasp planned with (replans)
         self._stamps = StampClock()
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
+        self._pub_table = self.create_publisher(PointCloud2, "candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
         self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
         self.create_subscription(PoseStamped, "support_plane", self._on_plane, planner_qos("support_plane"))
@@ -111,12 +115,19 @@ class EgaPreplanner(LoadshareNode):
         except (GraspError, CloudLayoutError) as exc:
             self._publish_nothing(header, str(exc))
             return
-        self._pub.publish(pose_array_from_arrays(header, plan.positions, plan.quats))
+        self._publish(header, plan.positions, plan.quats, plan.opening)
         self._pub_markers.publish(plan_markers(header, plan))
         self._report(plan, 1000.0 * (time.perf_counter() - start))
 
+    def _publish(self, header, positions: np.ndarray, quats: np.ndarray, opening: np.ndarray) -> None:
+        # the table first: qp_postplanner ranks on grasp_candidates and takes the openings from
+        # the table of the same header
+        table = np.column_stack([positions, quats, opening])
+        self._pub_table.publish(cloud_from_buffer(header, table_buffer(CANDIDATE_FIELDS, table)))
+        self._pub.publish(pose_array_from_arrays(header, positions, quats))
+
     def _publish_nothing(self, header, reason: str) -> None:
-        self._pub.publish(PoseArray(header=header))
+        self._publish(header, np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(0))
         self._pub_markers.publish(MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL)]))
         self.diagnostics.report(ERROR, f"no grasp candidates: {reason}", candidates=0)
 

@@ -1,7 +1,8 @@
 """qp_postplanner: ranks the candidate grasps by the load-sharing QP and explains the ranking.
 
 Inputs (reliable, transient local): human_grasp, object_cog (PointStamped), grasp_candidates
-(PoseArray), support_plane (PoseStamped). It replans whenever one of them, or a parameter,
+(PoseArray), support_plane (PoseStamped), and optionally candidates (ega_preplanner's table of the
+same grasps, for their openings). It replans whenever one of them, or a parameter,
 changes; the support plane and the human grasp (republished with every frame) only when they
 moved 1 cm (2 deg) from the ones planned with. A support plane stamped more than
 ``common.STAMP_JUMP`` before the newest one (a looped bag) forgets every input, as ``~/reset``.
@@ -27,11 +28,12 @@ from visualization_msgs.msg import MarkerArray
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank_about
 from loadshare_ros.core.pointcloud import table_buffer
-from loadshare_ros.node_table import RANKING_FIELDS
+from loadshare_ros.node_table import CANDIDATE_FIELDS, RANKING_FIELDS
 from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
 from loadshare_ros.nodes.conversions import (
     cloud_from_buffer,
+    cloud_to_array,
     float_array,
     plane_moved,
     planner_qos,
@@ -58,7 +60,8 @@ class QpPostPlanner(LoadshareNode):
         self._planes: dict[int, PoseStamped] = {}  # by stamp, the last PLANE_HISTORY
         self._stamps = StampClock()
         for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
-                                ("grasp_candidates", PoseArray), ("support_plane", PoseStamped)):
+                                ("grasp_candidates", PoseArray), ("support_plane", PoseStamped),
+                                ("candidates", PointCloud2)):
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         self._pub_ranking = self.create_publisher(PointCloud2, "ranking", LATCHED_QOS)
         self._pub_ranked = self.create_publisher(PoseArray, "ranked_grasps", LATCHED_QOS)
@@ -79,7 +82,9 @@ class QpPostPlanner(LoadshareNode):
             if not (replans(topic, self._inputs.get(topic), msg) or task_plane):
                 return
             self._inputs[topic] = msg
-            self.replan()
+            cands = self._inputs.get("grasp_candidates")
+            if topic != "candidates" or (cands is not None and cands.header == msg.header):
+                self.replan()  # a table comes before its grasp_candidates: ranked when they come
         return callback
 
     def _remember(self, plane: PoseStamped) -> bool:
@@ -153,6 +158,20 @@ class QpPostPlanner(LoadshareNode):
             raise LoadShareError("object_cog or support_plane is not finite")
         return origin, quat_to_matrix(quat)
 
+    def _openings(self, cands: PoseArray) -> np.ndarray:
+        """(N,) the hand's opening of each candidate [m], from the candidates table published
+        with grasp_candidates (the same header and poses); NaN without one."""
+        table, n = self._inputs.get("candidates"), len(cands.poses)
+        if table is not None and table.header == cands.header:
+            try:
+                rows = cloud_to_array(table, CANDIDATE_FIELDS).reshape(-1)
+            except ValueError as exc:  # a layout that does not describe its data
+                self.diagnostics.report(WARN, f"candidates table ignored: {exc}")
+            else:
+                if len(rows) == n:
+                    return np.asarray(rows["opening"], dtype=float)
+        return np.full(n, np.nan)
+
     def _publish_ranking(self, header, cand_pos, cand_quat, ranking: Ranking | None,
                          axes: np.ndarray | None) -> None:
         if ranking is None:  # nothing to rank: an empty ranking replaces the old one
@@ -163,7 +182,8 @@ class QpPostPlanner(LoadshareNode):
             details = np.column_stack([ranking.costs[order], ranking.robot_share[order],
                                        ranking.internal_force[order], order])
             robot = ranking.wrenches[order, -1] @ np.kron(np.eye(2), axes.T)  # object -> header frame
-        table = np.column_stack([cand_pos[order], cand_quat[order], details[:, :3], robot, order])
+        opening = self._openings(self._inputs["grasp_candidates"])[order]
+        table = np.column_stack([cand_pos[order], cand_quat[order], details[:, :3], opening, robot, order])
         self._pub_ranking.publish(cloud_from_buffer(header, table_buffer(RANKING_FIELDS, table)))
         self._pub_ranked.publish(pose_array_from_arrays(header, cand_pos[order], cand_quat[order]))
         self._pub_costs.publish(float_array(details[:, 0], ("rank",)))

@@ -86,7 +86,7 @@ class Harness:
         """qp_postplanner's table of the grasps ``send_grasps`` sent: (N, 6) optimal wrenches."""
         positions = np.asarray(positions, dtype=float).reshape(-1, 3)
         n = len(positions)
-        table = np.column_stack([positions, np.tile(QUAT, (n, 1)), np.ones((n, 3)), wrenches, np.arange(n)])
+        table = np.column_stack([positions, np.tile(QUAT, (n, 1)), np.ones((n, 4)), wrenches, np.arange(n)])
         self.ranking.publish(cloud_from_buffer(header(), table_buffer(RANKING_FIELDS, table)))
 
     def wait_error(self, text: str, timeout=30.0) -> DiagnosticStatus:

@@ -19,9 +19,15 @@ from visualization_msgs.msg import MarkerArray
 
 from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
 from loadshare_ros.core.loadshare import PostPlannerConfig, rank
-from loadshare_ros.node_table import RANKING_FIELDS
+from loadshare_ros.core.pointcloud import table_buffer
+from loadshare_ros.node_table import CANDIDATE_FIELDS, RANKING_FIELDS
 from loadshare_ros.nodes.common import LATCHED_QOS
-from loadshare_ros.nodes.conversions import cloud_to_array, pose_array_from_arrays, pose_from_arrays
+from loadshare_ros.nodes.conversions import (
+    cloud_from_buffer,
+    cloud_to_array,
+    pose_array_from_arrays,
+    pose_from_arrays,
+)
 
 FRAME = "camera_depth_optical_frame"
 # A table seen by the camera: the support normal is -y (up) in the optical frame, tilted.
@@ -135,6 +141,7 @@ def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node)
     np.testing.assert_allclose(positions, cand_pos[ref.order], atol=1e-12)
     np.testing.assert_allclose(rows["cost"], ref.costs[ref.order], rtol=1e-12)
     np.testing.assert_array_equal(rows["candidate_index"], ref.order)
+    assert np.all(np.isnan(rows["opening"]))  # no candidates table was published
     robot = np.column_stack([rows[n] for n in ("fx", "fy", "fz", "tx", "ty", "tz")])
     np.testing.assert_allclose(robot[0, :3], [f.x, f.y, f.z], atol=1e-12)  # robot_wrench is row 0's
     expected = ref.wrenches[ref.order, -1] @ np.kron(np.eye(2), AXES.T)
@@ -287,3 +294,23 @@ def test_a_support_plane_stamped_back_in_time_forgets_the_inputs(ros_node, start
     n = len(out.ranked)
     inputs.publish_all(cand_pos, cand_quat)  # the second pass's inputs, stamp 7 again
     assert spin_until(ros_node, lambda: len(out.ranked) > n)
+
+
+def test_the_ranking_carries_the_openings_of_the_candidates_table(ros_node, start_node):
+    """ega_preplanner's candidates table (same header, same grasps) gives each ranked grasp its
+    hand opening; a table of another header is not used."""
+    _, inputs, out = start_planner(ros_node, start_node)
+    table_pub = ros_node.create_publisher(PointCloud2, "/loadshare/candidates", LATCHED_QOS)
+    cand_pos, cand_quat = candidates()
+    opening = np.linspace(0.05, 0.30, len(cand_pos))
+    table = np.column_stack([cand_pos, cand_quat, opening])
+    table_pub.publish(cloud_from_buffer(inputs.header(), table_buffer(CANDIDATE_FIELDS, table)))
+    assert spin_until(ros_node, lambda: table_pub.get_subscription_count() > 0)
+    inputs.publish_all(cand_pos, cand_quat)
+    ref = expected_ranking(cand_pos)
+
+    def openings():
+        rows = cloud_to_array(out.ranking[-1], RANKING_FIELDS).reshape(-1) if out.ranking else None
+        return rows["opening"] if rows is not None and len(rows) else None
+    assert spin_until(ros_node, lambda: openings() is not None and not np.isnan(openings()).any())
+    np.testing.assert_allclose(openings(), opening[ref.order])
