@@ -72,8 +72,10 @@
 
 /**/cloud_filter:
   ros__parameters:
-    crop.min: [-1.5, -1.5, 0.3]     # [m] crop box in the cloud frame (optical: x right, y down, z ahead)
+    crop.min: [-1.5, -1.5, 0.3]     # [m] crop box in crop.frame (cloud, optical: x right, y down, z ahead)
     crop.max: [1.5, 1.5, 3.0]       # [m] an object on a floor or table 1-3 m away
+    crop.frame: cloud               # cloud | base: crop.* and plane.up in the arm base's frame (base_pose)
+    base_pose: [0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398]  # as arm_executor's
     voxel_size: 0.01                # [m]
     plane.distance: 0.015           # [m] RANSAC inlier distance to the support
     plane.iterations: 200           # RANSAC hypotheses

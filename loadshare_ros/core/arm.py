@@ -35,7 +35,7 @@ from scipy import ndimage
 from scipy.linalg.lapack import dposv
 from scipy.spatial import ConvexHull, QhullError
 
-from loadshare_ros.core.frames import frame_from_z, quat_to_matrix
+from loadshare_ros.core.frames import DEFAULT_BASE_POSE, frame_from_z, pose_matrix, quat_to_matrix
 from loadshare_ros.core.params import check_ranges, param
 from loadshare_ros.node_table import share_dir
 
@@ -86,16 +86,6 @@ PANDA_READY = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
 # "ready" pose (the grasp frame 0.31 m ahead, 0.51 m up) the open fingers hang into an object
 # whose near corner stands 0.30 m from the base, as a cell that faces the object places it.
 HOME_RAISED = (0.0, -0.85, 0.0, -1.45, 0.0, 0.85, 0.785398)
-# The simulated scenes (sim/scenes.py): the Kinect at (0, -1.45, 1.15) m in the world looking at
-# (0, 0, 0.2), the object near the world origin, the human on its -x side in three scenes; the
-# pre-planner's candidates lie on the faces the camera sees (front and top). The arm base stands
-# on the floor at world (0.50, -0.55, 0), in front of the object on the side away from the human,
-# its y axis towards the object (yaw 42.3 deg) so that the home configuration (hand in front of
-# the base, along +x) is beside the object, not over it. Expressed in camera_depth_optical_frame.
-# From here the selected grasp is the best one for the box and table_pose1; no single base reaches
-# the best grasps of every scene, so each recording carries its cell's base pose beside it
-# (bags/<bag>.params.yaml: table_pose2 from the table's other end, the chair from a pedestal).
-DEFAULT_BASE_POSE = (0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398)
 
 
 class ArmError(ValueError):
@@ -160,16 +150,16 @@ class ArmConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self)
-        pose = np.asarray(self.base_pose, dtype=float)
-        if pose.shape != (7,) or not np.all(np.isfinite(pose)) or np.linalg.norm(pose[3:]) < 1e-9:
-            raise ValueError("base_pose must be 7 finite numbers x y z qx qy qz qw with a non-zero "
-                             f"quaternion, got {list(self.base_pose)}")
+        try:
+            pose_matrix(self.base_pose)
+        except ValueError as exc:
+            raise ValueError(f"base_pose: {exc}") from None
         if len(self.home) != len(ARM_JOINTS) or not np.all(np.isfinite(self.home)):
             raise ValueError(f"home must hold {len(ARM_JOINTS)} finite joint angles")
 
     def base_transform(self) -> np.ndarray:
         """(4, 4) pose of the arm base in the cloud frame."""
-        return transform(np.asarray(self.base_pose[:3]), quat_to_matrix(self.base_pose[3:]))
+        return pose_matrix(self.base_pose)
 
 
 def transform(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:

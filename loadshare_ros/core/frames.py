@@ -5,6 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 
+# The default pose of the arm base (panda_link0) in the cloud frame, shared by cloud_filter
+# (crop.frame base) and arm_executor, x y z [m] qx qy qz qw.
+# The simulated scenes (sim/scenes.py): the Kinect at (0, -1.45, 1.15) m in the world looking at
+# (0, 0, 0.2), the object near the world origin, the human on its -x side in three scenes; the
+# pre-planner's candidates lie on the faces the camera sees (front and top). The arm base stands
+# on the floor at world (0.50, -0.55, 0), in front of the object on the side away from the human,
+# its y axis towards the object (yaw 42.3 deg) so that the home configuration (hand in front of
+# the base, along +x) is beside the object, not over it. Expressed in camera_depth_optical_frame.
+# From here the selected grasp is the best one for the box and table_pose1; no single base reaches
+# the best grasps of every scene, so each recording carries its cell's base pose beside it
+# (bags/<bag>.params.yaml: table_pose2 from the table's other end, the chair from a pedestal).
+DEFAULT_BASE_POSE = (0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398)
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices: ``skew(v) @ u == cross(v, u)``.
@@ -113,3 +126,18 @@ def pca_plane(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = pts - centre[:, None]
     _, vecs = np.linalg.eigh(d @ d.T)
     return centre, vecs[:, 0]
+
+
+def pose_matrix(pose) -> np.ndarray:
+    """(4, 4) transform of a pose given as x y z [m] qx qy qz qw (a ROS parameter's order).
+
+    Raises:
+        ValueError: not 7 finite numbers, or a zero quaternion.
+    """
+    values = np.asarray(pose, dtype=float)
+    if values.shape != (7,) or not np.all(np.isfinite(values)) or np.linalg.norm(values[3:]) < 1e-9:
+        raise ValueError(f"a pose is 7 finite numbers x y z qx qy qz qw with a non-zero quaternion, "
+                         f"got {list(pose)}")
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = quat_to_matrix(values[3:]), values[:3]
+    return out

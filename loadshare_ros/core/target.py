@@ -35,7 +35,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from loadshare_ros.core import _target
-from loadshare_ros.core.frames import frame_from_z, pca_plane
+from loadshare_ros.core.frames import DEFAULT_BASE_POSE, frame_from_z, pca_plane, pose_matrix
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
@@ -43,6 +43,7 @@ PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC sco
 # costs more than the kd-tree, and few points have that many within the clustering tolerance
 MAX_GRAPH_NEIGHBOURS = 32
 STACK_FACE_TILT = 20.0  # [deg] a face an object stands on: its normals this close to the support's
+CROP_FRAMES = ("cloud", "base")
 DEPTH_STEPS = 1.5  # depth steps that must fit in cluster.tolerance (see depth_compressed)
 BENEATH_SHARE = 0.9  # a cluster with this share of its points under the target's footprint joins it
 
@@ -65,18 +66,24 @@ class TargetError(ValueError):
 class CloudFilterConfig:
     """Parameters of the filter chain (``cloud_filter`` node, ``config/loadshare.yaml``)."""
 
-    crop_min: tuple = param((-1.5, -1.5, 0.3), "crop.min", "crop box lower corner in the cloud "
-                            "frame (camera optical: x right, y down, z forward) [m]", -100.0, 100.0)
-    crop_max: tuple = param((1.5, 1.5, 3.0), "crop.max", "crop box upper corner in the cloud frame "
-                            "[m]", -100.0, 100.0)
+    crop_min: tuple = param((-1.5, -1.5, 0.3), "crop.min", "crop box lower corner in crop.frame "
+                            "(cloud: camera optical, x right, y down, z forward) [m]", -100.0, 100.0)
+    crop_max: tuple = param((1.5, 1.5, 3.0), "crop.max", "crop box upper corner in crop.frame [m]",
+                            -100.0, 100.0)
+    crop_frame: str = param("cloud", "crop.frame", "frame of crop.min, crop.max and plane.up: "
+                            "'cloud' (the camera's optical frame) or 'base' (the arm base, placed by "
+                            "base_pose: one calibration for the cell)", choices=CROP_FRAMES)
+    base_pose: tuple = param(DEFAULT_BASE_POSE, "base_pose", "pose of the arm base (panda_link0) in "
+                             "the cloud frame, x y z [m] qx qy qz qw, as arm_executor's; used with "
+                             "crop.frame base")
     voxel_size: float = param(0.01, "voxel_size", "voxel grid edge [m]", 1e-3, 0.5)
     plane_distance: float = param(0.015, "plane.distance", "RANSAC inlier distance to the support "
                                   "plane [m]", 1e-4, 0.5)
     plane_iterations: int = param(200, "plane.iterations", "RANSAC hypotheses", 1, 100000)
-    plane_up: tuple = param((0.0, -0.866, -0.5), "plane.up", "expected up direction in the cloud "
-                            "frame (optical frame of a camera pitched 30 deg down: (0, -cos 30, "
-                            "-sin 30)); only planes within plane.max_angle of it can be the support",
-                            -1.0, 1.0)
+    plane_up: tuple = param((0.0, -0.866, -0.5), "plane.up", "expected up direction in crop.frame "
+                            "(the optical frame of a camera pitched 30 deg down: (0, -cos 30, "
+                            "-sin 30); the base frame: (0, 0, 1)); only planes within "
+                            "plane.max_angle of it can be the support", -1.0, 1.0)
     plane_max_angle: float = param(45.0, "plane.max_angle", "largest angle between the support "
                                    "normal and plane.up [deg]: 45 takes floors and tables seen from "
                                    "a camera pitched 0-75 deg down, not walls; 90 accepts any plane",
@@ -115,6 +122,10 @@ class CloudFilterConfig:
                              "every axis")
         if np.linalg.norm(self.plane_up) < 1e-6:
             raise ValueError("plane.up must be a non-zero direction")
+        try:
+            pose_matrix(self.base_pose)
+        except ValueError as exc:
+            raise ValueError(f"base_pose: {exc}") from None
         if self.cluster_tolerance <= self.voxel_size:
             raise ValueError(f"cluster.tolerance {self.cluster_tolerance} must exceed voxel_size "
                              f"{self.voxel_size}, or neighbouring voxels never connect")
@@ -153,6 +164,14 @@ def columns(xyz: np.ndarray) -> list[np.ndarray]:
     faster than on the interleaved layout of a PointCloud2).
     """
     return [np.ascontiguousarray(xyz[..., axis], dtype=np.float32).reshape(-1) for axis in range(3)]
+
+
+def in_frame(cols: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
+    """The columns of the points in a frame whose (4, 4) ``pose`` in the cloud frame is given:
+    R^T (p - t), float32."""
+    rot, t = pose[:3, :3].astype(np.float32), pose[:3, 3].astype(np.float32)
+    shifted = [col - o for col, o in zip(cols, t)]
+    return [sum(rot[k, j] * shifted[k] for k in range(3)) for j in range(3)]
 
 
 def in_box(cols: list[np.ndarray], lo, hi) -> np.ndarray:
@@ -660,7 +679,15 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
         timings[stage] = 1000.0 * (clock[-1] - clock[-2])
 
     cols = columns(xyz)
-    inside = in_box(cols, config.crop_min, config.crop_max)
+    up = np.asarray(config.plane_up, dtype=float)
+    if config.crop_frame == "base":
+        base = pose_matrix(config.base_pose)
+        up = base[:3, :3] @ up
+        inside = in_box(in_frame(cols, base), config.crop_min, config.crop_max)
+        top = [col.max(where=inside, initial=-np.inf) for col in cols]  # the grid's upper corner
+    else:
+        inside = in_box(cols, config.crop_min, config.crop_max)
+        top = config.crop_max
     counts["crop"] = int(np.count_nonzero(inside))
     lap("crop")
     if counts["crop"] < 3:
@@ -669,13 +696,13 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     rng = np.random.default_rng(seed)
     try:
         plane, _ = fit_plane(surface_sample(cols, inside, PLANE_SAMPLE, rng), config.plane_distance,
-                             config.plane_iterations, rng, config.plane_up, config.plane_max_angle)
+                             config.plane_iterations, rng, up, config.plane_max_angle)
     except ValueError as exc:
         raise TargetError("plane", f"no support plane: {exc}", counts, timings) from None
     height = heights(cols, plane)
     counts["plane_inliers"] = int(np.count_nonzero(inside & (np.abs(height) < config.plane_distance)))
     lap("plane")
-    grid = VoxelGrid.over(cols, inside, config.crop_max, config.voxel_size)
+    grid = VoxelGrid.over(cols, inside, top, config.voxel_size)
     # the support and what lies beneath it (seen past its edge) cannot be the target
     above, counts["band"], counts["voxel"] = voxels_above(cols, inside, height, plane, grid,
                                                           config.plane_distance)

@@ -804,3 +804,29 @@ def test_touching_takes_a_hand_resting_on_the_target_not_a_neighbour():
     joined = touching(points, labels, labels == 0, 0.05)
     assert np.all(joined[labels == 1]) and not np.any(joined[labels != 1])
     assert not touching(points, labels, labels == 0, 0.0).any()
+
+
+def test_crop_box_and_up_in_the_arm_base_frame_give_the_same_target():
+    """crop.frame base: one calibration (base_pose) instead of the camera-frame numbers. A box
+    seen by the default camera, the base where bags/box.params.yaml puts it: the base frame's
+    up (0, 0, 1) and a crop box around the work space in it give the camera-frame target."""
+    from loadshare_ros.core.frames import pose_matrix
+    from loadshare_ros.sim.scenes import make_scene
+    from loadshare_ros.sim.sequence import KINECT, simulate
+
+    cell = yaml.safe_load((ROOT / "bags" / "box.params.yaml").read_text())
+    base_pose = tuple(cell["/**/arm_executor"]["ros__parameters"]["base_pose"])
+    xyz = next(simulate(make_scene("box"), KINECT, 0, range(1))).xyz
+    camera = extract_target(xyz, CloudFilterConfig())
+    base = CloudFilterConfig(crop_frame="base", base_pose=base_pose, plane_up=(0.0, 0.0, 1.0),
+                             crop_min=(-2.0, -2.0, -0.2), crop_max=(2.0, 2.0, 1.5))
+    target = extract_target(xyz, base)
+    assert abs(len(target.points) - len(camera.points)) <= 0.02 * len(camera.points)
+    np.testing.assert_allclose(target.points.mean(axis=0), camera.points.mean(axis=0), atol=0.005)
+    # the crop is in the base frame: a box below the object's top keeps only the floor
+    pose = pose_matrix(base_pose)
+    top = (camera.points @ pose[:3, :3] - pose[:3, :3].T @ pose[:3, 3])[:, 2].max()
+    low = dataclasses.replace(base, crop_max=(2.0, 2.0, float(top) - 0.15))
+    assert len(extract_target(xyz, low).points) < 0.5 * len(camera.points)
+    with pytest.raises(ValueError, match="base_pose"):
+        CloudFilterConfig(crop_frame="base", base_pose=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
