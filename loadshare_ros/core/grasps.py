@@ -333,6 +333,8 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / 0.02).astype(np.int64)
             deepest = _attached_depth(slot, depth[band], 2 * d)
             filled = np.sort(deepest[deepest > 0])
+            if not len(filled):  # nothing behind the border is attached to the face
+                continue
             thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
             fill = np.count_nonzero(deepest > 0) / len(deepest)
             if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:

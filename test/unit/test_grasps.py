@@ -287,3 +287,30 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
     narrow = plan_grasps(target.points, support(target), dataclasses.replace(
         configs.preplanner, gripper_max_clearance=CONFIG.gripper_clearance))
     assert len(narrow) < len(result), "the wider openings add candidates"
+
+
+def test_attached_depth_stops_at_the_first_gap_and_skips_detached_slots():
+    from loadshare_ros.core.grasps import _attached_depth
+
+    slot = np.array([0, 0, 0, 0, 1, 1, 3])
+    depth = np.array([0.006, 0.012, 0.30, 0.31, 0.25, 0.26, 0.004])
+    # slot 0: the rim (6-12 mm), then the far wall across a gap; slot 1 starts beyond the gap
+    # (nothing attached); slot 2 is empty; slot 3 one point
+    np.testing.assert_allclose(_attached_depth(slot, depth, 0.02), [0.012, 0.0, 0.0, 0.004])
+    np.testing.assert_allclose(_attached_depth(slot[4:6], depth[4:6], 0.02), [0.0, 0.0])
+
+
+def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
+    """Points behind a face's border, but none within a gap of the face (a wall seen across an
+    open crate, nothing of the rim): no edge, and no failure."""
+    from loadshare_ros.core.faces import Face
+    from loadshare_ros.core.grasps import _edge_faces
+
+    rng = np.random.default_rng(0)
+    face_pts = np.column_stack([rng.uniform(-0.15, 0.15, (900, 2)), np.zeros(900)])
+    behind = np.column_stack([rng.uniform(-0.15, 0.15, 200), np.full(200, 0.15),
+                              -rng.uniform(0.10, 0.20, 200)])  # at the +y border, 10-20 cm deep
+    pts = np.vstack([face_pts, behind]).T
+    face = Face(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.eye(3)[:2], np.array([0.3, 0.3]), 1.0, 0.001,
+                np.arange(900))
+    assert _edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG) == []
