@@ -61,7 +61,10 @@ def test_population_perception_and_ranking_hold_their_measured_rates(verdicts):
 
 
 def test_population_decisions_hold_their_measured_rate(verdicts):
-    assert share(verdicts, lambda d, dec, v: dec.selected is not None) >= 0.5
+    # this release: 17 of the 20 decided, 11 of them within 10% of the best candidate's cost
+    assert share(verdicts, lambda d, dec, v: dec.selected is not None) >= 0.8
+    assert share(verdicts, lambda d, dec, v: dec.selected is not None
+                 and ("executor", "selected_off") not in v.failures) >= 0.5
 
 
 def test_surface_distance_of_a_box_and_a_cylinder():
