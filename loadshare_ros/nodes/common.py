@@ -4,6 +4,7 @@ diagnostics and the main entry point."""
 from __future__ import annotations
 
 import sys
+import traceback
 from collections.abc import Callable
 from typing import Any
 
@@ -91,6 +92,29 @@ class LoadshareNode(Node):
         self.diagnostics = Diagnostics(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+    def create_subscription(self, msg_type, topic: str, callback: Callable, qos_profile, **kwargs):
+        """rclpy's, with the callback guarded (``guarded``)."""
+        return super().create_subscription(msg_type, topic, self.guarded(callback, topic), qos_profile,
+                                           **kwargs)
+
+    def guarded(self, callback: Callable, what: str) -> Callable:
+        """``callback``, with any exception it lets through reported as a bug.
+
+        The nodes turn bad input into diagnostics themselves; an exception that reaches here is
+        a fault of the code. It is logged with its traceback and reported as an ERROR
+        diagnostic (counted as ``bugs``), and the node stays up for the next message.
+        """
+        def run_guarded(*args):
+            try:
+                return callback(*args)
+            except Exception as exc:  # the point: no exception ends the node
+                self.get_logger().error(f"bug while handling {what}: {exc!r}\n{traceback.format_exc()}")
+                self.diagnostics.count("bugs")
+                self.diagnostics.report(ERROR, f"bug while handling {what}: {type(exc).__name__}: {exc} "
+                                        "(traceback in the log)")
+                return None
+        return run_guarded
+
     def _build(self, changes: dict[str, Any]) -> Any:
         values = {}
         for spec in self._specs.values():
@@ -109,7 +133,7 @@ class LoadshareNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         self.config = config
         self.get_logger().info(f"parameters changed: {changes}")
-        self.on_config(config)
+        self.guarded(self.on_config, "a parameter change")(config)
         return SetParametersResult(successful=True)
 
     def on_config(self, config: Any) -> None:
