@@ -162,6 +162,21 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     np.testing.assert_allclose(r @ tau, own[3:], atol=1e-9)
 
 
+def test_base_pose_is_published_as_tf_in_the_inputs_frame(harness):
+    from tf2_msgs.msg import TFMessage
+
+    h = harness
+    tf = []
+    h.node.create_subscription(TFMessage, "/tf_static", tf.append, LATCHED_QOS)
+    h.send_plane()
+    assert spin_until(h.node, lambda: tf, 20)
+    (t,) = tf[-1].transforms
+    assert t.header.frame_id == FRAME and t.child_frame_id == "panda_link0"
+    got = [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z,
+           t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w]
+    np.testing.assert_allclose(got, BASE_POSE, atol=1e-9)
+
+
 def test_the_motion_starts_from_the_published_joint_state(harness):
     h = harness
     q0 = np.array(HOME_RAISED) + np.array([0.3, 0.1, -0.2, 0.2, 0.1, -0.1, 0.2])
