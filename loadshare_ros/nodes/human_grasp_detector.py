@@ -79,9 +79,9 @@ class HumanGraspDetector(LoadshareNode):
     def _forget(self) -> None:
         self._state = DetectorState()
         self._last = None
-        self._stamps.clear()
 
     def _reset(self, request, response):
+        self._stamps.clear()
         self._forget()
         response.success, response.message = True, "forgot the object reference, CoG and grasp"
         self.diagnostics.report(OK, "reset: waiting for the object to be still")
@@ -109,7 +109,6 @@ class HumanGraspDetector(LoadshareNode):
             self.diagnostics.report(WARN, f"target_cloud stamp jumped back {jump:.1f} s (a looped bag or "
                                     "a restarted camera): the object reference is forgotten")
             self._forget()
-            self._stamps.jumped_back(header.stamp)
         if self._last is not None and header.frame_id != self._last[0]:
             self.diagnostics.report(WARN, f"target_cloud frame_id changed from {self._last[0]!r} to "
                                     f"{header.frame_id!r}: the object reference is forgotten")

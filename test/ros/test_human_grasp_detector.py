@@ -70,11 +70,19 @@ class Harness:
         n = len(self.diagnostics)
         return lambda: any(s.level == level and text in s.message for s in self.diagnostics[n:])
 
+    def clouds(self) -> int:
+        """How many clouds the detector has counted, by its latest diagnostic."""
+        for status in reversed(self.diagnostics):
+            for kv in status.values:
+                if kv.key == "count.clouds":
+                    return int(kv.value)
+        return 0
+
     def send(self, msg: PointCloud2, wait_for=None, what: str = "") -> None:
-        """Publish one cloud and spin until its diagnostic (or ``wait_for()``) arrives; best effort
-        may lose a message right after discovery, so it is sent again after a while."""
-        n = len(self.diagnostics)
-        arrived = wait_for or (lambda: len(self.diagnostics) > n)
+        """Publish one cloud and spin until the detector counted it (or ``wait_for()``); best
+        effort may lose a message right after discovery, so it is sent again after a while."""
+        n = self.clouds()
+        arrived = wait_for or (lambda: self.clouds() > n)
         for _ in range(5):
             self.cloud_pub.publish(msg)
             if spin_until(self.node, arrived, timeout=2.0):
