@@ -263,14 +263,17 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
             local_obstacles = (to_face @ rot).T @ obstacles
             # The narrowest opening that is free: the fingers open wider where the faces they
             # close on are noisier than the clearance (a crate's wall seen from 2 m).
-            opening = np.zeros(n)
-            reasons = []  # per clearance tried; the first one's count the rejections
-            for clearance in _clearances(c, width):
-                reasons.append(_collisions(rot, face.centre, offsets, width + 2 * clearance, local_obstacles,
-                                           s_point, s_normal, human, c, margin))
-                opening[(opening == 0) & (reasons[-1] == 0)] = width + 2 * clearance
+            opening, pending, first = np.zeros(n), np.arange(n), None
+            for clearance in _clearances(c, width):  # each wider one for the candidates still hit
+                reason = _collisions(rot, face.centre, offsets[pending], width + 2 * clearance,
+                                     local_obstacles, s_point, s_normal, human, c, margin)
+                first = reason if first is None else first  # the rejections counted are the first's
+                opening[pending[reason == 0]] = width + 2 * clearance
+                pending = pending[reason != 0]
+                if not len(pending):
+                    break
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
-                rejected_cands[name] += int(np.count_nonzero((reasons[0] == k) & (opening == 0)))
+                rejected_cands[name] += int(np.count_nonzero((first == k) & (opening == 0)))
             ok = opening > 0
             out_pos.append(positions[ok])
             out_rot.append(np.repeat(rot[None], np.count_nonzero(ok), axis=0))
