@@ -69,6 +69,7 @@ from loadshare_ros.nodes.conversions import (
     pose_from_arrays,
     pose_to_arrays,
     replans,
+    stamp_ns,
     wrench_from_arrays,
 )
 
@@ -112,7 +113,7 @@ class ArmExecutor(LoadshareNode):
         def callback(msg) -> None:
             if msg.header.frame_id and msg.header.frame_id != self._tf_frame:
                 self._publish_base(msg.header.frame_id)
-            if topic == "support_plane" and self._stamps.jumped_back(msg.header.stamp):
+            if topic == "support_plane" and self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
                 self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot the inputs "
                              "and the selected grasp")
             if not replans(topic, self._inputs.get(topic), msg):

@@ -58,10 +58,9 @@ class StampClock:
     def __init__(self) -> None:
         self.newest: int | None = None  # [ns]
 
-    def jumped_back(self, stamp) -> float:
-        """How far [s] ``stamp`` (builtin_interfaces/Time) lies behind the newest stamp, when that
-        is more than ``STAMP_JUMP`` (it becomes the newest); 0.0 otherwise."""
-        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+    def jumped_back(self, ns: int) -> float:
+        """How far [s] the stamp ``ns`` (``conversions.stamp_ns``) lies behind the newest stamp,
+        when that is more than ``STAMP_JUMP`` (it becomes the newest); 0.0 otherwise."""
         behind = 0.0 if self.newest is None else (self.newest - ns) / 1e9
         if self.newest is None or ns > self.newest or behind > STAMP_JUMP:
             self.newest = ns

@@ -36,6 +36,7 @@ from loadshare_ros.nodes.conversions import (
     pose_array_from_arrays,
     pose_to_arrays,
     replans,
+    stamp_ns,
 )
 
 FACE_COLOUR = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.9)
@@ -77,7 +78,7 @@ class EgaPreplanner(LoadshareNode):
         self.replan()
 
     def _on_plane(self, msg: PoseStamped) -> None:
-        if self._stamps.jumped_back(msg.header.stamp):
+        if self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
             self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot all inputs")
         if not replans("support_plane", self._plane_msg, msg):
             return

@@ -103,7 +103,7 @@ class HumanGraspDetector(LoadshareNode):
     def _on_cloud(self, msg: PointCloud2) -> None:
         start = time.perf_counter()
         header, stamp = msg.header, stamp_ns(msg.header.stamp)
-        jump = self._stamps.jumped_back(header.stamp)
+        jump = self._stamps.jumped_back(stamp)
         if jump:
             self.diagnostics.count("stamp_jumps")
             self.diagnostics.report(WARN, f"target_cloud stamp jumped back {jump:.1f} s (a looped bag or "

@@ -76,7 +76,7 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            if topic == "support_plane" and self._stamps.jumped_back(msg.header.stamp):
+            if topic == "support_plane" and self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
                 self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot all inputs")
             task_plane = topic == "support_plane" and self._remember(msg)
             if not (replans(topic, self._inputs.get(topic), msg) or task_plane):
@@ -176,22 +176,23 @@ class QpPostPlanner(LoadshareNode):
                          axes: np.ndarray | None) -> None:
         if ranking is None:  # nothing to rank: an empty ranking replaces the old one
             order, details = np.zeros(0, dtype=int), np.zeros((0, len(DETAIL_COLUMNS)))
-            robot = np.zeros((0, 6))
+            wrenches = np.zeros((0, 2, 6))
         else:
             order = ranking.order
             details = np.column_stack([ranking.costs[order], ranking.robot_share[order],
                                        ranking.internal_force[order], order])
-            robot = ranking.wrenches[order, -1] @ np.kron(np.eye(2), axes.T)  # object -> header frame
+            # (R, agents, 6): every agent's optimum per ranked grasp, object -> header frame
+            wrenches = ranking.wrenches[order] @ np.kron(np.eye(2), axes.T)
         opening = self._openings(self._inputs["grasp_candidates"])[order]
-        table = np.column_stack([cand_pos[order], cand_quat[order], details[:, :3], opening, robot, order])
+        table = np.column_stack([cand_pos[order], cand_quat[order], details[:, :3], opening,
+                                 wrenches[:, -1], order])
         self._pub_ranking.publish(cloud_from_buffer(header, table_buffer(RANKING_FIELDS, table)))
         self._pub_ranked.publish(pose_array_from_arrays(header, cand_pos[order], cand_quat[order]))
         self._pub_costs.publish(float_array(details[:, 0], ("rank",)))
         self._pub_details.publish(float_array(details, ("rank", ",".join(DETAIL_COLUMNS))))
         if not len(order):
             return
-        best = ranking.wrenches[order[0]] @ np.kron(np.eye(2), axes.T)  # object -> header frame
-        for pub, wrench in ((self._pub_human, best[0]), (self._pub_robot, best[-1])):
+        for pub, wrench in ((self._pub_human, wrenches[0, 0]), (self._pub_robot, wrenches[0, -1])):
             pub.publish(WrenchStamped(header=header, wrench=wrench_from_arrays(wrench[:3], wrench[3:])))
 
     def _report(self, ranking: Ranking, elapsed_ms: float) -> None:
