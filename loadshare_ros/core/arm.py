@@ -150,10 +150,7 @@ class ArmConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self)
-        try:
-            pose_matrix(self.base_pose)
-        except ValueError as exc:
-            raise ValueError(f"base_pose: {exc}") from None
+        pose_matrix(self.base_pose, "base_pose")
         if len(self.home) != len(ARM_JOINTS) or not np.all(np.isfinite(self.home)):
             raise ValueError(f"home must hold {len(ARM_JOINTS)} finite joint angles")
 

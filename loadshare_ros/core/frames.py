@@ -128,16 +128,16 @@ def pca_plane(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return centre, vecs[:, 0]
 
 
-def pose_matrix(pose) -> np.ndarray:
+def pose_matrix(pose, name: str = "a pose") -> np.ndarray:
     """(4, 4) transform of a pose given as x y z [m] qx qy qz qw (a ROS parameter's order).
 
     Raises:
-        ValueError: not 7 finite numbers, or a zero quaternion.
+        ValueError: not 7 finite numbers, or a zero quaternion (the message names ``name``).
     """
     values = np.asarray(pose, dtype=float)
     if values.shape != (7,) or not np.all(np.isfinite(values)) or np.linalg.norm(values[3:]) < 1e-9:
-        raise ValueError(f"a pose is 7 finite numbers x y z qx qy qz qw with a non-zero quaternion, "
-                         f"got {list(pose)}")
+        raise ValueError(f"{name} must be 7 finite numbers x y z qx qy qz qw with a non-zero "
+                         f"quaternion, got {list(pose)}")
     out = np.eye(4)
     out[:3, :3], out[:3, 3] = quat_to_matrix(values[3:]), values[:3]
     return out

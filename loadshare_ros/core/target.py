@@ -122,10 +122,7 @@ class CloudFilterConfig:
                              "every axis")
         if np.linalg.norm(self.plane_up) < 1e-6:
             raise ValueError("plane.up must be a non-zero direction")
-        try:
-            pose_matrix(self.base_pose)
-        except ValueError as exc:
-            raise ValueError(f"base_pose: {exc}") from None
+        pose_matrix(self.base_pose, "base_pose")
         if self.cluster_tolerance <= self.voxel_size:
             raise ValueError(f"cluster.tolerance {self.cluster_tolerance} must exceed voxel_size "
                              f"{self.voxel_size}, or neighbouring voxels never connect")
