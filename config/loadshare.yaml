@@ -34,6 +34,7 @@
     # arm base (panda_link0) in the cloud frame, x y z qx qy qz qw: on the floor in front of the
     # simulated scenes' objects (world (0.50, -0.55, 0), see core/arm.py); set it for your cell
     base_pose: [0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398]
+    base_frame: ""                  # e.g. panda_link0: the base's pose from /tf_static instead
     lift_height: 0.05               # [m] up the support normal
     pregrasp_distance: 0.15         # [m] back along the approach (fingers reach 0.126 m)
     ik.max_iterations: 60           # per seed
@@ -76,6 +77,7 @@
     crop.max: [1.5, 1.5, 3.0]       # [m] an object on a floor or table 1-3 m away
     crop.frame: cloud               # cloud | base: crop.* and plane.up in the arm base's frame (base_pose)
     base_pose: [0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398]  # as arm_executor's
+    base_frame: ""                  # as arm_executor's
     voxel_size: 0.01                # [m]
     plane.distance: 0.015           # [m] RANSAC inlier distance to the support
     plane.iterations: 200           # RANSAC hypotheses

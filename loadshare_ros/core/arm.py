@@ -35,7 +35,13 @@ from scipy import ndimage
 from scipy.linalg.lapack import dposv
 from scipy.spatial import ConvexHull, QhullError
 
-from loadshare_ros.core.frames import DEFAULT_BASE_POSE, frame_from_z, pose_matrix, quat_to_matrix
+from loadshare_ros.core.frames import (
+    base_frame_param,
+    base_pose_param,
+    frame_from_z,
+    pose_matrix,
+    quat_to_matrix,
+)
 from loadshare_ros.core.params import check_ranges, param
 from loadshare_ros.node_table import share_dir
 
@@ -113,9 +119,8 @@ def reason_counts(rejections: list[tuple[int, str, str]]) -> dict[str, int]:
 class ArmConfig:
     """Parameters of the arm executor (``arm_executor`` node, ``config/loadshare.yaml``)."""
 
-    base_pose: tuple = param(DEFAULT_BASE_POSE, "base_pose",
-                             "pose of the arm base (panda_link0) in the cloud frame: x y z [m] "
-                             "qx qy qz qw")
+    base_pose: tuple = base_pose_param()
+    base_frame: str = base_frame_param()
     lift_height: float = param(0.05, "lift_height", "lift up the support normal after grasping "
                                "[m]", 0.0, 0.5)
     pregrasp_distance: float = param(0.15, "pregrasp_distance", "pre-grasp stand-off back along "

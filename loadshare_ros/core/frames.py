@@ -1,9 +1,11 @@
 """Rotations and frames: quaternions (x, y, z, w as in ROS) and skew matrices, batched; the
-plane of a set of points."""
+plane of a set of points; a tree of static transforms (what ``/tf_static`` carries)."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from loadshare_ros.core.params import param
 
 # The default pose of the arm base (panda_link0) in the cloud frame, shared by cloud_filter
 # (crop.frame base) and arm_executor, x y z [m] qx qy qz qw.
@@ -17,6 +19,19 @@ import numpy as np
 # the best grasps of every scene, so each recording carries its cell's base pose beside it
 # (bags/<bag>.params.yaml: table_pose2 from the table's other end, the chair from a pedestal).
 DEFAULT_BASE_POSE = (0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398)
+
+
+def base_pose_param():
+    """The ``base_pose`` field of the configs that place the arm base (one calibration)."""
+    return param(DEFAULT_BASE_POSE, "base_pose", "pose of the arm base (panda_link0) in the cloud "
+                 "frame: x y z [m] qx qy qz qw; used while base_frame is empty")
+
+
+def base_frame_param():
+    """The ``base_frame`` field: the arm base's pose read from /tf_static instead."""
+    return param("", "base_frame", "the arm base's frame in /tf_static (e.g. panda_link0): when "
+                 "set, its pose in the cloud frame is looked up there and base_pose is not used; "
+                 "empty: base_pose")
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -141,3 +156,60 @@ def pose_matrix(pose, name: str = "a pose") -> np.ndarray:
     out = np.eye(4)
     out[:3, :3], out[:3, 3] = quat_to_matrix(values[3:]), values[:3]
     return out
+
+
+def pose_tuple(matrix: np.ndarray) -> tuple[float, ...]:
+    """A (4, 4) transform as x y z [m] qx qy qz qw, the inverse of ``pose_matrix``."""
+    return tuple(float(v) for v in np.concatenate([matrix[:3, 3], matrix_to_quat(matrix[:3, :3])]))
+
+
+class TransformTree:
+    """Static transforms, one per child frame, as ``/tf_static`` carries them.
+
+    ``set(parent, child, matrix)`` stores the pose of ``child`` in ``parent``
+    (``p_parent = matrix @ p_child``); ``lookup(frame, target)`` composes the edges through the
+    two frames' common root. Frame names are compared without a leading slash, as tf2 does.
+    """
+
+    def __init__(self) -> None:
+        self._edges: dict[str, tuple[str, np.ndarray]] = {}
+
+    def set(self, parent: str, child: str, matrix: np.ndarray) -> None:
+        """Store (or replace) ``child``'s pose in ``parent``.
+
+        Raises:
+            ValueError: an empty frame name, a non-finite transform, or an edge that would
+                close a loop (the tree keeps its edges).
+        """
+        parent, child = parent.lstrip("/"), child.lstrip("/")
+        if not parent or not child:
+            raise ValueError(f"a transform needs two frame names, got {parent!r} -> {child!r}")
+        matrix = np.asarray(matrix, dtype=float)
+        if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+            raise ValueError(f"the transform {parent} -> {child} is not a finite (4, 4) matrix")
+        if child in self._chain(parent):
+            raise ValueError(f"{parent} -> {child} would close a loop in the tree")
+        self._edges[child] = (parent, matrix)
+
+    def lookup(self, frame: str, target: str) -> np.ndarray | None:
+        """(4, 4) pose of ``target`` in ``frame``; None when the two are not connected."""
+        root_a, a = self._root(frame.lstrip("/"))
+        root_b, b = self._root(target.lstrip("/"))
+        if root_a != root_b:
+            return None
+        return np.linalg.solve(a, b)
+
+    def _chain(self, frame: str) -> list[str]:
+        """``frame`` and its ancestors up to the root."""
+        chain = [frame]
+        while chain[-1] in self._edges:
+            chain.append(self._edges[chain[-1]][0])
+        return chain
+
+    def _root(self, frame: str) -> tuple[str, np.ndarray]:
+        """The root above ``frame`` and ``frame``'s pose in it."""
+        pose = np.eye(4)
+        while frame in self._edges:
+            frame, edge = self._edges[frame]
+            pose = edge @ pose
+        return frame, pose

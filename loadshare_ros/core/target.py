@@ -35,7 +35,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from loadshare_ros.core import _target
-from loadshare_ros.core.frames import DEFAULT_BASE_POSE, frame_from_z, pca_plane, pose_matrix
+from loadshare_ros.core.frames import base_frame_param, base_pose_param, frame_from_z, pca_plane, pose_matrix
 from loadshare_ros.core.params import check_ranges, param
 
 PLANE_SAMPLE = 4096  # cropped points the support plane is fitted to: RANSAC scores on 512 of them
@@ -72,10 +72,9 @@ class CloudFilterConfig:
                             -100.0, 100.0)
     crop_frame: str = param("cloud", "crop.frame", "frame of crop.min, crop.max and plane.up: "
                             "'cloud' (the camera's optical frame) or 'base' (the arm base, placed by "
-                            "base_pose: one calibration for the cell)", choices=CROP_FRAMES)
-    base_pose: tuple = param(DEFAULT_BASE_POSE, "base_pose", "pose of the arm base (panda_link0) in "
-                             "the cloud frame, x y z [m] qx qy qz qw, as arm_executor's; used with "
-                             "crop.frame base")
+                            "base_frame or base_pose: one calibration for the cell)", choices=CROP_FRAMES)
+    base_pose: tuple = base_pose_param()
+    base_frame: str = base_frame_param()
     voxel_size: float = param(0.01, "voxel_size", "voxel grid edge [m]", 1e-3, 0.5)
     plane_distance: float = param(0.015, "plane.distance", "RANSAC inlier distance to the support "
                                   "plane [m]", 1e-4, 0.5)

@@ -16,8 +16,9 @@ joints only, header stamp zero: "start now" to joint_trajectory_controller); han
 lift; stamp zero); expected_wrench (frame_id ``grasp_frame``, stamp of ranked_grasps: the
 selected grasp's own optimal wrench, from its row of ranking, or robot_wrench when grasp #0 is
 selected, expressed at the grasp frame); /diagnostics with the rejections by reason. Nothing
-feasible: no output, an ERROR naming the reasons. ``base_pose`` is published as TF on
-``/tf_static`` (panda_link0 in the frame of the first input, again when it changes). The
+feasible: no output, an ERROR naming the reasons. The base stands at ``base_pose``, published
+as TF on ``/tf_static`` (panda_link0 in the frame of the first input, again when it changes);
+with ``base_frame`` set it is instead looked up in ``/tf_static`` and nothing is published. The
 support plane, republished with every cloud, triggers a replan only when it moved 1 cm (2 deg)
 from the one planned with.
 ``~/reset`` forgets every input and the selection, as does a support plane stamped more than
@@ -30,8 +31,9 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseArray, PoseStamped, TransformStamped, WrenchStamped
+from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
@@ -70,8 +72,10 @@ from loadshare_ros.nodes.conversions import (
     pose_to_arrays,
     replans,
     stamp_ns,
+    transform_from_pose,
     wrench_from_arrays,
 )
+from loadshare_ros.nodes.static_transforms import TF_STATIC_TOPIC, StaticTransforms, waiting_message
 
 INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_cloud": PointCloud2,
           "robot_wrench": WrenchStamped, "ranking": PointCloud2}
@@ -91,8 +95,9 @@ class ArmExecutor(LoadshareNode):
         self._pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", LATCHED_QOS)
         self._pub_hand = self.create_publisher(JointTrajectory, "hand_trajectory", LATCHED_QOS)
         self._pub_wrench = self.create_publisher(WrenchStamped, "expected_wrench", LATCHED_QOS)
-        self._pub_tf = self.create_publisher(TFMessage, "/tf_static", LATCHED_QOS)
+        self._pub_tf = self.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
         self._tf_frame = ""  # the cloud frame the base's transform was published in
+        self._transforms = StaticTransforms(self, self._on_transforms)
         for topic, msg_type in INPUTS.items():
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         # best effort matches a driver's reliable or best-effort joint states alike
@@ -111,7 +116,7 @@ class ArmExecutor(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            if msg.header.frame_id and msg.header.frame_id != self._tf_frame:
+            if msg.header.frame_id and msg.header.frame_id != self._tf_frame and not self.config.base_frame:
                 self._publish_base(msg.header.frame_id)
             if topic == "support_plane" and self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
                 self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot the inputs "
@@ -127,19 +132,19 @@ class ArmExecutor(LoadshareNode):
 
     def on_config(self, config: ArmConfig) -> None:
         self._arm = ArmModel(config)
-        if self._tf_frame:
+        if self._tf_frame and not config.base_frame:
             self._publish_base(self._tf_frame)
         self.replan()
 
+    def _on_transforms(self) -> None:
+        if self.config.base_frame:
+            self.replan()
+
     def _publish_base(self, frame: str) -> None:
-        """base_pose as TF: panda_link0 in the cloud frame, on /tf_static (RViz, other stacks)."""
-        pose = np.asarray(self.config.base_pose, dtype=float)
-        t = TransformStamped(child_frame_id=BASE_FRAME)
-        t.header.frame_id, t.header.stamp = frame, self.get_clock().now().to_msg()
-        t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = pose[:3]
-        q = pose[3:] / np.linalg.norm(pose[3:])
-        r = t.transform.rotation
-        r.x, r.y, r.z, r.w = q
+        """base_pose as TF: panda_link0 in the cloud frame, on /tf_static (RViz, other stacks).
+        Not while base_frame is set: the base's transform then comes from the cell's TF tree."""
+        header = Header(frame_id=frame, stamp=self.get_clock().now().to_msg())
+        t = transform_from_pose(header, BASE_FRAME, self.config.base_pose)
         self._pub_tf.publish(TFMessage(transforms=[t]))
         self._tf_frame = frame
 
@@ -159,6 +164,11 @@ class ArmExecutor(LoadshareNode):
         if ranked is None or plane is None:
             return
         self._plan = None
+        config = self._transforms.base_config(self.config, ranked.header.frame_id)
+        if config is None:
+            self.diagnostics.report(WARN, waiting_message(self.config, ranked.header.frame_id))
+            return
+        self._arm.config = config
         try:
             scene = self._scene(ranked.header.frame_id)
             positions, quats = pose_array_to_arrays(ranked)

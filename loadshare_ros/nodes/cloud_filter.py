@@ -10,6 +10,8 @@ camera), /diagnostics with per-stage timings.
 Every output carries the header of its input cloud. A cloud that cannot be read (layout
 errors) is an ERROR, one without a target (empty, all NaN, no plane, no cluster) a WARN; a
 changing frame_id or a stamp going backwards is a WARN and the cloud is still processed.
+With ``crop.frame: base`` and ``base_frame`` set, the base's pose comes from /tf_static; a cloud
+whose frame the tree does not yet connect to the base is a WARN and skipped.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from loadshare_ros.nodes.conversions import (
     pose_from_arrays,
     stamp_ns,
 )
+from loadshare_ros.nodes.static_transforms import StaticTransforms, waiting_message
 
 CAMERA_TOPIC = "/camera/depth/points"
 
@@ -56,6 +59,7 @@ class CloudFilter(LoadshareNode):
         self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS, raw=True,
                                  qos_overriding_options=SENSOR_OVERRIDES)
         self.create_service(Trigger, "~/reset", self._reset)
+        self._transforms = StaticTransforms(self)
         self._last_frame: str | None = None
         self._last_stamp: int | None = None
         self.diagnostics.report(OK, f"waiting for {CAMERA_TOPIC}")
@@ -80,8 +84,15 @@ class CloudFilter(LoadshareNode):
                                     frame_id=msg.header.frame_id if msg is not None else "")
             return
         convert_ms = 1000.0 * (time.perf_counter() - start)
+        config = self.config
+        if config.crop_frame == "base":
+            config = self._transforms.base_config(config, msg.header.frame_id)
+            if config is None:
+                self.diagnostics.count("no_transform")
+                self.diagnostics.report(WARN, waiting_message(self.config, msg.header.frame_id))
+                return
         try:
-            target = extract_target(xyz, self.config)
+            target = extract_target(xyz, config)
         except TargetError as exc:
             self.diagnostics.count(f"no_target_{exc.stage}")
             self.diagnostics.report(WARN, f"no target: {exc}", stage=exc.stage,

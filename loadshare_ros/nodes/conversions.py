@@ -9,12 +9,23 @@ from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Quaternion, Vector3, Wrench
+from geometry_msgs.msg import (
+    Point,
+    PointStamped,
+    Pose,
+    PoseArray,
+    PoseStamped,
+    Quaternion,
+    Transform,
+    TransformStamped,
+    Vector3,
+    Wrench,
+)
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
-from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.frames import pose_matrix, quat_to_matrix
 from loadshare_ros.core.pointcloud import (
     CloudBuffer,
     CloudLayoutError,
@@ -44,6 +55,23 @@ def pose_from_arrays(position: np.ndarray, quat: np.ndarray) -> Pose:
     pose.orientation = Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]),
                                   w=float(quat[3]))
     return pose
+
+
+def transform_to_matrix(t: Transform, name: str = "a transform") -> np.ndarray:
+    """(4, 4) matrix of a Transform. Raises ValueError (naming ``name``) when not finite or the
+    quaternion is zero."""
+    v, q = t.translation, t.rotation
+    return pose_matrix((v.x, v.y, v.z, q.x, q.y, q.z, q.w), name)
+
+
+def transform_from_pose(header: Header, child: str, pose) -> TransformStamped:
+    """``child``'s pose (x y z qx qy qz qw) in ``header.frame_id`` as a TransformStamped."""
+    values = [float(v) for v in pose]
+    t = TransformStamped(header=header, child_frame_id=child)
+    t.transform.translation = Vector3(x=values[0], y=values[1], z=values[2])
+    norm = math.sqrt(sum(v * v for v in values[3:]))
+    t.transform.rotation = Quaternion(**{k: v / norm for k, v in zip("xyzw", values[3:])})
+    return t
 
 
 def pose_array_to_arrays(msg: PoseArray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ from conftest import spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from loadshare_ros.core.arm import ARM_JOINTS, HAND_JOINTS, HOME_RAISED, ArmConfig, ArmModel
@@ -236,3 +237,43 @@ def test_replans_only_when_the_support_plane_moves(harness):
     assert len(h.traj) == n
     h.plane.publish(plane_at(0.011))  # 3 mm from the last, 11 mm from the one planned with
     assert spin_until(h.node, lambda: len(h.traj) > n, 30)
+
+
+def test_base_frame_reads_the_base_from_tf_static(start_node, ros_node):
+    """base_frame set: base_pose (left at its default, wrong for this cell) is not used, the
+    node publishes no transform of its own and waits; once /tf_static connects the cloud frame
+    to panda_link0 through the cell's root, it plans as with base_pose given."""
+    from tf2_msgs.msg import TFMessage
+
+    from loadshare_ros.core.frames import pose_matrix
+    from loadshare_ros.nodes.conversions import transform_from_pose
+    from loadshare_ros.nodes.static_transforms import TF_STATIC_QOS
+
+    start_node("arm_executor", "-p", "base_frame:=panda_link0")
+    h = Harness(ros_node)
+    h.connect()
+    heard = []
+    h.node.create_subscription(TFMessage, "/tf_static", heard.append, TF_STATIC_QOS)
+    h.send_plane()
+    h.send_grasps([FAR, TOP])
+    assert spin_until(h.node, lambda: any(s.level == DiagnosticStatus.WARN and "waiting for /tf_static"
+                                          in s.message for s in h.diag), 30), [s.message for s in h.diag]
+    assert not h.traj
+    # the cell's tree: the world's root, the arm base at its origin, the camera's calibration
+    tf = ros_node.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS)
+    world_base = np.eye(4)
+    world_base[:3, 3] = (0.7, -0.2, 0.0)
+    cell = Header(frame_id="world")
+    tf.publish(TFMessage(transforms=[
+        transform_from_pose(cell, "panda_link0", (0.7, -0.2, 0.0, 0.0, 0.0, 0.0, 1.0)),
+        transform_from_pose(cell, FRAME, tuple(np.r_[(world_base @ WORLD_T_CLOUD)[:3, 3],
+                                                      matrix_to_quat(WORLD_T_CLOUD[:3, :3])]))]))
+    assert spin_until(h.node, lambda: h.traj and h.selected, 60), [s.message for s in h.diag]
+    np.testing.assert_allclose(pose_to_arrays(h.selected[-1].pose)[0], TOP, atol=1e-9)
+    arm = ArmModel(ArmConfig(base_pose=tuple(BASE_POSE)))
+    base_inv = np.linalg.inv(pose_matrix(BASE_POSE))
+    q = np.array([p.positions for p in h.traj[-1].points])
+    reached = [np.linalg.norm(arm.tcp_pose(qk)[:3, 3] - (base_inv[:3, :3] @ TOP + base_inv[:3, 3]))
+               for qk in q]
+    assert min(reached) <= 1e-3
+    assert all(t.header.frame_id == "world" for msg in heard for t in msg.transforms)

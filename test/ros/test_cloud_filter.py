@@ -213,3 +213,44 @@ def test_a_burst_loses_only_frames_older_than_the_newest_two(start_node, ros_nod
             break
     assert newest <= set(processed), (stamps, processed)
     assert processed == sorted(processed), (stamps, processed)  # (no backlog: the 30 Hz test)
+
+
+def test_crop_in_the_base_frame_read_from_tf_static(start_node, ros_node, real_cloud):
+    """crop.frame base with base_frame set: the base's pose comes from /tf_static (a chain
+    through a common root, as a calibration and robot_state_publisher publish it), not from
+    base_pose. Before the tree connects the cloud's frame to the base, clouds are skipped with
+    a WARN; afterwards the target is the core's with the looked-up pose."""
+    from tf2_msgs.msg import TFMessage
+
+    from loadshare_ros.core.frames import frame_from_z, pose_tuple
+    from loadshare_ros.core.target import CloudFilterConfig, extract_target
+    from loadshare_ros.nodes.conversions import transform_from_pose
+    from loadshare_ros.nodes.static_transforms import TF_STATIC_QOS
+
+    up = np.array([0.0, -0.866, -0.5])  # the camera's pitch, as config/loadshare.yaml's plane.up
+    base = np.eye(4)  # the base in the cloud frame: its z up, 0.6 m below the camera's axis
+    base[:3, :3], base[:3, 3] = frame_from_z(up, x_hint=(1.0, 0.0, 0.0)), (0.0, 0.6, 1.2)
+    crop = {"crop_min": (-1.5, -1.5, -0.5), "crop_max": (1.5, 1.5, 1.5)}
+    start_node("cloud_filter", "-p", "crop.frame:=base", "-p", "base_frame:=panda_link0",
+               "-p", "plane.up:=[0.0, 0.0, 1.0]", "-p", f"crop.min:={list(crop['crop_min'])}",
+               "-p", f"crop.max:={list(crop['crop_max'])}")
+    h = Harness(ros_node)
+    assert spin_until(ros_node, lambda: h.pub.get_subscription_count() > 0, 30.0), "node not up"
+    cloud = cloud_from_points(h.header(), real_cloud, layout="openni")
+    status = h.send(cloud, "waiting for /tf_static", DiagnosticStatus.WARN)
+    assert "'panda_link0'" in status.message and not h.targets
+
+    world_camera = np.eye(4)
+    world_camera[:3, 3] = (2.0, -1.0, 0.5)
+    world_camera[:3, :3] = frame_from_z((0.3, 0.2, 1.0), x_hint=(0.0, 1.0, 0.0))
+    tf = ros_node.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS)
+    stamp = h.header()
+    tf.publish(TFMessage(transforms=[
+        transform_from_pose(Header(frame_id="world", stamp=stamp.stamp), FRAME, pose_tuple(world_camera)),
+        transform_from_pose(Header(frame_id="world", stamp=stamp.stamp), "panda_link0",
+                            pose_tuple(world_camera @ base))]))
+    target = cloud_to_xyz(h.good(real_cloud))[0]
+    expected = extract_target(real_cloud, CloudFilterConfig(
+        crop_frame="base", base_pose=pose_tuple(base), plane_up=(0.0, 0.0, 1.0), **crop)).points
+    np.testing.assert_allclose(np.sort(target, axis=0), np.sort(expected, axis=0), atol=1e-6)
+    _check_target(h.targets[-1], h.planes[-1])
