@@ -68,11 +68,7 @@ def test_rviz_layout_shows_the_graphs_topics():
     assert {"/loadshare/markers", "/loadshare/selected_grasp", "/loadshare/support_plane"} <= topics
 
 
-@pytest.mark.parametrize("entry", NODES, ids=[n.executable for n in NODES])
-def test_readme_documents_every_parameter(entry):
-    readme = (ROOT / "README.md").read_text()
-    missing = [s.name for s in param_specs(config_class(entry)) if f"| `{s.name}` |" not in readme]
-    assert not missing, f"README.md lacks the parameters {missing} of {entry.executable}"
+# every parameter documented: test_docs.py (docs/parameters.md, generated from the dataclasses)
 
 
 def test_the_repository_names_no_path_outside_itself():
