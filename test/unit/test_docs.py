@@ -1,9 +1,10 @@
 """The documentation: docs/parameters.md as scripts/gen_parameters.py writes it from the config
-dataclasses."""
+dataclasses, a changelog and a licence."""
 
 from __future__ import annotations
 
 import importlib.util
+import re
 
 import pytest
 from conftest import ROOT
@@ -47,3 +48,14 @@ def test_parameters_md_documents_every_parameter(entry):
     assert section != text, f"docs/parameters.md has no section for {entry.executable}"
     missing = [s.name for s in param_specs(config_class(entry)) if f"| `{s.name}` |" not in section]
     assert not missing, f"docs/parameters.md lacks the parameters {missing} of {entry.executable}"
+
+
+def test_changelog_and_licence():
+    changelog = (ROOT / "CHANGELOG.md").read_text()
+    assert "## [Unreleased]" in changelog
+    assert re.search(r"^## \[\d+\.\d+\.\d+\] - \d{4}-\d{2}-\d{2}$", changelog, flags=re.M)
+    assert set(re.findall(r"^### (\w+)", changelog, flags=re.M)) <= {
+        "Added", "Changed", "Deprecated", "Removed", "Fixed", "Security"}
+    licence = (ROOT / "LICENSE").read_text()
+    assert "BSD 3-Clause License" in licence and "The loadshare_ros authors" in licence
+    assert "<license>BSD-3-Clause</license>" in (ROOT / "package.xml").read_text()
