@@ -101,7 +101,7 @@ CELLS = {"office1": "office1.params.yaml", "mosd_test5": "small_objects.params.y
 
 
 def real_table() -> None:
-    """What the chain finds on each real cloud (the README's table), with the default parameters
+    """What the chain finds on each real cloud (docs/benchmarks.md's table), with the default parameters
     and, where ``CELLS`` gives the cloud's cell, with those: the support
     plane, the share of the cropped points on it, the target; with mOSD's labels (1-9 table, 20
     and up objects) the share of table points among the plane's inliers and of the most common

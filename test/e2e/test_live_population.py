@@ -17,7 +17,7 @@ from loadshare_ros.sim.offline import COG_BOUND, GRASP_BOUND, OTHER_COG_BOUND, t
 
 # A stool, a bench and a box with per-frame noise, decided by the offline chain too. Not every
 # scene the offline chain decides is decided live: on table 503 the live graph latched other
-# frames, whose candidates all failed the executor (see the README's population benchmark).
+# frames, whose candidates all failed the executor (see docs/benchmarks.md, the population benchmark).
 SEEDS = (507, 508, 515)
 
 

@@ -175,7 +175,7 @@ def test_graph_stops_when_a_node_dies(ros_node):
 
 def test_replay_makes_the_per_frame_topics_reliable_with_a_queue(start_node, ros_node):
     """What loadshare_graph --bag passes to the nodes, checked on the running nodes' endpoints,
-    and the README's example lists the same overrides."""
+    and the example in docs/deployment.md lists the same overrides."""
     from rcl_interfaces.srv import GetParameters
     from rclpy.qos import ReliabilityPolicy
 
@@ -204,10 +204,10 @@ def test_replay_makes_the_per_frame_topics_reliable_with_a_queue(start_node, ros
         future = client.call_async(GetParameters.Request(names=names))
         assert spin_until(ros_node, future.done)
         assert [v.integer_value for v in future.result().values] == [REPLAY_DEPTH] * len(names), node
-    readme = (ROOT / "README.md").read_text()
+    example = (ROOT / "docs" / "deployment.md").read_text()
     for name in overrides[1::2]:
         if ".reliability:=" in name or ".depth:=" in name:
-            assert name in readme, name
+            assert name in example, name
 
 
 BROKEN_GRAPH = """

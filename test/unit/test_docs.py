@@ -1,5 +1,6 @@
-"""The documentation: docs/parameters.md as scripts/gen_parameters.py writes it from the config
-dataclasses, a changelog and a licence."""
+"""The documentation: a README of at most 12 KB, docs/parameters.md as scripts/gen_parameters.py
+writes it from the config dataclasses, every relative link of README.md and docs/*.md reaching a
+file, a changelog and a licence."""
 
 from __future__ import annotations
 
@@ -48,6 +49,49 @@ def test_parameters_md_documents_every_parameter(entry):
     assert section != text, f"docs/parameters.md has no section for {entry.executable}"
     missing = [s.name for s in param_specs(config_class(entry)) if f"| `{s.name}` |" not in section]
     assert not missing, f"docs/parameters.md lacks the parameters {missing} of {entry.executable}"
+
+
+def slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    text = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return text.replace(" ", "-")
+
+
+def anchors(path) -> set[str]:
+    return {slug(line.lstrip("#")) for line in without_code(path.read_text()).splitlines()
+            if line.startswith("#")}
+
+
+def without_code(text: str) -> str:
+    return re.sub(r"^```.*?^```", "", text, flags=re.M | re.S)
+
+
+def documents() -> list:
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+@pytest.mark.parametrize("path", documents(), ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_relative_link_reaches_a_file(path):
+    text = without_code(path.read_text())
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+:", target):  # https:, mailto:
+            continue
+        file, _, anchor = target.partition("#")
+        resolved = (path.parent / file).resolve() if file else path
+        if not resolved.exists() or ROOT.resolve() not in (resolved, *resolved.parents):
+            broken.append(target)
+        elif anchor and resolved.suffix == ".md" and anchor not in anchors(resolved):
+            broken.append(target)
+    assert not broken, f"{path.relative_to(ROOT)} links to what does not exist: {broken}"
+
+
+def test_the_readme_is_at_most_12_kb_and_starts_with_the_two_commands():
+    readme = (ROOT / "README.md").read_bytes()
+    assert len(readme) <= 12 * 1024, f"README.md is {len(readme)} bytes: move detail into docs/"
+    first = readme.decode().splitlines()[:5]
+    assert first[3].startswith("./scripts/run_demo.sh "), first
+    assert first[4].startswith("./scripts/run_tests.sh "), first
 
 
 def test_changelog_and_licence():

@@ -51,7 +51,7 @@ def test_population_scenes_latch_without_a_hand_and_never_see_one_alone(verdicts
 
 def test_population_perception_and_ranking_hold_their_measured_rates(verdicts):
     """Regression guards at what this release measures on these 20 scenes (the targets and the
-    full population's figures: README, bench/bench_population.py)."""
+    full population's figures: docs/benchmarks.md, bench/bench_population.py)."""
     assert share(verdicts, lambda d, dec, v: "cog_error" in v.figures
                  and ("detector", "cog_off") not in v.failures) >= 0.85
     assert share(verdicts, lambda d, dec, v: v.figures.get("grasp_error", 1.0) <= 0.03) >= 0.85
