@@ -28,6 +28,7 @@
     grasp_frames: 3         # consecutive hand frames before the grasp is reported (and averaged)
     grasp.on_surface: true  # move the grasp onto the object's surface (nearest reference point)
     cog.method: mirrored    # mirrored | support_box | aabb (the paper's camera-axis box)
+    state_file: ""          # saved latched object + grasp: a respawned node resumes mid-lift
 
 /**/arm_executor:
   ros__parameters:

@@ -15,11 +15,17 @@ The detector is a pure state machine: ``step(state, points, plane, config) -> (s
    the grasp is reported: the mean of the last ``grasp_frames`` estimates, updated every frame
    while the hand stays; a frame without the hand restarts the count (sensor noise never lasts).
    The reference and the CoG stay latched whatever the hand does, until ``reset``.
+
+With a state file the latched reference and the reported grasp survive a restart of the node
+(``save_state``, ``load_state``): a respawned detector resumes mid-lift on the first frame that
+still shows the saved object (``resume_overlap``) instead of latching the held object anew.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -33,6 +39,10 @@ STABLE_OVERLAP = 0.9
 # Coordinates beyond this [m] are no measurement (drivers mark invalid pixels with 1e30 or Inf).
 MAX_COORDINATE = 1e3
 CELL_RANGE = 1 << 21  # cells per axis of a NearIndex grid (21-bit fields of an int64 key)
+# A saved reference resumes when this fraction of its object cloud lies within change_distance of
+# the first frame after the restart: the hand hides part of it; another or a moved object matches
+# far less.
+RESUME_OVERLAP = 0.6
 
 
 class GraspInputError(ValueError):
@@ -69,6 +79,9 @@ class HumanGraspConfig:
     cog_method: str = param("mirrored", "cog.method", "CoG estimator: 'mirrored' (visible surface "
                             "completed by symmetry), 'support_box' (centre of the box on the support "
                             "plane) or 'aabb' (the paper's camera-axis box)", choices=COG_METHODS)
+    state_file: str = param("", "state_file", "file the latched object and the reported grasp are "
+                            "saved to, so that a restarted node resumes mid-lift (a launch file's "
+                            "respawn); empty: nothing saved")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -293,3 +306,68 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     reference = Reference(points=union, cloud=p.astype(np.float32), cog=cog,
                           index=NearIndex.of(union, config.change_distance))
     return DetectorState(reference=reference), Update(latched=True, spread=spread, overlap=least)
+
+
+class StateFileError(ValueError):
+    """A state file that cannot be read back (missing arrays, wrong shapes)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SavedState:
+    """A detector state read back from its file, with the headers it was published with.
+
+    Attributes:
+        state: the latched reference and the grasp (no window, no running estimates).
+        frame_id: the clouds' frame.
+        latched_ns: stamp of the frame the reference was latched on [ns].
+        grasp_ns: stamp of the frame of the saved grasp [ns] (0 without a grasp).
+    """
+
+    state: DetectorState
+    frame_id: str
+    latched_ns: int
+    grasp_ns: int
+
+
+def save_state(path: Path, saved: SavedState) -> None:
+    """Write a latched state to ``path`` (its folder created). The file is replaced whole, so a
+    kill in the middle leaves the previous one."""
+    ref, grasp = saved.state.reference, saved.state.grasp
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    with open(partial, "wb") as f:
+        np.savez(f, points=ref.points, cloud=ref.cloud, cog=ref.cog,
+                 grasp=np.empty(0) if grasp is None else grasp, frame_id=np.array(saved.frame_id),
+                 stamps=np.array([saved.latched_ns, saved.grasp_ns], dtype=np.int64))
+    os.replace(partial, path)
+
+
+def load_state(path: Path, config: HumanGraspConfig) -> SavedState:
+    """The state ``save_state`` wrote, its reference indexed for ``config``.
+
+    Raises:
+        StateFileError: not a state file, or arrays of the wrong shapes.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in ("points", "cloud", "cog", "grasp", "frame_id", "stamps")}
+    except (OSError, KeyError, ValueError) as exc:
+        raise StateFileError(f"{path} is not a state file: {exc}") from None
+    points, cloud, cog, grasp = (arrays[k] for k in ("points", "cloud", "cog", "grasp"))
+    shapes_ok = (points.ndim == 2 and points.shape[1:] == (3,) and len(points) and cloud.ndim == 2
+                 and cloud.shape[1:] == (3,) and cog.shape == (3,) and grasp.shape in ((0,), (3,))
+                 and arrays["stamps"].shape == (2,))
+    if not shapes_ok or not all(np.all(np.isfinite(a)) for a in (points, cloud, cog, grasp)):
+        raise StateFileError(f"{path} holds arrays of the wrong shapes or non-finite values")
+    reference = Reference(points=points, cloud=cloud.astype(np.float32), cog=cog,
+                          index=NearIndex.of(points, config.change_distance))
+    state = DetectorState(reference=reference, grasp=grasp if len(grasp) else None)
+    latched_ns, grasp_ns = (int(v) for v in arrays["stamps"])
+    return SavedState(state, str(arrays["frame_id"]), latched_ns, grasp_ns)
+
+
+def resume_overlap(saved: SavedState, points: np.ndarray, config: HumanGraspConfig) -> float:
+    """The fraction of the saved object cloud within change_distance of the (N, 3) target
+    points of a new frame: ``RESUME_OVERLAP`` or more, the saved object is still there."""
+    current = NearIndex.of(finite_points(points), config.change_distance)
+    return float(np.mean(current.near(saved.state.reference.cloud.astype(float))))

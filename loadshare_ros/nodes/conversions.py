@@ -112,6 +112,12 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def stamp_from_ns(ns: int) -> Time:
+    """Integer nanoseconds as builtin_interfaces/Time (``stamp_ns``'s inverse)."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
 def cloud_fields(msg: PointCloud2 | RawCloud) -> tuple[Field, ...]:
     """The fields of a PointCloud2 as plain ``Field`` values."""
     return tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)

@@ -8,21 +8,40 @@ alone), object_cog and human_grasp (PointStamped), /diagnostics. ``~/reset``
 ``common.STAMP_JUMP`` before the newest one (a looped bag, a restarted driver); a cloud a little
 older than the last is dropped. The state machine is
 ``loadshare_ros.core.human_grasp``.
+
+With ``state_file`` set, the latched object and the reported grasp are saved there; a node that
+restarts after a crash (a respawn) resumes from the file on its first cloud, republishing the
+saved outputs with their original headers, when the file was kept alive until less than
+``RESUME_MAX_AGE`` ago, is in the cloud's frame and the object is still where it was. A clean
+shutdown, a reset or a forget deletes the file.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from loadshare_ros.core.frames import quat_to_matrix
-from loadshare_ros.core.human_grasp import DetectorState, HumanGraspConfig, step
+from loadshare_ros.core.human_grasp import (
+    RESUME_OVERLAP,
+    DetectorState,
+    HumanGraspConfig,
+    SavedState,
+    StateFileError,
+    load_state,
+    resume_overlap,
+    save_state,
+    step,
+)
 from loadshare_ros.nodes.common import (
     ERROR,
     LATCHED_QOS,
@@ -39,6 +58,7 @@ from loadshare_ros.nodes.conversions import (
     cloud_to_xyz,
     pose_to_arrays,
     remember,
+    stamp_from_ns,
     stamp_ns,
 )
 
@@ -47,6 +67,13 @@ from loadshare_ros.nodes.conversions import (
 PLANE_HISTORY = 16
 PLANE_QOS = QoSProfile(depth=PLANE_HISTORY, history=HistoryPolicy.KEEP_LAST,
                        reliability=LATCHED_QOS.reliability, durability=LATCHED_QOS.durability)
+# The state file's modification time is refreshed this often while the object is latched, and a
+# file older than RESUME_MAX_AGE is from a run that ended long ago, not from a crash just now.
+STATE_KEEPALIVE = 1.0  # [s]
+RESUME_MAX_AGE = 30.0  # [s]
+# The saved grasp is rewritten once the reported grasp moved this far from it: the grasp is
+# updated every frame while the hand stays, by far less than the planners replan for.
+GRASP_SAVE_DISTANCE = 0.005  # [m]
 
 
 def point_stamped(header, p: np.ndarray) -> PointStamped:
@@ -64,6 +91,9 @@ class HumanGraspDetector(LoadshareNode):
         self._planes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._last: tuple[str, int] | None = None  # frame_id and stamp of the last good cloud
         self._stamps = StampClock()
+        self._saved: SavedState | None = None  # what the state file holds
+        self._touched = 0.0  # time.monotonic() of the state file's last refresh
+        self._resume = self._read_state()
         self._pub_cloud = self.create_publisher(PointCloud2, "object_cloud", LATCHED_QOS)
         self._pub_cog = self.create_publisher(PointStamped, "object_cog", LATCHED_QOS)
         self._pub_grasp = self.create_publisher(PointStamped, "human_grasp", LATCHED_QOS)
@@ -79,6 +109,80 @@ class HumanGraspDetector(LoadshareNode):
     def _forget(self) -> None:
         self._state = DetectorState()
         self._last = None
+        self._resume = self._saved = None
+        self._remove_state()
+
+    def destroy_node(self) -> None:
+        self._remove_state()  # a clean stop: the next start begins a new lift
+        super().destroy_node()
+
+    def _state_path(self) -> Path | None:
+        return Path(self.config.state_file) if self.config.state_file else None
+
+    def _remove_state(self) -> None:
+        path = self._state_path()
+        if path is not None:
+            path.unlink(missing_ok=True)
+
+    def _read_state(self) -> SavedState | None:
+        path = self._state_path()
+        if path is None or not path.exists():
+            return None
+        age = time.time() - path.stat().st_mtime
+        try:
+            if age > RESUME_MAX_AGE:
+                raise StateFileError(f"{path} was last kept alive {age:.0f} s ago (a run that ended, "
+                                     f"not a restart; at most {RESUME_MAX_AGE:.0f} s)")
+            return load_state(path, self.config)
+        except StateFileError as exc:
+            self.diagnostics.report(WARN, f"state_file not resumed: {exc}")
+            self._remove_state()
+            return None
+
+    def _resume_from(self, saved: SavedState, frame_id: str, stamp: int, points: np.ndarray) -> None:
+        """Take the saved state if the first cloud still shows its object, else start over."""
+        overlap = 0.0
+        if frame_id == saved.frame_id and stamp >= saved.latched_ns:
+            overlap = resume_overlap(saved, points, self.config)
+        if overlap < RESUME_OVERLAP:
+            self.diagnostics.report(WARN, f"state_file not resumed: the cloud (frame {frame_id!r}) "
+                                    f"shows {overlap:.0%} of the saved object (frame "
+                                    f"{saved.frame_id!r}; {RESUME_OVERLAP:.0%} needed)")
+            self._remove_state()
+            return
+        self._state, self._saved = saved.state, saved
+        ref = saved.state.reference
+        latched = Header(frame_id=saved.frame_id, stamp=stamp_from_ns(saved.latched_ns))
+        self._pub_cloud.publish(cloud_from_points(latched, ref.cloud))
+        self._pub_cog.publish(point_stamped(latched, ref.cog))
+        if saved.state.grasp is not None:
+            grasped = Header(frame_id=saved.frame_id, stamp=stamp_from_ns(saved.grasp_ns))
+            self._pub_grasp.publish(point_stamped(grasped, saved.state.grasp))
+        self.diagnostics.count("resumed")
+        self.diagnostics.report(OK, f"resumed the latched object from {self._state_path()} "
+                                f"({overlap:.0%} of it in view)")
+
+    def _save(self, frame_id: str, stamp: int, update) -> None:
+        """Keep the state file in step with the published outputs, and alive."""
+        path, saved = self._state_path(), self._saved
+        if path is None or self._state.reference is None:
+            return
+        if update.latched:
+            saved = SavedState(self._state, frame_id, stamp, 0)
+        elif update.grasp is not None and (saved.state.grasp is None or np.linalg.norm(
+                update.grasp - saved.state.grasp) >= GRASP_SAVE_DISTANCE):
+            saved = SavedState(self._state, frame_id, saved.latched_ns, stamp)
+        now = time.monotonic()
+        try:
+            if saved is not self._saved:
+                save_state(path, saved)
+                self._saved, self._touched = saved, now
+            elif now - self._touched >= STATE_KEEPALIVE:
+                os.utime(path)
+                self._touched = now
+        except OSError as exc:
+            self.diagnostics.count("state_file_errors")
+            self.diagnostics.report(ERROR, f"state_file {path} not written: {exc}")
 
     def _reset(self, request, response):
         self._stamps.clear()
@@ -125,12 +229,16 @@ class HumanGraspDetector(LoadshareNode):
             plane = None
         try:
             points = cloud_to_xyz(msg).reshape(-1, 3)
+            if self._resume is not None:
+                saved, self._resume = self._resume, None
+                self._resume_from(saved, header.frame_id, stamp, points)
             self._state, update = step(self._state, points, plane, self.config)
         except ValueError as exc:  # CloudLayoutError, GraspInputError, CogError
             self.diagnostics.count(type(exc).__name__)
             self.diagnostics.report(ERROR, f"target_cloud rejected: {exc}")
             return
         self._last = (header.frame_id, stamp)
+        self._save(header.frame_id, stamp, update)
         ref = self._state.reference
         if update.latched:
             self._pub_cloud.publish(cloud_from_points(header, ref.cloud))

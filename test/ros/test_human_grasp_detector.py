@@ -196,3 +196,63 @@ def test_a_stamp_jumping_back_starts_over_without_a_reset(harness):
     # a frame a little older than the last (reordered, not a new recording) is still dropped
     h.stamp -= 20
     h.send(cloud_from_points(h.header(), box_cloud(rng)), h.expect(DiagnosticStatus.WARN, "frame dropped"))
+
+
+def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node, tmp_path):
+    """kill -9 while the human holds the object: the respawned node reads state_file, and on
+    its first cloud republishes the saved object and grasp with their original headers instead
+    of latching the held object as a new reference. A clean stop deletes the file; a file that
+    was not kept alive, or whose object is not in view, is not resumed."""
+    import os
+    import signal
+    import time
+
+    def kill(proc) -> None:
+        os.kill(proc.proc.pid, signal.SIGKILL)
+        proc.proc.wait(10)
+        h.diagnostics.clear()  # the next node counts its clouds from 0
+
+    state = tmp_path / "detector.npz"
+    arg = ("-p", f"state_file:={state}")
+    proc = start_node("human_grasp_detector", *arg)
+    h, rng = Harness(ros_node), np.random.default_rng(4)
+    latch(h, rng)
+    for _ in range(3):
+        h.send(cloud_from_points(h.header(), box_cloud(rng, hand=True)))
+    assert spin_until(h.node, lambda: h.received["human_grasp"]) and state.exists()
+    cog, grasp = h.received["object_cog"][-1], h.received["human_grasp"][-1]
+    kill(proc)
+    for topic in h.received.values():
+        topic.clear()
+
+    proc = start_node("human_grasp_detector", *arg)
+    assert spin_until(ros_node, lambda: h.cloud_pub.get_subscription_count() > 0, 30)
+    h.send(cloud_from_points(h.header(), box_cloud(rng, hand=True)),
+           wait_for=h.expect(DiagnosticStatus.OK, "resumed the latched object"))
+    assert spin_until(ros_node, lambda: h.received["object_cog"] and h.received["human_grasp"], 10)
+    assert h.received["object_cog"][-1] == cog and h.received["human_grasp"][-1] == grasp
+    for _ in range(3):  # the hand's frames go on updating the grasp, nothing is latched anew
+        h.send(cloud_from_points(h.header(), box_cloud(rng, hand=True)))
+    assert len(h.received["object_cog"]) == 1
+
+    assert proc.stop() == 0 and not state.exists()  # a clean stop ends the lift
+    h.diagnostics.clear()
+
+    # a crash long ago: the file was not kept alive, it is not resumed
+    proc = start_node("human_grasp_detector", *arg)
+    assert spin_until(ros_node, lambda: h.cloud_pub.get_subscription_count() > 0, 30)
+    latch(h, rng)
+    kill(proc)
+    old = time.time() - 120
+    os.utime(state, (old, old))
+    proc = start_node("human_grasp_detector", *arg)
+    # (the killed node's endpoints stay discovered for a while: wait for the file itself)
+    assert spin_until(ros_node, lambda: not state.exists(), 30)
+
+    # another object in view: not resumed either
+    latch(h, rng)
+    kill(proc)
+    start_node("human_grasp_detector", *arg)
+    assert spin_until(ros_node, lambda: h.cloud_pub.get_subscription_count() > 0, 30)
+    elsewhere = cloud_from_points(h.header(), box_cloud(rng) + np.float32(0.5))
+    h.send(elsewhere, wait_for=h.expect(DiagnosticStatus.WARN, "state_file not resumed"))

@@ -260,3 +260,41 @@ def test_pure_noise_target_never_latches_nor_grasps():
             assert update.overlap < 0.9
             still += update.spread < CONFIG.stable_distance
     assert still > 100  # the centroid alone would have latched
+
+
+def test_a_saved_state_resumes_the_same_lift(tmp_path):
+    """save_state / load_state: the restored detector goes on exactly as the one that saved,
+    and the saved object is recognised in a frame with the hand but not once it moved."""
+    from loadshare_ros.core.human_grasp import (
+        RESUME_OVERLAP,
+        SavedState,
+        StateFileError,
+        load_state,
+        resume_overlap,
+        save_state,
+    )
+
+    seq = simulated("box")
+    state, n = DetectorState(), CONFIG.reference_frames + 4
+    for cloud, plane in zip(seq.clouds[:n], seq.planes[:n]):
+        state, _ = step(state, cloud, plane, CONFIG)
+    assert state.reference is not None
+    path = tmp_path / "state" / "detector.npz"
+    save_state(path, SavedState(state, "camera", 5, 7))
+    saved = load_state(path, CONFIG)
+    assert (saved.frame_id, saved.latched_ns, saved.grasp_ns) == ("camera", 5, 7)
+    np.testing.assert_array_equal(saved.state.reference.cloud, state.reference.cloud)
+    np.testing.assert_array_equal(saved.state.reference.cog, state.reference.cog)
+    assert (saved.state.grasp is None) == (state.grasp is None)
+    held = seq.clouds[-1]  # the hand on the object
+    assert resume_overlap(saved, held, CONFIG) >= RESUME_OVERLAP
+    assert resume_overlap(saved, held + np.float32(0.3), CONFIG) < 0.1
+    original, restored = state, saved.state
+    for cloud, plane in zip(seq.clouds[n:], seq.planes[n:]):
+        original, a = step(original, cloud, plane, CONFIG)
+        restored, b = step(restored, cloud, plane, CONFIG)
+        assert a.new_points == b.new_points
+    np.testing.assert_allclose(restored.grasp, original.grasp)
+    path.write_bytes(b"not a state file")
+    with pytest.raises(StateFileError, match="not a state file"):
+        load_state(path, CONFIG)
