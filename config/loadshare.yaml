@@ -1,6 +1,6 @@
 # loadshare_ros parameters, one section per node (ros2 run ... --ros-args --params-file).
 # The values mirror the defaults of the core's config dataclasses (test/unit/test_config.py
-# checks they agree); each parameter's description and range: `ros2 param describe`, README.
+# checks they agree); each parameter's description and range: `ros2 param describe`, docs/parameters.md.
 # "/**/" matches the node in any namespace (default /loadshare).
 
 /**/qp_postplanner:

@@ -3,7 +3,7 @@
 # prints the decision and writes demo_report.png (and demo_decision.json).
 #   ./scripts/run_demo.sh [loadshare_graph args]
 # The recording plays at 0.2x, as in the end-to-end tests: the replay is lossless while no node
-# falls 8 frames behind, which a slower or busier machine than the 2-core one of the README's
+# falls 8 frames behind, which a slower or busier machine than the 2-core one of docs/benchmarks.md's
 # figures (every frame kept at 30 Hz) must not risk; the detector needs the object-alone frames.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
