@@ -11,9 +11,11 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
@@ -46,6 +48,7 @@ PER_FRAME_QOS = QoSProfile(depth=30, history=HistoryPolicy.KEEP_LAST, reliabilit
                            durability=LATCHED_QOS.durability)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+PARAMETER_TYPES = frozenset(t.value for t in Parameter.Type)
 
 # A per-frame stamp this far behind the newest one seen starts a new recording (a looped bag, a
 # restarted driver): the stateful nodes forget what they latched (``StampClock``).
@@ -90,6 +93,9 @@ class LoadshareNode(Node):
             self.get_logger().info(f"{spec.name} = {getattr(self.config, spec.field)!r}")
         self.diagnostics = Diagnostics(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        for srv in self.services:
+            if srv.srv_type in (SetParameters, SetParametersAtomically):
+                srv.callback = self._known_types_only(srv.callback, srv.srv_type is SetParameters)
 
     def create_subscription(self, msg_type, topic: str, callback: Callable, qos_profile, **kwargs):
         """rclpy's, with the callback guarded (``guarded``)."""
@@ -137,6 +143,26 @@ class LoadshareNode(Node):
 
     def on_config(self, config: Any) -> None:
         """Called after a valid parameter change; ``self.config`` is already ``config``."""
+
+    def _known_types_only(self, callback: Callable, per_parameter: bool) -> Callable:
+        """A parameter service's callback that rejects values of a type ParameterType does not
+        define: rclpy's raises on them, and the exception ends the node's spin."""
+        def checked(request, response):
+            unknown = {id(p): f"parameter {p.name!r} has value type {p.value.type}, not a ParameterType"
+                       for p in request.parameters if p.value.type not in PARAMETER_TYPES}
+            if not unknown:
+                return callback(request, response)
+            reason = "; ".join(unknown.values())
+            self.get_logger().error(f"rejected parameter change: {reason}")
+            if not per_parameter:  # atomically: all or none
+                response.result = SetParametersResult(successful=False, reason=reason)
+                return response
+            known = [p for p in request.parameters if id(p) not in unknown]
+            results = iter(callback(type(request)(parameters=known), type(response)()).results)
+            response.results = [SetParametersResult(successful=False, reason=unknown[id(p)])
+                                if id(p) in unknown else next(results) for p in request.parameters]
+            return response
+        return checked
 
 
 def _ros_value(value: Any) -> Any:
