@@ -7,6 +7,9 @@ Every child process is stopped on success, on timeout, on Ctrl-C and when one of
 gets SIGINT, then SIGKILL after a grace period, by process group, so none is orphaned. A bag is
 replayed losslessly (``replay_overrides``) unless ``--live-qos``.
 
+With ``--respawn`` a node that dies is started again, as a launch file's ``respawn`` does; the
+detector keeps its latched object in a state file of the run, so that it resumes mid-lift.
+
     loadshare_graph [--bag bags/table_pose1] [--report out.png] [--timeout 120] [--composed]
 """
 
@@ -43,6 +46,12 @@ def node_command(entry: NodeEntry, params_files: list[Path], ros_args: list[str]
     files = [arg for path in params_files for arg in ("--params-file", str(path))]
     return [*prefix(entry), sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}",
             "--ros-args", *files, *ros_args]
+
+
+def state_file(entry: NodeEntry, folder: str) -> list[str]:
+    """The ``state_file`` parameter, in ``folder``, of a node that keeps state (the detector's
+    latched object, for a respawned node to resume from)."""
+    return ["-p", f"state_file:={Path(folder) / entry.executable}.npz"] if entry.keeps_state else []
 
 
 def cell_params(bag: Path | None) -> list[Path]:
@@ -95,16 +104,29 @@ class Processes:
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self._errors: dict[str, IO[bytes]] = {}
+        self._commands: dict[str, tuple[list[str], bool]] = {}
+        self.respawns: dict[str, int] = {}
+        self.respawned_at: dict[str, float] = {}  # name -> time.monotonic() of the last respawn
 
     def start(self, name: str, cmd: list[str], quiet: bool = True) -> subprocess.Popen:
         """Start ``cmd``; a quiet one's log is dropped, but its stderr is kept for ``exited``."""
-        if quiet:
+        if quiet and name not in self._errors:
             self._errors[name] = tempfile.TemporaryFile()
         # stdin: in a background group of the terminal's session, a read would stop the node
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL if quiet else None,
                                 stderr=self._errors.get(name), process_group=0)
-        self.procs.append((name, proc))
+        self.procs = [(n, p) for n, p in self.procs if n != name] + [(name, proc)]
+        self._commands[name] = (cmd, quiet)
         return proc
+
+    def respawn(self, *ignore: str) -> list[str]:
+        """Start again the processes that exited (but those in ``ignore``); their names."""
+        dead = [name for name, proc in self.procs if name not in ignore and proc.poll() is not None]
+        for name in dead:
+            self.start(name, *self._commands[name])
+            self.respawns[name] = self.respawns.get(name, 0) + 1
+            self.respawned_at[name] = time.monotonic()
+        return dead
 
     def exited(self, *ignore: str) -> dict[str, str]:
         """The processes that have exited (but those in ``ignore``): name -> exit code and the
@@ -204,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
                         default=[n.executable for n in NODES],
                         help="run only these nodes of the graph (the others' inputs come from elsewhere)")
+    parser.add_argument("--respawn", action="store_true",
+                        help="start a node that dies again (a launch file's respawn)")
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
     args = parser.parse_args(argv)
     nodes = tuple(n for n in NODES if n.executable in args.nodes)
@@ -215,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     from loadshare_ros.observer import Observer, wants
 
     procs = Processes()
+    run_dir = tempfile.TemporaryDirectory(prefix="loadshare_graph_")
     params = [args.params_file, *cell_params(args.bag)]
     remaps = ["-r", f"{CAMERA_TOPIC}:={args.camera_topic}"] if args.camera_topic else []
     lossless = args.bag is not None and not args.live_qos
@@ -249,12 +274,14 @@ def main(argv: list[str] | None = None) -> int:
                 executor.add_node(node)
         else:
             for entry in nodes:
-                procs.start(entry.executable, node_command(entry, params,
-                                                           (remaps if entry.reads_camera else []) + qos),
-                            quiet=not args.verbose)
+                ros_args = (remaps if entry.reads_camera else []) + qos + state_file(entry, run_dir.name)
+                procs.start(entry.executable, node_command(entry, params, ros_args), quiet=not args.verbose)
         spinner.start()
 
         def stopped() -> dict[str, str]:  # the nodes that died (the player exits when the bag ends)
+            if args.respawn:
+                for name in procs.respawn("bag_player"):
+                    print(f"{name} died: started again", file=sys.stderr)
             dead = procs.exited("bag_player")
             if failure:
                 dead["the composed graph"] = f"a callback raised {failure[0]!r}"
@@ -287,10 +314,15 @@ def main(argv: list[str] | None = None) -> int:
             # human grasp is refined frame by frame and every planner replans.
             while player_proc.poll() is None and not stop() and time.monotonic() - start < args.timeout:
                 time.sleep(0.1)
+            # a respawned node is back once it reports again: its outputs belong to the decision
+            observer.wait_for_reports(procs.respawned_at, timeout=args.timeout - (time.monotonic() - start),
+                                      stop=stop)
             left = args.timeout - (time.monotonic() - start)
             observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), stop=stop)
         time.sleep(0.5)  # latched outputs matched later than the decision still arrive
         print(observer.summary())
+        if procs.respawns:
+            print("respawned: " + ", ".join(f"{n} x{k}" for n, k in procs.respawns.items()))
         if args.report is not None and observer.has_ranking():
             from loadshare_ros.report import write_report
 
@@ -318,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
         procs.stop()
+        run_dir.cleanup()
         executor.shutdown()
         if spinner.is_alive():
             spinner.join(timeout=5.0)

@@ -22,12 +22,15 @@ class NodeEntry(NamedTuple):
             keeps the camera's rate. Linux schedules each session as a group (autogroup) and a
             policy ranks only the processes within one: the graph's nodes share its session
             (``graph.Processes``).
+        keeps_state: True for the node with a ``state_file`` parameter: what it latched
+            survives a respawn (``human_grasp_detector``).
     """
 
     executable: str
     config: str
     reads_camera: bool = False
     idle: bool = False
+    keeps_state: bool = False
 
 
 # Every node runs numpy single-threaded: its arrays are small per call, and OpenBLAS's idle
@@ -37,7 +40,8 @@ NODE_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("cloud_filter", "loadshare_ros.core.target:CloudFilterConfig", reads_camera=True),
-    NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig"),
+    NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig",
+              keeps_state=True),
     NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig", idle=True),
     NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig", idle=True),
     NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig", idle=True),
@@ -71,7 +75,7 @@ def launch_nodes() -> list[dict]:
     None, the prefix command)."""
     return [{"executable": n.executable,
              "camera_remap": CAMERA_TOPIC if n.reads_camera else None,
-             "prefix": " ".join(prefix(n))} for n in NODES]
+             "prefix": " ".join(prefix(n)), "keeps_state": n.keeps_state} for n in NODES]
 
 
 def config_class(entry: NodeEntry) -> type:

@@ -51,6 +51,7 @@ class Observer(Node):
         self._latest: dict[str, object] = {}
         self._received_at: dict[str, float] = {}
         self.diagnostics: dict[str, tuple[int, str, dict[str, str]]] = {}
+        self._reported_at: dict[str, float] = {}  # node -> time.monotonic() of its last diagnostic
         for topic, msg_type in OUTPUTS.items():
             self.create_subscription(msg_type, topic, self._keeper(topic), LATCHED_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
@@ -67,6 +68,7 @@ class Observer(Node):
             for status in msg.status:
                 if status.name.startswith(NAMESPACE + "/"):
                     name = status.name.rsplit("/", 1)[-1]
+                    self._reported_at[name] = time.monotonic()
                     self.diagnostics[name] = (status.level[0] if isinstance(status.level, bytes)
                                               else int(status.level), status.message,
                                               {kv.key: kv.value for kv in status.values})
@@ -87,6 +89,17 @@ class Observer(Node):
         while time.monotonic() < deadline and not stop():
             with self._lock:
                 if all(t in self._latest for t in self.expect):
+                    return True
+            time.sleep(0.05)
+        return False
+
+    def wait_for_reports(self, since: dict[str, float], timeout: float, stop: Callable[[], bool]) -> bool:
+        """Wait until every node of ``since`` (name -> time.monotonic()) has published a
+        diagnostic after its time (or ``stop()``)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not stop():
+            with self._lock:
+                if all(self._reported_at.get(name, 0.0) > t for name, t in since.items()):
                     return True
             time.sleep(0.05)
         return False

@@ -306,6 +306,31 @@ def judge(decision: Decision, truth: dict) -> Verdict:
     return Verdict(fig, tuple(fail), graspable)
 
 
+def judge_snapshot(snapshot: dict, truth: dict) -> tuple[dict, list[str]]:
+    """Check the running graph's decision (``loadshare_graph --json``) against the ground truth:
+    the CoG, the human grasp and the selected grasp's true cost against the best ranked one's.
+    Returns (figures, failures); no failure is a decision within the bounds."""
+    kind = truth.get("population", {}).get("kind", truth["scene"])
+    if not snapshot.get("joint_trajectory"):
+        return {}, ["no decision (no joint_trajectory)"]
+    normal = np.array(truth["support_plane"]["normal"])
+    d = np.array(snapshot["object_cog"]) - np.array(truth["object"]["cog"])
+    fig = {"cog_error": float(np.linalg.norm(d - (d @ normal) * normal)),
+           "grasp_error": float(np.linalg.norm(np.array(snapshot["human_grasp"])
+                                               - np.array(truth["human_grasp"]["point"])))}
+    ranked, selected = np.array(snapshot["ranked_grasps"][0]), np.array(snapshot["selected_grasp"][0])
+    costs = true_costs(truth, np.vstack([ranked, selected]))
+    fig["selected_cost_ratio"] = float(costs[-1] / costs[:-1].min())
+    failures = []
+    if fig["cog_error"] > COG_BOUND.get(kind, OTHER_COG_BOUND):
+        failures.append(f"CoG in-plane error {fig['cog_error']:.3f} m")
+    if fig["grasp_error"] > GRASP_BOUND:
+        failures.append(f"human grasp error {fig['grasp_error']:.3f} m")
+    if fig["selected_cost_ratio"] > COST_BOUND:
+        failures.append(f"selected grasp's true cost {fig['selected_cost_ratio']:.3f} x the best")
+    return fig, failures
+
+
 def run_scene(scene, configs: Configs, model=None, seed: int = 0,
               executor: bool = True) -> tuple[Decision, Verdict, dict]:
     """Simulate ``scene`` (a ``sim.scenes.Scene``) with the Kinect ``model`` and noise ``seed``,

@@ -8,12 +8,11 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from conftest import ROOT
 
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
-from loadshare_ros.sim.offline import COG_BOUND, GRASP_BOUND, OTHER_COG_BOUND, true_costs
+from loadshare_ros.sim.offline import judge_snapshot
 
 # A stool, a bench and a box with per-frame noise, decided by the offline chain too. Not every
 # scene the offline chain decides is decided live: on table 503 the live graph latched other
@@ -40,16 +39,6 @@ def run_live(seed: int, folder) -> tuple[dict, dict, str]:
 def test_live_feed_of_a_population_scene_decides_within_the_bounds(seed, tmp_path):
     snap, truth, stdout = run_live(seed, tmp_path)
     kind = truth["population"]["kind"]
-    assert snap.get("joint_trajectory"), f"no decision on {kind} {seed}:\n{stdout[-2000:]}"
-    normal = np.array(truth["support_plane"]["normal"])
-    d = np.array(snap["object_cog"]) - np.array(truth["object"]["cog"])
-    in_plane = np.linalg.norm(d - (d @ normal) * normal)
-    assert in_plane <= COG_BOUND.get(kind, OTHER_COG_BOUND), f"CoG in-plane error {in_plane:.3f} m"
-    grasp = np.linalg.norm(np.array(snap["human_grasp"]) - np.array(truth["human_grasp"]["point"]))
-    assert grasp <= GRASP_BOUND, f"human grasp error {grasp:.3f} m"
-    ranked, selected = np.array(snap["ranked_grasps"][0]), np.array(snap["selected_grasp"][0])
-    costs = true_costs(truth, np.vstack([ranked, selected]))
-    ratio = costs[-1] / costs[:-1].min()
-    print(f"{kind} {seed}: CoG {100 * in_plane:.1f} cm, grasp {100 * grasp:.1f} cm, selected / best "
-          f"{ratio:.3f}")
-    assert ratio <= 1.1, f"selected grasp's true cost {ratio:.3f} x the best"
+    figures, failures = judge_snapshot(snap, truth)
+    print(f"{kind} {seed}: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items()))
+    assert not failures, f"{kind} {seed}: {failures}\n{stdout[-2000:]}"

@@ -55,11 +55,19 @@ def test_launch_file_starts_the_node_table(monkeypatch):
     assert "params_file" in declared
     nodes = [a.kwargs for a in actions if type(a).__name__ == "Node"]
     assert [n["executable"] for n in nodes] == [e.executable for e in NODES]
+    assert declared["respawn"] == "true" and declared["state_dir"].endswith("loadshare_ros")
     for node, entry in zip(nodes, NODES):
         assert node["namespace"].args == ("namespace",)
-        params, sim_time = node["parameters"]
+        assert node["respawn"].args == ("respawn",) and node["respawn_delay"] > 0
+        params, sim_time, *state = node["parameters"]
         assert params.args == ("params_file",)
         assert sim_time["use_sim_time"].args[0].args == ("use_sim_time",)
+        # the detector's latched object survives a respawn, one file per namespace
+        assert bool(state) == (entry.executable == "human_grasp_detector")
+        if state:
+            folder, _, namespace, name = state[0]["state_file"]
+            assert folder.args == ("state_dir",) and namespace.args == ("namespace",)
+            assert name == "_human_grasp_detector.npz"
         camera = [("camera_topic",)] if entry.reads_camera else []
         assert [r[1].args for r in node["remappings"]] == camera
     # the planners yield the CPU to the perception nodes, in the launch file as in loadshare_graph
