@@ -23,6 +23,7 @@ INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
 DATATYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4",
              FLOAT32: "f4", FLOAT64: "f8"}
 COORDINATE_TYPES = (FLOAT32, FLOAT64)
+MAX_POINT_STEP = 2**31 - 1  # [bytes] the largest item numpy describes (a C int)
 
 
 class Field(NamedTuple):
@@ -75,7 +76,8 @@ class DatatypeError(CloudLayoutError):
 
 
 class FieldError(CloudLayoutError):
-    """Duplicate field names, negative offsets or counts below 1."""
+    """Duplicate field names, negative offsets or counts below 1, a point_step beyond
+    ``MAX_POINT_STEP``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +107,8 @@ def cloud_dtype(fields: Sequence[Field], point_step: int, is_bigendian: bool = F
         FieldError, DatatypeError, PointStepError, MissingFieldError.
     """
     order = ">" if is_bigendian else "<"
+    if point_step > MAX_POINT_STEP:
+        raise FieldError(f"point_step {point_step} exceeds the largest point, {MAX_POINT_STEP} bytes")
     names, formats, offsets = [], [], []
     for f in fields:
         f = Field(*f)

@@ -123,6 +123,7 @@ XYZ = [Field("x", 0, FLOAT32), Field("y", 4, FLOAT32), Field("z", 8, FLOAT32)]
     ([Field("x", 0, FLOAT32, 3), *XYZ[1:]], 12, 48, 2, 4, 96, DatatypeError, "got 3 x f4"),
     ([*XYZ, Field("x", 0, FLOAT32)], 12, 48, 2, 4, 96, FieldError, "appears twice"),
     ([*XYZ, Field("rgb", 12, UINT32, 0)], 16, 64, 2, 4, 128, FieldError, "count 0"),
+    (XYZ, 2**32 - 1, 48, 2, 4, 96, FieldError, "point_step 4294967295 exceeds"),  # numpy's limit
 ])
 def test_layout_errors(fields, point_step, row_step, height, width, size, error, match):
     with pytest.raises(error, match=match) as info:
