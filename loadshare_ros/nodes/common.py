@@ -128,6 +128,9 @@ class LoadshareNode(Node):
         return self._config_cls(**values)
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
+        if any(not p.name for p in params):  # rclpy's check of undeclared names lets "" through
+            self.get_logger().error("rejected a parameter change without a name")
+            return SetParametersResult(successful=False, reason="a parameter needs a name")
         changes = {p.name: p.value for p in params if p.name in self._specs}
         if not changes:
             return SetParametersResult(successful=True)

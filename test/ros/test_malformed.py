@@ -6,7 +6,7 @@ from __future__ import annotations
 from conftest import spin_until
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rcl_interfaces.srv import ListParameters, SetParameters, SetParametersAtomically
 
 NODE = "/loadshare/qp_postplanner"
 
@@ -41,3 +41,14 @@ def test_a_parameter_of_an_unknown_type_is_rejected_and_the_node_stays_up(ros_no
     again = _call(ros_node, client, SetParameters.Request(parameters=[_double("mass", 3.0)]))
     assert again.results[0].successful
     assert proc.stop() == 0
+
+
+def test_a_parameter_without_a_name_is_rejected(ros_node, start_node):
+    """rclpy lets an empty name past its check for undeclared parameters (``any()`` of the names)
+    and declared it."""
+    start_node("qp_postplanner")
+    client = ros_node.create_client(SetParameters, f"{NODE}/set_parameters")
+    result = _call(ros_node, client, SetParameters.Request(parameters=[_double("", 1.0)])).results[0]
+    assert not result.successful and "name" in result.reason
+    lister = ros_node.create_client(ListParameters, f"{NODE}/list_parameters")
+    assert "" not in _call(ros_node, lister, ListParameters.Request()).result.names
