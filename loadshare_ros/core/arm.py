@@ -35,6 +35,7 @@ from scipy import ndimage
 from scipy.linalg.lapack import dposv
 from scipy.spatial import ConvexHull, QhullError
 
+from loadshare_ros.core.errors import ConfigError, FrameError, LoadshareError
 from loadshare_ros.core.frames import (
     base_frame_param,
     base_pose_param,
@@ -94,7 +95,7 @@ PANDA_READY = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
 HOME_RAISED = (0.0, -0.85, 0.0, -1.45, 0.0, 0.85, 0.785398)
 
 
-class ArmError(ValueError):
+class ArmError(LoadshareError):
     """Inputs the arm executor cannot use (non-finite poses, bad base pose...)."""
 
 
@@ -157,18 +158,11 @@ class ArmConfig:
         check_ranges(self)
         pose_matrix(self.base_pose, "base_pose")
         if len(self.home) != len(ARM_JOINTS) or not np.all(np.isfinite(self.home)):
-            raise ValueError(f"home must hold {len(ARM_JOINTS)} finite joint angles")
+            raise ConfigError(f"home must hold {len(ARM_JOINTS)} finite joint angles")
 
     def base_transform(self) -> np.ndarray:
         """(4, 4) pose of the arm base in the cloud frame."""
         return pose_matrix(self.base_pose)
-
-
-def transform(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """(4, 4) homogeneous transform of a (3,) position [m] and a (3, 3) rotation."""
-    t = np.eye(4)
-    t[:3, :3], t[:3, 3] = rotation, position
-    return t
 
 
 @dataclasses.dataclass(frozen=True)
@@ -332,7 +326,7 @@ class Trajectory:
 
 
 @dataclasses.dataclass(frozen=True)
-class GraspPlan:
+class MotionPlan:
     """A feasible grasp: its ranking index, the pose the hand takes (4, 4, cloud frame; the
     ranked pose, or that pose turned over about its approach axis when ``turned``), the three IK
     solutions (7,), the closed hand (4,) and the trajectory."""
@@ -632,7 +626,7 @@ class ArmModel:
         angle = math.asin(min(gap / FINGER_LENGTH, 1.0))
         return np.array([0.0, angle, angle, angle])
 
-    def plan(self, index: int, grasp: np.ndarray, start: np.ndarray | None = None) -> GraspPlan:
+    def plan(self, index: int, grasp: np.ndarray, start: np.ndarray | None = None) -> MotionPlan:
         """The motion to one grasp pose, or GraspRejected saying why not.
 
         The grasp configuration is solved first (seeded with the start, then the seed table); the approach
@@ -687,7 +681,7 @@ class ArmModel:
             to_pregrasp = [np.array([begin, np.concatenate([down[0], opened])]), _with_hand(down, opened)]
             names = ("home", "above_pregrasp", "pregrasp")
             self._check(to_pregrasp, names, hand_touches_object=False)
-        return GraspPlan(index, grasp, False, q_pre, q_grasp, lift[-1], closed,
+        return MotionPlan(index, grasp, False, q_pre, q_grasp, lift[-1], closed,
                          self.trajectory(to_pregrasp + grasping, names + ("grasp", "closed", "lift")))
 
     def _free_grasp(self, q_grasp: np.ndarray, t_grasp: np.ndarray, opened: np.ndarray) -> np.ndarray:
@@ -866,7 +860,7 @@ class ArmModel:
     # ---- selection ------------------------------------------------------------------------
 
     def select(self, grasps: np.ndarray, scene: Scene, max_candidates: int | None = None,
-               start: np.ndarray | None = None) -> tuple[GraspPlan | None, list[tuple[int, str, str]]]:
+               start: np.ndarray | None = None) -> tuple[MotionPlan | None, list[tuple[int, str, str]]]:
         """Walk the ranking and plan the first feasible grasp.
 
         Args:
@@ -929,7 +923,7 @@ def grasp_transforms(positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
         raise ArmError("grasp poses contain NaN or inf")
     try:
         rot = quat_to_matrix(quats)
-    except ValueError as exc:
+    except FrameError as exc:
         raise ArmError(f"grasp poses: {exc}") from exc
     t = np.tile(np.eye(4), (len(positions), 1, 1))
     t[:, :3, :3], t[:, :3, 3] = rot, positions

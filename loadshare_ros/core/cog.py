@@ -30,6 +30,7 @@ import dataclasses
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.faces import min_area_rectangle
 from loadshare_ros.core.frames import frame_from_z
 
@@ -38,7 +39,7 @@ COG_METHODS = ("mirrored", "support_box", "aabb")
 TRIM = 0.002
 
 
-class CogError(ValueError):
+class CogError(LoadshareError):
     """The points or the support plane cannot give a centre of gravity.
 
     Attributes:

@@ -27,7 +27,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from loadshare_ros.core.frames import pca_plane
+from loadshare_ros.core.errors import LoadshareError
+from loadshare_ros.core.frames import cross, pca_plane
 
 # Rejection reasons of patches, in the order they are tested (diagnostics count each).
 FACE_REJECTIONS = ("too_few_points", "curved", "degenerate", "poorly_filled", "support_plane")
@@ -44,7 +45,7 @@ _EYE3 = np.eye(3)  # the constants of the small per-face helpers, built once: th
 _RIDGE = 1e-9 * np.eye(6)  # as the helpers' arithmetic (the ridge keeps _sag's solve regular)
 
 
-class FaceError(ValueError):
+class FaceError(LoadshareError):
     """A cloud the face fitting cannot work on (too few finite points).
 
     Attributes:
@@ -214,7 +215,7 @@ def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, a
     idx = np.flatnonzero(remaining)
     tri = pts.take(idx[rng.integers(0, len(idx), (iterations // 2, 3))], axis=1)  # (3, hypotheses, 3)
     p0 = tri[:, :, 0]
-    normals = cross3(tri[:, :, 1] - p0, tri[:, :, 2] - p0)
+    normals = cross(tri[:, :, 1] - p0, tri[:, :, 2] - p0)
     norm = np.sqrt(np.einsum("ij,ij->j", normals, normals))
     ok = norm > 1e-9
     p0, normals = p0[:, ok], normals[:, ok] / norm[ok]
@@ -239,17 +240,12 @@ def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, a
     return plane
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two (3,) vectors or (3, K) columns (np.cross costs ten times more)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
 def _plane_basis(normal: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal in-plane axes of a unit normal."""
     helper = _EYE3[np.argmin(np.abs(normal))]
-    u = cross3(normal, helper)
+    u = cross(normal, helper)
     u /= np.sqrt(u @ u)
-    return np.array([u, cross3(normal, u)])
+    return np.array([u, cross(normal, u)])
 
 
 def _patches(pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float,
@@ -341,7 +337,7 @@ def _face(pts: np.ndarray, patch: np.ndarray, near: tuple[np.ndarray, np.ndarray
                 and abs(np.dot(face_centre - s_point, s_normal)) < _SUPPORT_OFFSET * distance):
             return None, "support_plane"
     axes = axes2 @ basis
-    if np.dot(cross3(axes[0], axes[1]), normal) < 0:
+    if np.dot(cross(axes[0], axes[1]), normal) < 0:
         axes[1] = -axes[1]
     return Face(face_centre, normal, axes, lengths, fill, float(np.sqrt(h @ h / len(h))), region), ""
 

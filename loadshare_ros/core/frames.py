@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from loadshare_ros.core.errors import FrameError
 from loadshare_ros.core.params import param
 
 # The default pose of the arm base (panda_link0) in the cloud frame, shared by cloud_filter
@@ -34,6 +35,19 @@ def base_frame_param():
                  "empty: base_pose")
 
 
+def transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """(4, 4) homogeneous transform of a (3, 3) rotation and a (3,) translation [m]."""
+    t = np.eye(4)
+    t[:3, :3], t[:3, 3] = rotation, translation
+    return t
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of (3,) vectors or component-major (3, N) columns, either broadcasting as
+    (3, 1): on arrays this small np.cross costs ten times more."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices: ``skew(v) @ u == cross(v, u)``.
 
@@ -58,12 +72,12 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     Returns:
         (..., 3, 3) rotation matrices whose columns are the rotated frame's axes.
     Raises:
-        ValueError: a quaternion has zero or non-finite norm.
+        FrameError: a quaternion has zero or non-finite norm.
     """
     q = np.asarray(q, dtype=float)
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if not np.all(np.isfinite(n)) or np.any(n < 1e-12):
-        raise ValueError("quaternion with zero or non-finite norm")
+        raise FrameError("quaternion with zero or non-finite norm")
     x, y, z, w = np.moveaxis(q / n, -1, 0)
     r = np.empty(q.shape[:-1] + (3, 3))
     r[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -147,15 +161,13 @@ def pose_matrix(pose, name: str = "a pose") -> np.ndarray:
     """(4, 4) transform of a pose given as x y z [m] qx qy qz qw (a ROS parameter's order).
 
     Raises:
-        ValueError: not 7 finite numbers, or a zero quaternion (the message names ``name``).
+        FrameError: not 7 finite numbers, or a zero quaternion (the message names ``name``).
     """
     values = np.asarray(pose, dtype=float)
     if values.shape != (7,) or not np.all(np.isfinite(values)) or np.linalg.norm(values[3:]) < 1e-9:
-        raise ValueError(f"{name} must be 7 finite numbers x y z qx qy qz qw with a non-zero "
+        raise FrameError(f"{name} must be 7 finite numbers x y z qx qy qz qw with a non-zero "
                          f"quaternion, got {list(pose)}")
-    out = np.eye(4)
-    out[:3, :3], out[:3, 3] = quat_to_matrix(values[3:]), values[:3]
-    return out
+    return transform(quat_to_matrix(values[3:]), values[:3])
 
 
 def pose_tuple(matrix: np.ndarray) -> tuple[float, ...]:
@@ -178,17 +190,17 @@ class TransformTree:
         """Store (or replace) ``child``'s pose in ``parent``.
 
         Raises:
-            ValueError: an empty frame name, a non-finite transform, or an edge that would
+            FrameError: an empty frame name, a non-finite transform, or an edge that would
                 close a loop (the tree keeps its edges).
         """
         parent, child = parent.lstrip("/"), child.lstrip("/")
         if not parent or not child:
-            raise ValueError(f"a transform needs two frame names, got {parent!r} -> {child!r}")
+            raise FrameError(f"a transform needs two frame names, got {parent!r} -> {child!r}")
         matrix = np.asarray(matrix, dtype=float)
         if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
-            raise ValueError(f"the transform {parent} -> {child} is not a finite (4, 4) matrix")
+            raise FrameError(f"the transform {parent} -> {child} is not a finite (4, 4) matrix")
         if child in self._chain(parent):
-            raise ValueError(f"{parent} -> {child} would close a loop in the tree")
+            raise FrameError(f"{parent} -> {child} would close a loop in the tree")
         self._edges[child] = (parent, matrix)
 
     def lookup(self, frame: str, target: str) -> np.ndarray | None:

@@ -35,8 +35,9 @@ import dataclasses
 import numpy as np
 
 from loadshare_ros.core.cog import CogError, mirror_completed
-from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, as_rows, cross3, fit_faces
-from loadshare_ros.core.frames import matrix_to_quat
+from loadshare_ros.core.errors import ConfigError, LoadshareError
+from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, as_rows, fit_faces
+from loadshare_ros.core.frames import cross, matrix_to_quat
 from loadshare_ros.core.params import check_ranges, param
 
 # Rejection reasons of a (face, closing side) pair, then of single candidates.
@@ -47,7 +48,7 @@ CANDIDATE_REJECTIONS = ("support_collision", "human_collision", "object_collisio
 _CORNERS = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
 
 
-class GraspError(ValueError):
+class GraspError(LoadshareError):
     """Inputs the pre-planner cannot plan on (no usable cloud, a bad support plane).
 
     Attributes:
@@ -112,11 +113,11 @@ class PrePlannerConfig:
     def __post_init__(self) -> None:
         check_ranges(self)
         if self.gripper_finger_spread + self.gripper_finger_width > self.gripper_palm_width:
-            raise ValueError("gripper.finger_spread + gripper.finger_width must fit the palm "
+            raise ConfigError("gripper.finger_spread + gripper.finger_width must fit the palm "
                              f"({self.gripper_finger_spread} + {self.gripper_finger_width} > "
                              f"{self.gripper_palm_width})")
         if 2 * self.gripper_clearance >= self.gripper_max_opening:
-            raise ValueError("gripper.max_opening must exceed twice gripper.clearance")
+            raise ConfigError("gripper.max_opening must exceed twice gripper.clearance")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -256,7 +257,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                 continue
             y = face.axes[j]
             z = -face.normal
-            rot = np.column_stack([cross3(y, z), y, z])
+            rot = np.column_stack([cross(y, z), y, z])
             n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
             offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
             positions = face.centre + offsets[:, None] * rot[:, 0]
@@ -343,7 +344,7 @@ def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
             if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
                 continue
             normal = sign * face.axes[b]
-            axes = np.vstack([face.axes[a], cross3(normal, face.axes[a])])
+            axes = np.vstack([face.axes[a], cross(normal, face.axes[a])])
             lengths = np.array([face.lengths[a], thickness])
             if lengths[1] > lengths[0]:
                 axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from loadshare_ros.core.cog import COG_METHODS, estimate_cog
+from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.params import check_ranges, param
 
 # A still object's frame lies almost wholly within change_distance of the previous one; a cloud of
@@ -45,7 +46,7 @@ CELL_RANGE = 1 << 21  # cells per axis of a NearIndex grid (21-bit fields of an 
 RESUME_OVERLAP = 0.6
 
 
-class GraspInputError(ValueError):
+class GraspInputError(LoadshareError):
     """A target cloud or support plane the detector cannot use (the state is left unchanged).
 
     Attributes:
@@ -308,7 +309,7 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     return DetectorState(reference=reference), Update(latched=True, spread=spread, overlap=least)
 
 
-class StateFileError(ValueError):
+class StateFileError(LoadshareError):
     """A state file that cannot be read back (missing arrays, wrong shapes)."""
 
 

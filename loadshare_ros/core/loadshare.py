@@ -29,13 +29,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from loadshare_ros.core.frames import skew
+from loadshare_ros.core.errors import ConfigError, LoadshareError
+from loadshare_ros.core.frames import cross, skew
 from loadshare_ros.core.params import check_ranges, param
 
 GRAVITY = 9.81  # m/s^2
 
 
-class LoadShareError(ValueError):
+class RankingError(LoadshareError):
     """Inputs the load-sharing QP cannot rank (non-finite positions, empty task...)."""
 
 
@@ -57,11 +58,11 @@ class Agent:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.effort) and self.effort > 0):
-            raise ValueError(f"agent effort weight must be finite and > 0, got {self.effort}")
+            raise ConfigError(f"agent effort weight must be finite and > 0, got {self.effort}")
         if not (np.isfinite(self.omega) and self.omega > 0):
-            raise ValueError(f"agent omega must be finite and > 0, got {self.omega}")
+            raise ConfigError(f"agent omega must be finite and > 0, got {self.omega}")
         if not (self.max_force >= 0 and self.max_torque >= 0):
-            raise ValueError("agent limits must be >= 0 (0 = unlimited)")
+            raise ConfigError("agent limits must be >= 0 (0 = unlimited)")
 
     @property
     def limited(self) -> bool:
@@ -104,10 +105,10 @@ class PostPlannerConfig:
         if self.task == "custom":
             w = np.asarray(self.task_wrenches, dtype=float)
             if w.size == 0 or w.size % 6:
-                raise ValueError("task_wrenches must hold a multiple of 6 values (one 6-vector "
+                raise ConfigError("task_wrenches must hold a multiple of 6 values (one 6-vector "
                                  f"per pose), got {w.size}")
             if not np.all(np.isfinite(w)):
-                raise ValueError("task_wrenches must be finite")
+                raise ConfigError("task_wrenches must be finite")
 
     def human(self) -> Agent:
         return Agent(1.0, self.omega_human, self.human_max_force, 0.0)
@@ -192,26 +193,21 @@ class NormalSystem:
             (y_f, y_t), each (3, N).
         """
         f, t = np.asarray(wrench[:3], dtype=float), np.asarray(wrench[3:], dtype=float)
-        r = t[:, None] - _cross(self.c, f[:, None]) / self.beta
+        r = t[:, None] - cross(self.c, f[:, None]) / self.beta
         s00, s01, s02, s11, s12, s22 = self.s_inv
         y_t = np.stack([s00 * r[0] + s01 * r[1] + s02 * r[2], s01 * r[0] + s11 * r[1] + s12 * r[2],
                         s02 * r[0] + s12 * r[1] + s22 * r[2]])
-        y_f = (f[:, None] + _cross(self.c, y_t)) / self.beta
+        y_f = (f[:, None] + cross(self.c, y_t)) / self.beta
         return y_f, y_t
 
     def quadratic(self, wrench: np.ndarray) -> np.ndarray:
         """w^T M^-1 w (N,): the minimum cost of one task wrench w (6,)."""
         f, t = np.asarray(wrench[:3], dtype=float), np.asarray(wrench[3:], dtype=float)
-        r = t[:, None] - _cross(self.c, f[:, None]) / self.beta
+        r = t[:, None] - cross(self.c, f[:, None]) / self.beta
         s00, s01, s02, s11, s12, s22 = self.s_inv
         r0, r1, r2 = r
         return f @ f / self.beta + r0 * (s00 * r0 + 2 * (s01 * r1 + s02 * r2)) \
             + r1 * (s11 * r1 + 2 * s12 * r2) + s22 * r2 * r2
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross products of component-major vectors (3, N) (either may broadcast as (3, 1))."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def normal_system(fixed_positions: np.ndarray, fixed_agents: Sequence[Agent],
@@ -297,7 +293,7 @@ def agent_wrenches(system: NormalSystem, wrench: np.ndarray) -> np.ndarray:
     out = np.empty((len(system.agents), 6, y_f.shape[1]))  # filled component-major: contiguous
     for i, (agent, p) in enumerate(zip(system.agents, positions)):  # the few agents
         b, a = 1.0 / agent.effort**2, 1.0 / agent.omega**2
-        out[i, :3] = b * (y_f + _cross(y_t, p))
+        out[i, :3] = b * (y_f + cross(y_t, p))
         out[i, 3:] = b * a * y_t
     return out.transpose(2, 0, 1)
 
@@ -393,7 +389,7 @@ def solve_qp(positions: np.ndarray, agents: Sequence[Agent], wrench: np.ndarray)
     result = solve_limited(positions, [dataclasses.replace(a, max_force=0.0, max_torque=0.0)
                                        for a in agents], wrench)
     if result is None:  # cannot happen without limits: E has full row rank
-        raise LoadShareError("OSQP failed on an equality-only problem")
+        raise RankingError("OSQP failed on an equality-only problem")
     return result
 
 
@@ -415,19 +411,19 @@ def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarr
     Returns:
         The ranking.
     Raises:
-        LoadShareError: non-finite or mis-shaped inputs, or an empty task.
+        RankingError: non-finite or mis-shaped inputs, or an empty task.
     """
     fixed = np.asarray(fixed_positions, dtype=float).reshape(-1, 3)
     cand = np.asarray(candidates, dtype=float).reshape(-1, 3)
     w = np.asarray(wrenches, dtype=float).reshape(-1, 6)
     if len(fixed) != len(fixed_agents) or len(fixed) == 0:
-        raise LoadShareError(f"{len(fixed)} placed positions for {len(fixed_agents)} placed agents")
+        raise RankingError(f"{len(fixed)} placed positions for {len(fixed_agents)} placed agents")
     if not (np.all(np.isfinite(fixed)) and np.all(np.isfinite(cand)) and np.all(np.isfinite(w))):
-        raise LoadShareError("non-finite grasp position or task wrench")
+        raise RankingError("non-finite grasp position or task wrench")
     if len(w) == 0:
-        raise LoadShareError("the task has no wrench")
+        raise RankingError("the task has no wrench")
     if solver not in ("closed_form", "osqp"):
-        raise LoadShareError(f"unknown solver {solver!r}")
+        raise RankingError(f"unknown solver {solver!r}")
     agents = [*fixed_agents, new_agent]
     n_cand = len(cand)
     too_close = np.zeros(n_cand, dtype=bool)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from loadshare_ros.core.errors import ConfigError
+
 
 def param(default: Any, name: str, doc: str, low: float | None = None, high: float | None = None,
           choices: tuple[str, ...] = ()) -> Any:
@@ -54,29 +56,29 @@ def param_specs(config_cls: type) -> list[ParamSpec]:
 
 
 def check_ranges(config: Any) -> None:
-    """Raise ValueError naming the first field outside its advertised range or choices."""
+    """Raise ConfigError naming the first field outside its advertised range or choices."""
     for spec in param_specs(type(config)):
         value = getattr(config, spec.field)
         values = value if isinstance(value, tuple) else (value,)
         for v in values:
             if spec.choices and v not in spec.choices:
-                raise ValueError(f"{spec.name} must be one of {list(spec.choices)}, got {v!r}")
+                raise ConfigError(f"{spec.name} must be one of {list(spec.choices)}, got {v!r}")
             if isinstance(v, str) or spec.choices:
                 continue
             if v != v:  # NaN
-                raise ValueError(f"{spec.name} must be a number, got NaN")
+                raise ConfigError(f"{spec.name} must be a number, got NaN")
             if spec.low is not None and v < spec.low:
-                raise ValueError(f"{spec.name} must be >= {spec.low}, got {v}")
+                raise ConfigError(f"{spec.name} must be >= {spec.low}, got {v}")
             if spec.high is not None and v > spec.high:
-                raise ValueError(f"{spec.name} must be <= {spec.high}, got {v}")
+                raise ConfigError(f"{spec.name} must be <= {spec.high}, got {v}")
 
 
 def from_params(config_cls: type, values: dict[str, Any]) -> Any:
     """A config dataclass from ROS parameter values by dotted name (a params file's
-    ``ros__parameters``); the others keep their defaults. Raises ValueError on an unknown name."""
+    ``ros__parameters``); the others keep their defaults. Raises ConfigError on an unknown name."""
     specs = {spec.name: spec for spec in param_specs(config_cls)}
     unknown = sorted(set(values) - set(specs))
     if unknown:
-        raise ValueError(f"unknown {config_cls.__name__} parameters: {', '.join(unknown)}")
+        raise ConfigError(f"unknown {config_cls.__name__} parameters: {', '.join(unknown)}")
     return config_cls(**{specs[name].field: tuple(v) if isinstance(v, list) else v
                          for name, v in values.items()})

@@ -18,13 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
+from loadshare_ros.core.errors import LoadshareError
+
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8",
           ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("U", 8): "<u8",
           ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
 _REQUIRED = ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "DATA")
 
 
-class PcdError(ValueError):
+class PcdError(LoadshareError):
     """A PCD file this reader cannot decode.
 
     Attributes:

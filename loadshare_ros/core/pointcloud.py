@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from loadshare_ros.core.errors import LoadshareError
+
 # sensor_msgs/PointField datatype constants
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
 DATATYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4",
@@ -38,7 +40,7 @@ class Field(NamedTuple):
 XYZ_FIELDS = (Field("x", 0, FLOAT32), Field("y", 4, FLOAT32), Field("z", 8, FLOAT32))
 
 
-class CloudLayoutError(ValueError):
+class CloudLayoutError(LoadshareError):
     """A PointCloud2 whose layout cannot be read; subclasses name the problem."""
 
 

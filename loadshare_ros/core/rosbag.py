@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.params import check_ranges, param
 from loadshare_ros.core.pointcloud import CloudBuffer
 
@@ -31,7 +32,7 @@ ZSTD_WINDOW_LOG = 23  # 8 MiB > one 4.9 MB VGA cloud: a chunk's frames are match
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
-class BagError(ValueError):
+class BagError(LoadshareError):
     """A recording that cannot be read as asked.
 
     Attributes:

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from loadshare_ros.core import _target
+from loadshare_ros.core.errors import ConfigError, LoadshareError
 from loadshare_ros.core.frames import base_frame_param, base_pose_param, frame_from_z, pca_plane, pose_matrix
 from loadshare_ros.core.params import check_ranges, param
 
@@ -48,7 +49,11 @@ DEPTH_STEPS = 1.5  # depth steps that must fit in cluster.tolerance (see depth_c
 BENEATH_SHARE = 0.9  # a cluster with this share of its points under the target's footprint joins it
 
 
-class TargetError(ValueError):
+class PlaneError(LoadshareError):
+    """No support plane among the points (``fit_plane``)."""
+
+
+class TargetError(LoadshareError):
     """A cloud in which no target can be found; carries the stage counts reached so far.
 
     Attributes:
@@ -115,15 +120,15 @@ class CloudFilterConfig:
     def __post_init__(self) -> None:
         check_ranges(self)
         if len(self.crop_min) != 3 or len(self.crop_max) != 3 or len(self.plane_up) != 3:
-            raise ValueError("crop.min, crop.max and plane.up must be 3-vectors")
+            raise ConfigError("crop.min, crop.max and plane.up must be 3-vectors")
         if not all(lo < hi for lo, hi in zip(self.crop_min, self.crop_max)):
-            raise ValueError(f"crop.min {self.crop_min} must be below crop.max {self.crop_max} on "
+            raise ConfigError(f"crop.min {self.crop_min} must be below crop.max {self.crop_max} on "
                              "every axis")
         if np.linalg.norm(self.plane_up) < 1e-6:
-            raise ValueError("plane.up must be a non-zero direction")
+            raise ConfigError("plane.up must be a non-zero direction")
         pose_matrix(self.base_pose, "base_pose")
         if self.cluster_tolerance <= self.voxel_size:
-            raise ValueError(f"cluster.tolerance {self.cluster_tolerance} must exceed voxel_size "
+            raise ConfigError(f"cluster.tolerance {self.cluster_tolerance} must exceed voxel_size "
                              f"{self.voxel_size}, or neighbouring voxels never connect")
 
 
@@ -322,11 +327,11 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
         plane (4,) float64 (n, d) with n . p + d = 0, |n| = 1, d >= 0 (the origin, where the
         camera is, on the positive side); inliers (N,) bool.
     Raises:
-        ValueError: fewer than 3 points, or no hypothesis within ``max_angle`` of ``up``.
+        PlaneError: fewer than 3 points, or no hypothesis within ``max_angle`` of ``up``.
     """
     n = len(points)
     if n < 3:
-        raise ValueError(f"a plane needs 3 points, the cloud has {n}")
+        raise PlaneError(f"a plane needs 3 points, the cloud has {n}")
     p = points.astype(np.float64, copy=False)
     tri = p.take(rng.integers(0, n, size=(iterations, 3)), axis=0)
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -336,7 +341,7 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
         normals /= norms[:, None]
         ok = (norms > 1e-12) & (np.abs(normals @ up) >= np.cos(np.radians(max_angle)) - 1e-9)
     if not ok.any():
-        raise ValueError(f"no plane within {max_angle} deg of up {up.round(3).tolist()} among "
+        raise PlaneError(f"no plane within {max_angle} deg of up {up.round(3).tolist()} among "
                          f"{iterations} hypotheses")
     normals = normals[ok]
     offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
@@ -358,7 +363,7 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
         normal = np.linalg.eigh(np.einsum("ij,ik->jk", q, q))[1][:, 0]
         offset = -normal @ centre
         if abs(normal @ up) < np.cos(np.radians(max_angle)) - 1e-9:
-            raise ValueError(f"the best plane within {max_angle} deg of up is tilted "
+            raise PlaneError(f"the best plane within {max_angle} deg of up is tilted "
                              f"{np.degrees(np.arccos(abs(normal @ up))):.0f} deg once fitted to its "
                              f"{int(inliers.sum())} inliers")
         inliers = np.abs(p @ normal + offset) < distance
@@ -693,7 +698,7 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     try:
         plane, _ = fit_plane(surface_sample(cols, inside, PLANE_SAMPLE, rng), config.plane_distance,
                              config.plane_iterations, rng, up, config.plane_max_angle)
-    except ValueError as exc:
+    except PlaneError as exc:
         raise TargetError("plane", f"no support plane: {exc}", counts, timings) from None
     height = heights(cols, plane)
     counts["plane_inliers"] = int(np.count_nonzero(inside & (np.abs(height) < config.plane_distance)))

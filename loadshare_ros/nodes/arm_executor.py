@@ -43,14 +43,16 @@ from loadshare_ros.core.arm import (
     ArmConfig,
     ArmError,
     ArmModel,
-    GraspPlan,
+    MotionPlan,
     Scene,
     grasp_transforms,
     reason_counts,
     scene_of,
     wrench_in_grasp_frame,
 )
+from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
+from loadshare_ros.core.pointcloud import CloudLayoutError
 from loadshare_ros.nodes.common import (
     ERROR,
     LATCHED_QOS,
@@ -88,7 +90,7 @@ class ArmExecutor(LoadshareNode):
         super().__init__("arm_executor", ArmConfig)
         self._arm = ArmModel(self.config)
         self._inputs: dict[str, object] = {}
-        self._plan: GraspPlan | None = None
+        self._plan: MotionPlan | None = None
         self._joints: np.ndarray | None = None  # the arm's latest measured configuration
         self._stamps = StampClock()
         self._pub_grasp = self.create_publisher(PoseStamped, "selected_grasp", LATCHED_QOS)
@@ -178,7 +180,7 @@ class ArmExecutor(LoadshareNode):
             start = time.perf_counter()
             plan, rejections = self._arm.select(grasps, scene, start=self._joints)
             elapsed_ms = (time.perf_counter() - start) * 1e3
-        except ValueError as exc:  # ArmError, or a cloud whose layout does not describe its data
+        except LoadshareError as exc:  # ArmError, or a cloud whose layout does not describe its data
             self.diagnostics.report(ERROR, f"cannot plan: {exc}")
             return
         counts = {f"rejected.{k}": v for k, v in reason_counts(rejections).items()}
@@ -213,7 +215,7 @@ class ArmExecutor(LoadshareNode):
         points = cloud_to_xyz(cloud).reshape(-1, 3) if cloud is not None else None
         return scene_of(position, quat_to_matrix(quat), points)
 
-    def _publish_plan(self, header, plan: GraspPlan) -> None:
+    def _publish_plan(self, header, plan: MotionPlan) -> None:
         pose = plan.pose
         self._pub_grasp.publish(PoseStamped(header=header, pose=pose_from_arrays(
             pose[:3, 3], matrix_to_quat(pose[:3, :3]))))
@@ -234,7 +236,7 @@ class ArmExecutor(LoadshareNode):
         if ranking is not None and ranking.header == ranked.header:
             try:
                 table = cloud_to_array(ranking, WRENCH_FIELDS).reshape(-1)
-            except ValueError as exc:  # a layout that does not describe its data
+            except CloudLayoutError as exc:  # a layout that does not describe its data
                 self.diagnostics.report(ERROR, f"ranking: {exc}")
                 return None
             if len(table) == len(ranked.poses):

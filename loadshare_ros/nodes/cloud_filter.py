@@ -23,9 +23,11 @@ from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 
+from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
 from loadshare_ros.core.pointcloud import CloudLayoutError
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
+from loadshare_ros.node_table import CAMERA_TOPIC
 from loadshare_ros.nodes.common import (
     ERROR,
     LATCHED_QOS,
@@ -45,8 +47,6 @@ from loadshare_ros.nodes.conversions import (
     stamp_ns,
 )
 from loadshare_ros.nodes.static_transforms import StaticTransforms, waiting_message
-
-CAMERA_TOPIC = "/camera/depth/points"
 
 
 class CloudFilter(LoadshareNode):
@@ -98,7 +98,7 @@ class CloudFilter(LoadshareNode):
             self.diagnostics.report(WARN, f"no target: {exc}", stage=exc.stage,
                                     **_flat(exc.counts, exc.timings))
             return
-        except ValueError as exc:  # a cloud the chain cannot handle: reported, the node goes on
+        except LoadshareError as exc:  # a cloud the chain cannot handle: reported, the node goes on
             self.diagnostics.count("chain_errors")
             self.diagnostics.report(ERROR, f"filter chain failed: {exc}", frame_id=msg.header.frame_id)
             return

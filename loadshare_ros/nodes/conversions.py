@@ -25,6 +25,7 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
+from loadshare_ros.core.errors import FrameError
 from loadshare_ros.core.frames import pose_matrix, quat_to_matrix
 from loadshare_ros.core.pointcloud import (
     CloudBuffer,
@@ -268,7 +269,7 @@ def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
     (p0, q0), (p1, q1) = pose_to_arrays(kept.pose), pose_to_arrays(new.pose)
     try:
         n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
-    except ValueError:  # not a rotation (zero, NaN, overflowing): the planner reports it
+    except FrameError:  # not a rotation (zero, NaN, overflowing): the planner reports it
         return True
     if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))):
         return True

@@ -23,6 +23,7 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from loadshare_ros.core.errors import FrameError
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
 from loadshare_ros.core.pointcloud import CloudLayoutError, table_buffer
@@ -86,7 +87,7 @@ class EgaPreplanner(LoadshareNode):
         position, quat = pose_to_arrays(msg.pose)
         try:
             normal = quat_to_matrix(quat)[:, 2]
-        except ValueError as exc:
+        except FrameError as exc:
             self._plane = None
             self.diagnostics.report(ERROR, f"support_plane ignored: {exc}")
         else:

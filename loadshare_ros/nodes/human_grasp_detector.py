@@ -30,6 +30,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from loadshare_ros.core.errors import FrameError, LoadshareError
 from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.human_grasp import (
     RESUME_OVERLAP,
@@ -195,7 +196,7 @@ class HumanGraspDetector(LoadshareNode):
         position, quat = pose_to_arrays(msg.pose)
         try:
             normal = quat_to_matrix(quat)[:, 2]
-        except ValueError as exc:
+        except FrameError as exc:
             self.diagnostics.report(ERROR, f"support_plane ignored: {exc}")
             return
         if not np.all(np.isfinite(position)):
@@ -233,7 +234,7 @@ class HumanGraspDetector(LoadshareNode):
                 saved, self._resume = self._resume, None
                 self._resume_from(saved, header.frame_id, stamp, points)
             self._state, update = step(self._state, points, plane, self.config)
-        except ValueError as exc:  # CloudLayoutError, GraspInputError, CogError
+        except LoadshareError as exc:  # CloudLayoutError, GraspInputError, CogError
             self.diagnostics.count(type(exc).__name__)
             self.diagnostics.report(ERROR, f"target_cloud rejected: {exc}")
             return

@@ -25,9 +25,10 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.frames import quat_to_matrix
-from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank_about
-from loadshare_ros.core.pointcloud import table_buffer
+from loadshare_ros.core.loadshare import PostPlannerConfig, Ranking, RankingError, rank_about
+from loadshare_ros.core.pointcloud import CloudLayoutError, table_buffer
 from loadshare_ros.node_table import CANDIDATE_FIELDS, RANKING_FIELDS
 from loadshare_ros.nodes import markers
 from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
@@ -131,14 +132,14 @@ class QpPostPlanner(LoadshareNode):
         try:
             origin, axes = self._object_frame(cog, plane)
             if not len(cand_pos):
-                raise LoadShareError("grasp_candidates is empty: nothing to rank")
+                raise RankingError("grasp_candidates is empty: nothing to rank")
             if not np.all(np.isfinite(cand_quat)):
-                raise LoadShareError("grasp_candidates has non-finite orientations")
+                raise RankingError("grasp_candidates has non-finite orientations")
             start = time.perf_counter()
             config = self.config
             ranking = rank_about(config, origin, axes, point_to_array(human.point), cand_pos)
             elapsed_ms = (time.perf_counter() - start) * 1e3
-        except (LoadShareError, ValueError) as exc:
+        except LoadshareError as exc:  # RankingError, a bad pose (FrameError)
             self.diagnostics.report(ERROR, f"cannot rank: {exc}")
             if not len(cand_pos):
                 self._publish_ranking(cands.header, cand_pos, cand_quat, None, None)
@@ -155,7 +156,7 @@ class QpPostPlanner(LoadshareNode):
         origin = point_to_array(cog.point)
         _, quat = pose_to_arrays(plane.pose)
         if not (np.all(np.isfinite(origin)) and np.all(np.isfinite(quat))):
-            raise LoadShareError("object_cog or support_plane is not finite")
+            raise RankingError("object_cog or support_plane is not finite")
         return origin, quat_to_matrix(quat)
 
     def _openings(self, cands: PoseArray) -> np.ndarray:
@@ -165,7 +166,7 @@ class QpPostPlanner(LoadshareNode):
         if table is not None and table.header == cands.header:
             try:
                 rows = cloud_to_array(table, CANDIDATE_FIELDS).reshape(-1)
-            except ValueError as exc:  # a layout that does not describe its data
+            except CloudLayoutError as exc:  # a layout that does not describe its data
                 self.diagnostics.report(WARN, f"candidates table ignored: {exc}")
             else:
                 if len(rows) == n:

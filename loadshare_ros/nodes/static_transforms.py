@@ -17,6 +17,7 @@ from typing import Any
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from tf2_msgs.msg import TFMessage
 
+from loadshare_ros.core.errors import FrameError
 from loadshare_ros.core.frames import TransformTree, pose_tuple
 from loadshare_ros.nodes.common import ERROR, LoadshareNode
 from loadshare_ros.nodes.conversions import transform_to_matrix
@@ -46,7 +47,7 @@ class StaticTransforms:
             parent, child = t.header.frame_id, t.child_frame_id
             try:
                 self.tree.set(parent, child, transform_to_matrix(t.transform, f"{parent} -> {child}"))
-            except ValueError as exc:
+            except FrameError as exc:
                 self._node.diagnostics.count("bad_transforms")
                 self._node.diagnostics.report(ERROR, f"{TF_STATIC_TOPIC}: ignored {exc}")
         self._on_change()

@@ -20,7 +20,7 @@ import yaml
 from loadshare_ros.core.frames import frame_from_z, quat_to_matrix
 from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
 from loadshare_ros.core.human_grasp import DetectorState, HumanGraspConfig, step
-from loadshare_ros.core.loadshare import LoadShareError, PostPlannerConfig, Ranking, rank_about
+from loadshare_ros.core.loadshare import PostPlannerConfig, Ranking, RankingError, rank_about
 from loadshare_ros.core.params import from_params
 from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
 
@@ -151,7 +151,7 @@ def decide(frames: Iterable[np.ndarray], configs: Configs, executor: bool = True
     try:
         out.ranking = rank_in_object_frame(configs.postplanner, out.cog, out.plane[1], out.grasp,
                                            out.plan.positions)
-    except LoadShareError as exc:
+    except RankingError as exc:
         out.errors["postplanner"] = str(exc)
         return out
     finally:

@@ -25,6 +25,7 @@ import dataclasses
 
 import numpy as np
 
+from loadshare_ros.core.frames import transform
 from loadshare_ros.sim.camera import KinectModel
 from loadshare_ros.sim.scenes import (
     FLOOR,
@@ -34,7 +35,6 @@ from loadshare_ros.sim.scenes import (
     _box,
     _edge,
     look_at,
-    transform,
     yaw,
 )
 

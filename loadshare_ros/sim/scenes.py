@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from loadshare_ros.core.frames import matrix_to_quat
+from loadshare_ros.core.frames import matrix_to_quat, transform
 
 # Box: the paper's cardboard box weighs about 4.2 N; a solid box of its size has this density.
 BOX_SIZE = (0.40, 0.30, 0.20)
@@ -178,13 +178,6 @@ class Scene:
             return None
         cam_T_base = np.linalg.inv(self.world_T_camera) @ self.world_T_base
         return np.concatenate([cam_T_base[:3, 3], matrix_to_quat(cam_T_base[:3, :3])])
-
-
-def transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = rotation
-    t[:3, 3] = translation
-    return t
 
 
 def yaw(angle: float) -> np.ndarray:

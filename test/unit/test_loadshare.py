@@ -11,8 +11,8 @@ from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 from loadshare_ros.core.loadshare import (
     GRAVITY,
     Agent,
-    LoadShareError,
     PostPlannerConfig,
+    RankingError,
     cost_matrix,
     equality_matrix,
     lift_wrench,
@@ -203,7 +203,7 @@ def test_osqp_solver_ranks_like_the_closed_form():
 ])
 def test_bad_inputs_raise_a_typed_error(bad):
     args = dict(human=[0.3, 0, 0], cands=[[-0.3, 0, 0]], wrenches=lift_wrench(1.0)) | bad
-    with pytest.raises(LoadShareError):
+    with pytest.raises(RankingError):
         rank(args["human"], args["cands"], args["wrenches"], [HUMAN], ROBOT)
 
 

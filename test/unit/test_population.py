@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.frames import quat_to_matrix, transform
 from loadshare_ros.sim import population as P
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
 from loadshare_ros.sim.scenes import (
@@ -20,7 +20,6 @@ from loadshare_ros.sim.scenes import (
     graspable,
     hand_parts,
     make_scene,
-    transform,
 )
 from loadshare_ros.sim.sequence import ground_truth, ground_truth_path, simulate
 

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from loadshare_ros.core.frames import quat_to_matrix
+from loadshare_ros.core.frames import quat_to_matrix, transform
 from loadshare_ros.sim import KinectModel, make_scene, render
 from loadshare_ros.sim.camera import cast, expose
-from loadshare_ros.sim.scenes import SCENES, FrameLayout, Part, transform
+from loadshare_ros.sim.scenes import SCENES, FrameLayout, Part
 from loadshare_ros.sim.sequence import ground_truth, ground_truth_path, simulate, write_scene_bag
 
 MODEL = KinectModel()
