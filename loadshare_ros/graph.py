@@ -206,7 +206,7 @@ def composed_nodes(entries: tuple[NodeEntry, ...]) -> list:
     return nodes
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag", type=Path, help="a rosbag2 recording to play into the graph")
     parser.add_argument("--rate", type=float, default=1.0, help="bag playback rate")
@@ -229,7 +229,103 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--respawn", action="store_true",
                         help="start a node that dies again (a launch file's respawn)")
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def player_command(args: argparse.Namespace, lossless: bool, remaps: list[str]) -> list[str]:
+    """bag_player's command line for the run's recording."""
+    return [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
+            "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}", "-p", "wait_subscribers:=1",
+            "-p", "progress:=false", "-p", f"reliable:={str(lossless).lower()}",
+            "-p", f"restamp:={str(args.restamp).lower()}", *remaps]
+
+
+def wait_for_decision(observer, procs: Processes, player: subprocess.Popen | None, timeout: float,
+                      stop) -> bool:
+    """Wait for the decision; with a recording, until all of it has been seen and the graph has
+    settled: the human grasp is refined frame by frame and every planner replans."""
+    start = time.monotonic()
+    done = observer.wait_for_decision(timeout=timeout, stop=stop)
+    if done and player is not None:
+        while player.poll() is None and not stop() and time.monotonic() - start < timeout:
+            time.sleep(0.1)
+        # a respawned node is back once it reports again: its outputs belong to the decision
+        observer.wait_for_reports(procs.respawned_at, timeout=timeout - (time.monotonic() - start), stop=stop)
+        left = timeout - (time.monotonic() - start)
+        observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), stop=stop)
+    time.sleep(0.5)  # latched outputs matched later than the decision still arrive
+    return done
+
+
+def write_outputs(observer, procs: Processes, args: argparse.Namespace) -> None:
+    """The summary on stdout, the report and the JSON snapshot where asked."""
+    print(observer.summary())
+    if procs.respawns:
+        print("respawned: " + ", ".join(f"{n} x{k}" for n, k in procs.respawns.items()))
+    if args.report is not None and observer.has_ranking():
+        from loadshare_ros.report import write_report
+
+        write_report(observer.snapshot(), args.report,
+                     epsilon=node_parameter(args.params_file, "qp_postplanner", "epsilon", 1.0))
+        print(f"report written to {args.report}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(to_json(observer.snapshot()), indent=1))
+
+
+class Watchdog:
+    """What ends a run early, as a ``stop()`` predicate: Ctrl-C or SIGTERM, a node that died (with
+    ``respawn`` it is started again instead), a composed node's callback that raised."""
+
+    def __init__(self, procs: Processes, respawn: bool) -> None:
+        self.procs, self.respawn = procs, respawn
+        self.interrupted = threading.Event()
+        self.failure: list[BaseException] = []
+
+    def dead(self) -> dict[str, str]:
+        """The nodes that died (the player exits when the bag ends): name -> why."""
+        if self.respawn:
+            for name in self.procs.respawn("bag_player"):
+                print(f"{name} died: started again", file=sys.stderr)
+        dead = self.procs.exited("bag_player")
+        if self.failure:
+            dead["the composed graph"] = f"a callback raised {self.failure[0]!r}"
+        return dead
+
+    def __call__(self) -> bool:
+        return self.interrupted.is_set() or bool(self.dead())
+
+
+def startup_failure(missing: set[str], watchdog: Watchdog) -> int:
+    """The exit code of a graph that did not come up, with why on stderr."""
+    if watchdog.interrupted.is_set():
+        return 130
+    dead = watchdog.dead()
+    for name, why in dead.items():
+        print(f"{name} exited during start-up: {why}", file=sys.stderr)
+    if not dead:
+        print(f"not on the graph after {STARTUP:.0f} s: {sorted(missing)}", file=sys.stderr)
+    return 2
+
+
+def exit_code(watchdog: Watchdog, done: bool, timeout: float, loss: str | None) -> int:
+    """The exit code once the run is over (see docs/deployment.md), with why on stderr."""
+    if watchdog.interrupted.is_set():
+        return 130
+    dead = watchdog.dead()
+    for name, why in dead.items():
+        print(f"{name} stopped before the graph decided: {why}", file=sys.stderr)
+    if dead:
+        return 3
+    if loss:
+        print(loss, file=sys.stderr)
+    if not done:
+        print(f"no decision within {timeout:.0f} s", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     nodes = tuple(n for n in NODES if n.executable in args.nodes)
     os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(share_dir() / "config" / "fastdds_shm.xml"))
 
@@ -251,22 +347,18 @@ def main(argv: list[str] | None = None) -> int:
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(observer)
     composed = []
-    interrupted = threading.Event()
-    failure: list[BaseException] = []
+    watchdog = Watchdog(procs, args.respawn)
 
     def spin() -> None:  # a composed node's callback that raises ends the executor: report it
         try:
             executor.spin()
         except Exception as exc:
-            failure.append(exc)
+            watchdog.failure.append(exc)
 
     spinner = threading.Thread(target=spin, daemon=True)
-
-    def on_sigint(signum, frame):  # Ctrl-C or SIGTERM: stop waiting, clean up below
-        interrupted.set()
-
-    old_int = signal.signal(signal.SIGINT, on_sigint)
-    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    # Ctrl-C or SIGTERM: stop waiting, clean up below
+    old_int = signal.signal(signal.SIGINT, lambda *_: watchdog.interrupted.set())
+    old_term = signal.signal(signal.SIGTERM, lambda *_: watchdog.interrupted.set())
     try:
         if args.composed:
             composed = composed_nodes(nodes)
@@ -277,75 +369,16 @@ def main(argv: list[str] | None = None) -> int:
                 ros_args = (remaps if entry.reads_camera else []) + qos + state_file(entry, run_dir.name)
                 procs.start(entry.executable, node_command(entry, params, ros_args), quiet=not args.verbose)
         spinner.start()
-
-        def stopped() -> dict[str, str]:  # the nodes that died (the player exits when the bag ends)
-            if args.respawn:
-                for name in procs.respawn("bag_player"):
-                    print(f"{name} died: started again", file=sys.stderr)
-            dead = procs.exited("bag_player")
-            if failure:
-                dead["the composed graph"] = f"a callback raised {failure[0]!r}"
-            return dead
-
-        def stop() -> bool:
-            return interrupted.is_set() or bool(stopped())
-
-        missing = observer.wait_for_graph(nodes, timeout=STARTUP, stop=stop)
+        missing = observer.wait_for_graph(nodes, timeout=STARTUP, stop=watchdog)
         if missing:
-            if interrupted.is_set():
-                return 130
-            dead = stopped()
-            for name, why in dead.items():
-                print(f"{name} exited during start-up: {why}", file=sys.stderr)
-            if not dead:
-                print(f"not on the graph after {STARTUP:.0f} s: {sorted(missing)}", file=sys.stderr)
-            return 2
+            return startup_failure(missing, watchdog)
+        player = None
         if args.bag is not None:
-            player = [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
-                      "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
-                      "-p", "wait_subscribers:=1", "-p", "progress:=false",
-                      "-p", f"reliable:={str(lossless).lower()}",
-                      "-p", f"restamp:={str(args.restamp).lower()}", *remaps]
-            player_proc = procs.start("bag_player", player, quiet=not args.verbose)
-        start = time.monotonic()
-        done = observer.wait_for_decision(timeout=args.timeout, stop=stop)
-        if done and args.bag is not None:
-            # The decision of a recording is the graph's state once all of it has been seen: the
-            # human grasp is refined frame by frame and every planner replans.
-            while player_proc.poll() is None and not stop() and time.monotonic() - start < args.timeout:
-                time.sleep(0.1)
-            # a respawned node is back once it reports again: its outputs belong to the decision
-            observer.wait_for_reports(procs.respawned_at, timeout=args.timeout - (time.monotonic() - start),
-                                      stop=stop)
-            left = args.timeout - (time.monotonic() - start)
-            observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), stop=stop)
-        time.sleep(0.5)  # latched outputs matched later than the decision still arrive
-        print(observer.summary())
-        if procs.respawns:
-            print("respawned: " + ", ".join(f"{n} x{k}" for n, k in procs.respawns.items()))
-        if args.report is not None and observer.has_ranking():
-            from loadshare_ros.report import write_report
-
-            write_report(observer.snapshot(), args.report,
-                         epsilon=node_parameter(args.params_file, "qp_postplanner", "epsilon", 1.0))
-            print(f"report written to {args.report}")
-        if args.json is not None:
-            args.json.write_text(json.dumps(to_json(observer.snapshot()), indent=1))
-        if interrupted.is_set():
-            return 130
-        dead = stopped()
-        for name, why in dead.items():
-            print(f"{name} stopped before the graph decided: {why}", file=sys.stderr)
-        if dead:
-            return 3
-        if lossless:
-            warning = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag)
-            if warning:
-                print(warning, file=sys.stderr)
-        if not done:
-            print(f"no decision within {args.timeout:.0f} s", file=sys.stderr)
-            return 1
-        return 0
+            player = procs.start("bag_player", player_command(args, lossless, remaps), quiet=not args.verbose)
+        done = wait_for_decision(observer, procs, player, args.timeout, watchdog)
+        write_outputs(observer, procs, args)
+        loss = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag) if lossless else None
+        return exit_code(watchdog, done, args.timeout, loss)
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
