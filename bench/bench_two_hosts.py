@@ -60,6 +60,14 @@ def percentiles(ms: list[float]) -> str:
     return f"{np.percentile(ms, 50):6.1f} {np.percentile(ms, 99):6.1f}" if len(ms) else "     -      -"
 
 
+def udp_counters() -> dict[str, int]:
+    """This network namespace's UDP counters (/proc/net/snmp): datagrams in, and those dropped
+    for a full socket receive buffer."""
+    lines = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()
+             if line.startswith("Udp:")]
+    return {k: int(v) for k, v in zip(lines[0][1:], lines[1][1:])}
+
+
 def probe(out: Path) -> int:
     """On the camera host: when each target_cloud (by stamp) reached a listener there; written
     to ``out`` on SIGINT."""
@@ -222,6 +230,7 @@ def measure(args: argparse.Namespace, cell) -> dict:
         here = next(host_id(i.endpoint_gid) for i in node.get_subscriptions_info_by_topic(TARGET)
                     if i.node_name == node.get_name())
         resets = {n: node.create_client(Trigger, f"{NAMESPACE}/{n}/reset") for n in names}
+        udp_before = udp_counters()
         idle_from = time.time_ns()
         time.sleep(2.0)  # the veth with the graph up and idle: discovery alone
         idle = wire.rate(idle_from, time.time_ns()) if wire else None
@@ -254,8 +263,9 @@ def measure(args: argparse.Namespace, cell) -> dict:
                            "detector_took": rec.count("human_grasp_detector", "clouds") - took_before,
                            "stream": (first, last), "wire": wire.rate(first, last) if wire else None})
         time.sleep(0.5)
-        return {"rec": rec, "passes": passes, "idle": idle, "ends": ends, "probe_file": probe_file,
-                "target_ends": endpoints(node, TARGET, here), "load": load}
+        udp = {k: v - udp_before[k] for k, v in udp_counters().items()}
+        return {"rec": rec, "udp": udp, "passes": passes, "idle": idle, "ends": ends,
+                "probe_file": probe_file, "target_ends": endpoints(node, TARGET, here), "load": load}
     finally:
         if wire:
             wire.stop()
@@ -281,7 +291,7 @@ def report(args: argparse.Namespace, out: dict) -> None:
     qos = {TARGET: "best effort, keep last 2", PLANE: "reliable, transient local, 1",
            "/diagnostics": "reliable, volatile, 10", CAMERA_TOPIC: "best effort, keep last 2"}
     print(f"{'topic (camera -> planner)':28s} {'QoS':30s} {'sent':>5s} {'recv':>5s} {'lost':>5s} "
-          f"{'bytes':>8s} {'latency p50 p99 [ms]':>21s} {'wire p50 p99 [ms]':>18s}")
+          f"{'bytes':>8s} {'latency p50 p99 [ms]':>21s} {'after camera host':>18s}")
     for topic in (TARGET, PLANE, "/diagnostics", *([CAMERA_TOPIC] if args.raw else [])):
         got = rec.since(topic, t0)
         latency = [(r - s) / 1e6 for s, r, _ in got]
@@ -303,6 +313,9 @@ def report(args: argparse.Namespace, out: dict) -> None:
               f"camera {np.median(rates[:, 1]) / 1e3:.0f} kB/s (median of passes; {copies} planner-host "
               f"subscriptions of target_cloud, each sent its own copy); idle (discovery alone): "
               f"{out['idle'][0] / 1e3:.1f} and {out['idle'][1] / 1e3:.1f} kB/s")
+        udp = out["udp"]
+        print(f"UDP on the planner host: {udp['InDatagrams']} datagrams received, {udp['RcvbufErrors']} "
+              f"dropped for a full socket receive buffer (a process that was not scheduled in time)")
         planner = [e for e in out["ends"] if e["host"] == "planner"]
         print(f"{CAMERA_TOPIC} endpoints on the planner host: "
               + (", ".join(f"{e['node']} {e['kind']}" for e in planner) or "none"))
