@@ -60,23 +60,20 @@ from loadshare_ros.nodes.common import (
     SENSOR_QOS,
     WARN,
     LoadshareNode,
-    StampClock,
     run,
 )
 from loadshare_ros.nodes.conversions import (
     cloud_to_array,
     cloud_to_xyz,
     joint_trajectory_from_arrays,
-    planner_qos,
     point_to_array,
     pose_array_to_arrays,
     pose_from_arrays,
     pose_to_arrays,
-    replans,
-    stamp_ns,
     transform_from_pose,
     wrench_from_arrays,
 )
+from loadshare_ros.nodes.latched import NEW_RECORDING, LatchedInputs, Offer, planner_qos
 from loadshare_ros.nodes.static_transforms import TF_STATIC_TOPIC, StaticTransforms, waiting_message
 
 INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_cloud": PointCloud2,
@@ -89,10 +86,9 @@ class ArmExecutor(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("arm_executor", ArmConfig)
         self._arm = ArmModel(self.config)
-        self._inputs: dict[str, object] = {}
+        self._inputs = LatchedInputs()
         self._plan: MotionPlan | None = None
         self._joints: np.ndarray | None = None  # the arm's latest measured configuration
-        self._stamps = StampClock()
         self._pub_grasp = self.create_publisher(PoseStamped, "selected_grasp", LATCHED_QOS)
         self._pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", LATCHED_QOS)
         self._pub_hand = self.create_publisher(JointTrajectory, "hand_trajectory", LATCHED_QOS)
@@ -120,12 +116,13 @@ class ArmExecutor(LoadshareNode):
         def callback(msg) -> None:
             if msg.header.frame_id and msg.header.frame_id != self._tf_frame and not self.config.base_frame:
                 self._publish_base(msg.header.frame_id)
-            if topic == "support_plane" and self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
-                self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot the inputs "
-                             "and the selected grasp")
-            if not replans(topic, self._inputs.get(topic), msg):
+            offer = self._inputs.offer(topic, msg)
+            if offer is Offer.NEW_RECORDING:
+                self._plan = None
+                self.diagnostics.report(WARN, NEW_RECORDING)
+            elif offer is not Offer.REPLAN:
+                self.diagnostics.count(f"inputs_{offer.name.lower()}")
                 return
-            self._inputs[topic] = msg
             if topic in ("robot_wrench", "ranking"):
                 self._publish_wrench()
             else:
@@ -150,14 +147,10 @@ class ArmExecutor(LoadshareNode):
         self._pub_tf.publish(TFMessage(transforms=[t]))
         self._tf_frame = frame
 
-    def _forget(self, level: bytes, why: str) -> None:
-        self._inputs.clear()
-        self._plan = None
-        self.diagnostics.report(level, why)
-
     def _reset(self, request, response):
-        self._stamps.clear()
-        self._forget(OK, "reset: waiting for ranked_grasps and support_plane")
+        self._inputs.reset()
+        self._plan = None
+        self.diagnostics.report(OK, "reset: waiting for ranked_grasps and support_plane")
         response.success, response.message = True, "forgot the inputs and the selected grasp"
         return response
 

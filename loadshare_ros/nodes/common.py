@@ -41,7 +41,7 @@ LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 
 # The planners' subscriptions to the latched topics republished with every frame (support_plane,
 # human_grasp): they keep the first message and replan only once a later one moved
-# (conversions.replans). Through a queue of one, a planner busy or waiting for a core (it runs
+# (latched.replans). Through a queue of one, a planner busy or waiting for a core (it runs
 # under SCHED_IDLE) would keep whichever message came last before it woke: a replay would not
 # repeat. A queue of a second of frames keeps the order, each queued message costs a comparison.
 PER_FRAME_QOS = QoSProfile(depth=30, history=HistoryPolicy.KEEP_LAST, reliability=LATCHED_QOS.reliability,

@@ -11,22 +11,18 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import (
     Point,
-    PointStamped,
     Pose,
     PoseArray,
-    PoseStamped,
     Quaternion,
     Transform,
     TransformStamped,
     Vector3,
     Wrench,
 )
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
-from loadshare_ros.core.errors import FrameError
-from loadshare_ros.core.frames import pose_matrix, quat_to_matrix
+from loadshare_ros.core.frames import pose_matrix
 from loadshare_ros.core.pointcloud import (
     CloudBuffer,
     CloudLayoutError,
@@ -36,7 +32,6 @@ from loadshare_ros.core.pointcloud import (
     xyz_buffer,
     xyz_view,
 )
-from loadshare_ros.nodes.common import LATCHED_QOS, PER_FRAME_QOS
 
 
 def point_to_array(p: Point) -> np.ndarray:
@@ -248,67 +243,3 @@ def joint_trajectory_from_arrays(header, joint_names, times: np.ndarray, positio
         msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=v.tolist(),
                                                time_from_start=Duration(sec=sec, nanosec=nanosec)))
     return msg
-
-
-# cloud_filter republishes the support plane with every cloud, its RANSAC noise included, and
-# human_grasp_detector the human grasp (a moving mean of the last frames' estimates)
-PLANE_MOVED_DISTANCE = 0.01  # [m]
-PLANE_MOVED_ANGLE = math.radians(2.0)
-GRASP_MOVED_DISTANCE = 0.01  # [m], a third of the detector's error bound
-
-
-def plane_moved(kept: PoseStamped | None, new: PoseStamped) -> bool:
-    """Whether a support_plane message moved beyond the tolerances from the one a planner kept
-    (or there is none, the frame changed, either is not finite or not a rotation). A planner
-    keeps the plane it planned with until one has moved: no replanning for noise, no drift by
-    small steps, and its result depends only on the sequence of planes it received, not on when
-    they came between its other inputs.
-    """
-    if kept is None or kept.header.frame_id != new.header.frame_id:
-        return True
-    (p0, q0), (p1, q1) = pose_to_arrays(kept.pose), pose_to_arrays(new.pose)
-    try:
-        n0, n1 = quat_to_matrix(q0)[:, 2], quat_to_matrix(q1)[:, 2]
-    except FrameError:  # not a rotation (zero, NaN, overflowing): the planner reports it
-        return True
-    if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))):
-        return True
-    angle = math.acos(float(np.clip(n0 @ n1, -1.0, 1.0)))
-    return angle > PLANE_MOVED_ANGLE or abs(float((p1 - p0) @ n1)) > PLANE_MOVED_DISTANCE
-
-
-def point_moved(kept: PointStamped | None, new: PointStamped, distance: float = GRASP_MOVED_DISTANCE) -> bool:
-    """Whether a point message (the human grasp) moved more than ``distance`` [m] from the one a
-    planner kept (or there is none, the frame changed, either is not finite): as ``plane_moved``."""
-    if kept is None or kept.header.frame_id != new.header.frame_id:
-        return True
-    p0, p1 = point_to_array(kept.point), point_to_array(new.point)
-    finite = np.all(np.isfinite(p0)) and np.all(np.isfinite(p1))
-    return not finite or float(np.linalg.norm(p1 - p0)) > distance
-
-
-# The topics republished with every frame, and whether a planner's new message on one moved from
-# the one it kept
-PER_FRAME_TOPICS = {"support_plane": plane_moved, "human_grasp": point_moved}
-
-
-def replans(topic: str, kept, new) -> bool:
-    """Whether a planner's new input message on ``topic`` replaces the one it ``kept`` (None: none
-    yet) and replans: always, but for ``PER_FRAME_TOPICS`` only once they moved (``plane_moved``,
-    ``point_moved``)."""
-    moved = PER_FRAME_TOPICS.get(topic)
-    return moved is None or moved(kept, new)
-
-
-def planner_qos(topic: str) -> QoSProfile:
-    """The QoS of a planner's subscription to one of its inputs: latched, and for the topics
-    ``replans`` keeps the first of, a queue (``PER_FRAME_QOS``)."""
-    return PER_FRAME_QOS if topic in PER_FRAME_TOPICS else LATCHED_QOS
-
-
-def remember(history: dict, stamp: int, value, size: int) -> None:
-    """Keep ``value`` under its ``stamp`` in ``history``, the last ``size`` stamps (the nodes pair
-    a message with another topic's message of the same frame)."""
-    history[stamp] = value
-    while len(history) > size:
-        del history[next(iter(history))]

@@ -28,17 +28,15 @@ from loadshare_ros.core.frames import quat_to_matrix
 from loadshare_ros.core.grasps import GraspError, GraspPlan, PrePlannerConfig, plan_grasps
 from loadshare_ros.core.pointcloud import CloudLayoutError, table_buffer
 from loadshare_ros.node_table import CANDIDATE_FIELDS
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     cloud_from_buffer,
     cloud_to_xyz,
-    planner_qos,
     point_to_array,
     pose_array_from_arrays,
     pose_to_arrays,
-    replans,
-    stamp_ns,
 )
+from loadshare_ros.nodes.latched import NEW_RECORDING, LatchedInputs, Offer, planner_qos
 
 FACE_COLOUR = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.9)
 GRASP_COLOUR = ColorRGBA(r=0.1, g=0.9, b=0.2, a=0.9)
@@ -47,73 +45,65 @@ GRASP_COLOUR = ColorRGBA(r=0.1, g=0.9, b=0.2, a=0.9)
 class EgaPreplanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("ega_preplanner", PrePlannerConfig)
-        self._cloud: PointCloud2 | None = None
-        self._plane_msg: PoseStamped | None = None  # the plane planned with (replans)
-        self._plane: tuple[np.ndarray, np.ndarray] | None = None  # its (point, normal)
-        self._human_msg: PointStamped | None = None  # the human grasp planned with (replans)
-        self._stamps = StampClock()
+        self._inputs = LatchedInputs()
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_table = self.create_publisher(PointCloud2, "candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
-        self.create_subscription(PointCloud2, "object_cloud", self._on_cloud, LATCHED_QOS)
-        self.create_subscription(PoseStamped, "support_plane", self._on_plane, planner_qos("support_plane"))
-        self.create_subscription(PointStamped, "human_grasp", self._on_human, planner_qos("human_grasp"))
+        for topic, msg_type in (("object_cloud", PointCloud2), ("support_plane", PoseStamped),
+                                ("human_grasp", PointStamped)):
+            self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for object_cloud and support_plane")
 
     def on_config(self, config: PrePlannerConfig) -> None:
         self.replan()
 
-    def _forget(self, level: bytes, why: str) -> None:
-        self._cloud, self._plane_msg, self._plane, self._human_msg = None, None, None, None
-        self.diagnostics.report(level, why)
-
     def _reset(self, request, response):
-        self._stamps.clear()
-        self._forget(OK, "reset: waiting for object_cloud and support_plane")
+        self._inputs.reset()
+        self.diagnostics.report(OK, "reset: waiting for object_cloud and support_plane")
         response.success, response.message = True, "forgot the object cloud, support plane and human grasp"
         return response
 
-    def _on_cloud(self, msg: PointCloud2) -> None:
-        self._cloud = msg
-        self.replan()
+    def _setter(self, topic: str):
+        def callback(msg) -> None:
+            offer = self._inputs.offer(topic, msg)
+            if offer is Offer.NEW_RECORDING:
+                self.diagnostics.report(WARN, NEW_RECORDING)
+            elif offer is not Offer.REPLAN:
+                self.diagnostics.count(f"inputs_{offer.name.lower()}")
+                return
+            self.replan()
+        return callback
 
-    def _on_plane(self, msg: PoseStamped) -> None:
-        if self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
-            self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot all inputs")
-        if not replans("support_plane", self._plane_msg, msg):
-            return
-        self._plane_msg = msg
+    def _plane(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The kept support plane's (point, normal); None without one or when it is no pose."""
+        msg = self._inputs.get("support_plane")
+        if msg is None:
+            return None
         position, quat = pose_to_arrays(msg.pose)
         try:
-            normal = quat_to_matrix(quat)[:, 2]
+            return position, quat_to_matrix(quat)[:, 2]
         except FrameError as exc:
-            self._plane = None
             self.diagnostics.report(ERROR, f"support_plane ignored: {exc}")
-        else:
-            self._plane = position, normal
-        self.replan()
-
-    def _on_human(self, msg: PointStamped) -> None:
-        if not replans("human_grasp", self._human_msg, msg):
-            return
-        self._human_msg = msg
-        self.replan()
+            return None
 
     def replan(self) -> None:
-        if self._cloud is None:
+        cloud, plane_msg = self._inputs.get("object_cloud"), self._inputs.get("support_plane")
+        human_msg = self._inputs.get("human_grasp")
+        if cloud is None:
             return
         start = time.perf_counter()
-        header = self._cloud.header
-        plane_frame = self._plane_msg.header.frame_id if self._plane_msg is not None else ""
-        if self._plane is not None and plane_frame != header.frame_id:
+        header = cloud.header
+        plane = self._plane()
+        plane_frame = plane_msg.header.frame_id if plane_msg is not None else ""
+        if plane is not None and plane_frame != header.frame_id:
             self._publish_nothing(header, f"support_plane is in {plane_frame!r}, object_cloud in "
                                   f"{header.frame_id!r}: no transform is applied")
             return
         try:
-            points = cloud_to_xyz(self._cloud).reshape(-1, 3)
-            human = point_to_array(self._human_msg.point) if self._human_msg is not None else None
-            plan = plan_grasps(points, self._plane, self.config, human)
+            points = cloud_to_xyz(cloud).reshape(-1, 3)
+            human = point_to_array(human_msg.point) if human_msg is not None else None
+            plan = plan_grasps(points, plane, self.config, human)
         except (GraspError, CloudLayoutError) as exc:
             self._publish_nothing(header, str(exc))
             return
@@ -135,7 +125,7 @@ class EgaPreplanner(LoadshareNode):
 
     def _report(self, plan: GraspPlan, elapsed_ms: float) -> None:
         values = {"candidates": len(plan), "faces": len(plan.faces), "plan_ms": elapsed_ms,
-                  "human_grasp_known": self._human_msg is not None}
+                  "human_grasp_known": "human_grasp" in self._inputs}
         values.update({f"rejected_faces.{k}": v for k, v in plan.rejected_faces.items()})
         values.update({f"rejected_sides.{k}": v for k, v in plan.rejected_sides.items()})
         values.update({f"rejected_candidates.{k}": v for k, v in plan.rejected_candidates.items()})

@@ -58,10 +58,10 @@ from loadshare_ros.nodes.conversions import (
     cloud_from_points,
     cloud_to_xyz,
     pose_to_arrays,
-    remember,
     stamp_from_ns,
     stamp_ns,
 )
+from loadshare_ros.nodes.latched import remember
 
 # support_plane: latched, with a queue deeper than a replay's target queue (graph.REPLAY_DEPTH),
 # so that a lagging detector still receives the plane of every frame it has to process

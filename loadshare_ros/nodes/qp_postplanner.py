@@ -31,21 +31,25 @@ from loadshare_ros.core.loadshare import PostPlannerConfig, Ranking, RankingErro
 from loadshare_ros.core.pointcloud import CloudLayoutError, table_buffer
 from loadshare_ros.node_table import CANDIDATE_FIELDS, RANKING_FIELDS
 from loadshare_ros.nodes import markers
-from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, StampClock, run
+from loadshare_ros.nodes.common import ERROR, LATCHED_QOS, OK, WARN, LoadshareNode, run
 from loadshare_ros.nodes.conversions import (
     cloud_from_buffer,
     cloud_to_array,
     float_array,
-    plane_moved,
-    planner_qos,
     point_to_array,
     pose_array_from_arrays,
     pose_array_to_arrays,
     pose_to_arrays,
-    remember,
-    replans,
     stamp_ns,
     wrench_from_arrays,
+)
+from loadshare_ros.nodes.latched import (
+    NEW_RECORDING,
+    LatchedInputs,
+    Offer,
+    plane_moved,
+    planner_qos,
+    remember,
 )
 
 DETAIL_COLUMNS = ("cost", "robot_share", "internal_force", "candidate_index")
@@ -57,9 +61,8 @@ PLANE_HISTORY = 64
 class QpPostPlanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("qp_postplanner", PostPlannerConfig)
-        self._inputs: dict[str, object] = {}
         self._planes: dict[int, PoseStamped] = {}  # by stamp, the last PLANE_HISTORY
-        self._stamps = StampClock()
+        self._inputs = LatchedInputs(on_forget=self._planes.clear)
         for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
                                 ("grasp_candidates", PoseArray), ("support_plane", PoseStamped),
                                 ("candidates", PointCloud2)):
@@ -77,12 +80,13 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            if topic == "support_plane" and self._stamps.jumped_back(stamp_ns(msg.header.stamp)):
-                self._forget(WARN, "support_plane stamp jumped back (a looped bag): forgot all inputs")
-            task_plane = topic == "support_plane" and self._remember(msg)
-            if not (replans(topic, self._inputs.get(topic), msg) or task_plane):
+            remembered = (lambda: self._remember(msg)) if topic == "support_plane" else None
+            offer = self._inputs.offer(topic, msg, remembered)
+            if offer is Offer.NEW_RECORDING:
+                self.diagnostics.report(WARN, NEW_RECORDING)
+            elif offer is not Offer.REPLAN:
+                self.diagnostics.count(f"inputs_{offer.name.lower()}")
                 return
-            self._inputs[topic] = msg
             cands = self._inputs.get("grasp_candidates")
             if topic != "candidates" or (cands is not None and cands.header == msg.header):
                 self.replan()  # a table comes before its grasp_candidates: ranked when they come
@@ -104,14 +108,9 @@ class QpPostPlanner(LoadshareNode):
     def on_config(self, config: PostPlannerConfig) -> None:
         self.replan()
 
-    def _forget(self, level: bytes, why: str) -> None:
-        self._inputs.clear()
-        self._planes.clear()
-        self.diagnostics.report(level, why)
-
     def _reset(self, request, response):
-        self._stamps.clear()
-        self._forget(OK, "reset: waiting for new inputs")
+        self._inputs.reset()
+        self.diagnostics.report(OK, "reset: waiting for new inputs")
         response.success, response.message = True, "forgot all inputs"
         return response
 

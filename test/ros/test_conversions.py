@@ -7,12 +7,10 @@ import struct
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
 from loadshare_ros.core.pointcloud import FLOAT32, FLOAT64, UINT8, CloudBuffer, Field, xyz_buffer, xyz_view
 from loadshare_ros.nodes.conversions import (
     SerializedCloudError,
@@ -20,10 +18,6 @@ from loadshare_ros.nodes.conversions import (
     cloud_from_cdr,
     cloud_to_array,
     cloud_to_xyz,
-    plane_moved,
-    point_moved,
-    pose_from_arrays,
-    replans,
 )
 
 RNG = np.random.default_rng(3)
@@ -116,38 +110,3 @@ def test_broken_buffers_raise_a_clear_error():
             cloud_from_cdr(serialized[:cut])
 
 
-def _plane(height: float, tilt_deg: float = 0.0, frame: str = "cam") -> PoseStamped:
-    t = np.radians(tilt_deg)
-    quat = matrix_to_quat(frame_from_z(np.array([np.sin(t), 0.0, np.cos(t)])))
-    return PoseStamped(header=Header(frame_id=frame), pose=pose_from_arrays([0.0, 0.0, height], quat))
-
-
-def test_plane_moved_beyond_1_cm_or_2_degrees():
-    kept = _plane(0.5)
-    assert plane_moved(None, kept)
-    assert not plane_moved(kept, _plane(0.509)) and plane_moved(kept, _plane(0.511))
-    assert not plane_moved(kept, _plane(0.5, 1.9)) and plane_moved(kept, _plane(0.5, 2.1))
-    assert plane_moved(kept, _plane(0.5, frame="other"))
-    nan = _plane(0.5)
-    nan.pose.orientation.w = float("nan")
-    assert plane_moved(kept, nan) and plane_moved(nan, kept)
-    huge = _plane(0.5)  # finite, but its norm overflows: not a rotation, and no exception
-    huge.pose.orientation.x = huge.pose.orientation.w = 1e200
-    assert plane_moved(kept, huge) and plane_moved(huge, kept)
-
-
-def test_point_moved_beyond_1_cm():
-    def point(x: float, frame: str = "cam") -> PointStamped:
-        return PointStamped(header=Header(frame_id=frame), point=Point(x=x, y=0.2, z=1.0))
-
-    assert point_moved(None, point(0.0))
-    assert not point_moved(point(0.0), point(0.0099)) and point_moved(point(0.0), point(0.0101))
-    assert point_moved(point(0.0), point(0.0, "other")) and point_moved(point(0.0), point(float("nan")))
-
-
-def test_replans_on_every_message_but_the_per_frame_ones_until_they_moved():
-    kept = _plane(0.5)
-    assert not replans("support_plane", kept, _plane(0.505)) and replans("support_plane", kept, _plane(0.52))
-    grasp = PointStamped(header=Header(frame_id="cam"), point=Point(x=0.1))
-    assert not replans("human_grasp", grasp, grasp) and replans("human_grasp", None, grasp)
-    assert replans("object_cog", grasp, grasp) and replans("ranked_grasps", None, grasp)

@@ -1,0 +1,93 @@
+"""A planner's latched inputs: which messages replan, a new recording, stale outputs after a reset."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from std_msgs.msg import Header
+
+from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
+from loadshare_ros.nodes.conversions import pose_from_arrays
+from loadshare_ros.nodes.latched import LatchedInputs, Offer, plane_moved, point_moved, replans
+
+
+def _plane(height: float, tilt_deg: float = 0.0, frame: str = "cam") -> PoseStamped:
+    t = np.radians(tilt_deg)
+    quat = matrix_to_quat(frame_from_z(np.array([np.sin(t), 0.0, np.cos(t)])))
+    return PoseStamped(header=Header(frame_id=frame), pose=pose_from_arrays([0.0, 0.0, height], quat))
+
+
+def test_plane_moved_beyond_1_cm_or_2_degrees():
+    kept = _plane(0.5)
+    assert plane_moved(None, kept)
+    assert not plane_moved(kept, _plane(0.509)) and plane_moved(kept, _plane(0.511))
+    assert not plane_moved(kept, _plane(0.5, 1.9)) and plane_moved(kept, _plane(0.5, 2.1))
+    assert plane_moved(kept, _plane(0.5, frame="other"))
+    nan = _plane(0.5)
+    nan.pose.orientation.w = float("nan")
+    assert plane_moved(kept, nan) and plane_moved(nan, kept)
+    huge = _plane(0.5)  # finite, but its norm overflows: not a rotation, and no exception
+    huge.pose.orientation.x = huge.pose.orientation.w = 1e200
+    assert plane_moved(kept, huge) and plane_moved(huge, kept)
+
+
+def test_point_moved_beyond_1_cm():
+    def point(x: float, frame: str = "cam") -> PointStamped:
+        return PointStamped(header=Header(frame_id=frame), point=Point(x=x, y=0.2, z=1.0))
+
+    assert point_moved(None, point(0.0))
+    assert not point_moved(point(0.0), point(0.0099)) and point_moved(point(0.0), point(0.0101))
+    assert point_moved(point(0.0), point(0.0, "other")) and point_moved(point(0.0), point(float("nan")))
+
+
+def test_replans_on_every_message_but_the_per_frame_ones_until_they_moved():
+    kept = _plane(0.5)
+    assert not replans("support_plane", kept, _plane(0.505)) and replans("support_plane", kept, _plane(0.52))
+    grasp = PointStamped(header=Header(frame_id="cam"), point=Point(x=0.1))
+    assert not replans("human_grasp", grasp, grasp) and replans("human_grasp", None, grasp)
+    assert replans("object_cog", grasp, grasp) and replans("ranked_grasps", None, grasp)
+
+
+def _stamped(msg, sec: float):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(sec), int(round((sec % 1) * 1e9))
+    return msg
+
+
+def _point(sec: float) -> PointStamped:
+    return _stamped(PointStamped(header=Header(frame_id="cam")), sec)
+
+
+def test_latched_inputs_keep_what_replans_and_start_over_on_a_new_recording():
+    forgotten = []
+    inputs = LatchedInputs(on_forget=lambda: forgotten.append(True))
+    assert inputs.offer("support_plane", _stamped(_plane(0.5), 10.0)) is Offer.REPLAN
+    assert inputs.offer("support_plane", _stamped(_plane(0.505), 10.1)) is Offer.KEPT  # noise
+    assert inputs["support_plane"].pose.position.z == 0.5
+    cog = _point(10.0)
+    assert inputs.offer("object_cog", cog) is Offer.REPLAN and "object_cog" in inputs
+    # replace(): a message that would be kept is taken when the planner asks for it
+    assert inputs.offer("support_plane", _stamped(_plane(0.505), 10.2), lambda: True) is Offer.REPLAN
+    # a looped bag: the plane's stamp 8 s back forgets everything, this plane is the first input
+    assert inputs.offer("support_plane", _stamped(_plane(0.505), 2.0)) is Offer.NEW_RECORDING
+    assert forgotten and list(inputs.messages) == ["support_plane"]
+
+
+def test_after_a_reset_what_upstream_still_sends_from_the_lift_before_is_stale():
+    inputs = LatchedInputs()
+    for k in range(30):  # a lift's frames
+        inputs.offer("support_plane", _stamped(_plane(0.5), 100.0 + k / 30))
+    latch = _point(100.3)
+    inputs.offer("object_cog", latch)
+    inputs.reset()
+    assert not inputs.messages
+    # the lift before's outputs, still on their way: not kept
+    assert inputs.offer("object_cog", _point(100.3)) is Offer.STALE
+    assert inputs.offer("support_plane", _stamped(_plane(0.5), 100.9)) is Offer.STALE
+    assert not inputs.messages
+    # the new lift's frames and outputs are newer than every frame before the reset
+    assert inputs.offer("support_plane", _stamped(_plane(0.5), 101.0)) is Offer.REPLAN
+    assert inputs.offer("object_cog", _point(101.2)) is Offer.REPLAN
+    # a recording replayed from its start after the reset is a new recording, not stale
+    inputs.reset()
+    assert inputs.offer("support_plane", _stamped(_plane(0.5), 90.0)) is Offer.NEW_RECORDING
+    assert inputs.offer("object_cog", _point(90.3)) is Offer.REPLAN
