@@ -39,6 +39,7 @@ from loadshare_ros.core.errors import ConfigError, LoadshareError
 from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, as_rows, fit_faces
 from loadshare_ros.core.frames import cross, matrix_to_quat
 from loadshare_ros.core.params import check_ranges, param
+from loadshare_ros.core.pointcloud import measured_mask
 
 # Rejection reasons of a (face, closing side) pair, then of single candidates.
 SIDE_REJECTIONS = ("too_wide", "too_narrow", "no_depth")
@@ -183,7 +184,8 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     """EGA5 surface grasps on the faces of an object's partial cloud.
 
     Args:
-        points: (N, 3) float32 object points [m], the support plane removed.
+        points: (N, 3) float32 object points [m], the support plane removed; rows beyond
+            ``pointcloud.MAX_COORDINATE`` (NaN, Inf, a driver's 1e30) are dropped.
         support: (point (3,), unit normal (3,) pointing up) of the support plane [m].
         config: the pre-planner's parameters.
         human: (3,) the human's grasp point [m], or None when not known.
@@ -200,6 +202,8 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     if not (np.all(np.isfinite(s_point)) and np.isfinite(norm) and norm > 1e-9):
         raise GraspError("support plane with a non-finite point or a zero normal")
     s_normal = s_normal / norm
+    points = np.asarray(points).reshape(-1, 3)
+    points = points[measured_mask(points)]
     c = config
     try:
         fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,

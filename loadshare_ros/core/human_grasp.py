@@ -33,12 +33,11 @@ from scipy.spatial import cKDTree
 from loadshare_ros.core.cog import COG_METHODS, estimate_cog
 from loadshare_ros.core.errors import LoadshareError
 from loadshare_ros.core.params import check_ranges, param
+from loadshare_ros.core.pointcloud import MAX_COORDINATE, measured_mask
 
 # A still object's frame lies almost wholly within change_distance of the previous one; a cloud of
 # noise or a moving target does not, however still its centroid.
 STABLE_OVERLAP = 0.9
-# Coordinates beyond this [m] are no measurement (drivers mark invalid pixels with 1e30 or Inf).
-MAX_COORDINATE = 1e3
 CELL_RANGE = 1 << 21  # cells per axis of a NearIndex grid (21-bit fields of an int64 key)
 # A saved reference resumes when this fraction of its object cloud lies within change_distance of
 # the first frame after the restart: the hand hides part of it; another or a moved object matches
@@ -203,8 +202,7 @@ def finite_points(points: np.ndarray) -> np.ndarray:
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] != 3:
         raise GraspInputError(f"target points must be (N, 3), got shape {points.shape}")
-    with np.errstate(invalid="ignore"):
-        valid = np.all(np.abs(points) <= MAX_COORDINATE, axis=1)  # False for NaN and Inf too
+    valid = measured_mask(points)
     if not np.any(valid):
         raise GraspInputError(f"target cloud has no finite point within {MAX_COORDINATE:g} m "
                               f"(of {len(points)})")

@@ -25,6 +25,8 @@ INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
 DATATYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4",
              FLOAT32: "f4", FLOAT64: "f8"}
 COORDINATE_TYPES = (FLOAT32, FLOAT64)
+# Coordinates beyond this [m] are no measurement (drivers mark invalid pixels with 1e30 or Inf).
+MAX_COORDINATE = 1e3
 MAX_POINT_STEP = 2**31 - 1  # [bytes] the largest item numpy describes (a C int)
 
 
@@ -184,6 +186,12 @@ def xyz_view(cloud: np.ndarray) -> np.ndarray:
 def finite_mask(xyz: np.ndarray) -> np.ndarray:
     """(...,) bool: all three coordinates finite (neither NaN nor +-inf)."""
     return np.isfinite(xyz).all(axis=-1)
+
+
+def measured_mask(xyz: np.ndarray) -> np.ndarray:
+    """(...,) bool: all three coordinates within ``MAX_COORDINATE`` (so neither NaN nor +-inf)."""
+    with np.errstate(invalid="ignore"):
+        return np.all(np.abs(xyz) <= MAX_COORDINATE, axis=-1)
 
 
 def xyz_buffer(points: np.ndarray) -> CloudBuffer:

@@ -314,3 +314,14 @@ def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
     face = Face(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.eye(3)[:2], np.array([0.3, 0.3]), 1.0, 0.001,
                 np.arange(900))
     assert _edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG) == []
+
+
+def test_rows_a_driver_marks_invalid_are_no_measurement():
+    """Rows at 1e30 (a driver's invalid pixels, an endian-flipped cloud) are dropped as the
+    detector drops them: they overflowed the face grid's integer cells (an IndexError)."""
+    _, target, *_ = sim_object("box")
+    marked = np.vstack([target.points, [[1e30, 0.0, 1.0], [0.0, -1e30, 2.0]]]).astype(np.float32)
+    expected = plan_grasps(target.points, support(target), CONFIG)
+    result = plan_grasps(marked, support(target), CONFIG)
+    assert len(result) == len(expected) > 0
+    np.testing.assert_allclose(result.positions, expected.positions)
