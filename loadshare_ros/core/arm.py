@@ -77,6 +77,7 @@ SEED_TABLE_SIZE = 4000     # random configurations whose grasp frames seed the I
 ALTERNATIVE_SEEDS = 8     # more IK seeds tried when the grasp configuration collides
 STALL_ITERATIONS = 5       # IK iterations without a 10% better error before the next seed
 MAX_IK_STEP = 0.5          # [rad] largest joint change per IK iteration
+START_LIMIT_TOLERANCE = 0.01  # [rad] a measured start may overshoot a joint limit by this much
 # Panda joint 2 (shoulder) in the base frame, and an upper bound of the grasp frame's distance
 # from it: the sum of the link offsets |(0.0825, 0.316)| + |(0.0825, 0.384)| + |(0.088, 0.107)|
 # + the hand's 0.08 m = 0.938 m (triangle inequality).
@@ -873,13 +874,18 @@ class ArmModel:
             (the plan of the first feasible grasp or None, the (index, reason, detail) of every
             grasp rejected before it).
         Raises:
-            ArmError: a pose, the scene or the start is not finite, or the start is not 7 joints.
+            ArmError: a pose, the scene or the start is not finite, or the start is not 7 joints
+                within the joint limits (``START_LIMIT_TOLERANCE``).
         """
         grasps = np.asarray(grasps, dtype=float)
         if start is not None:
             start = np.asarray(start, dtype=float)
             if start.shape != (len(ARM_JOINTS),) or not np.all(np.isfinite(start)):
                 raise ArmError(f"the start configuration must be {len(ARM_JOINTS)} finite joint angles")
+            lo, hi = self.lower[:7] - START_LIMIT_TOLERANCE, self.upper[:7] + START_LIMIT_TOLERANCE
+            if np.any(start < lo) or np.any(start > hi):
+                raise ArmError(f"the start configuration {np.round(start, 3).tolist()} is outside the "
+                               "joint limits")
         if grasps.ndim != 3 or grasps.shape[1:] != (4, 4) or not np.all(np.isfinite(grasps)):
             raise ArmError("grasp poses must be finite (N, 4, 4) transforms")
         values = [scene.plane_point, scene.plane_normal]

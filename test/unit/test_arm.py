@@ -277,6 +277,16 @@ def test_the_object_box_blocks_the_arm_but_not_the_hand_at_its_grasp(arm):
     assert arm.colliding_pair(q)[1] == "object_box_0"  # the closed fingers are inside the box
 
 
+def test_a_start_beyond_the_joint_limits_is_an_arm_error(arm):
+    """A measured configuration far outside the limits (a garbage /joint_states) made the
+    collision check's dense path numpy's 'Maximum allowed size exceeded' ValueError."""
+    scene, grasps = box_scene(), to_cloud(TOP_GRASP)[None]
+    assert arm.select(grasps, scene, start=np.array(ArmConfig().home))[0] is not None
+    for start in (np.array(ArmConfig().home) + [1e30, 0, 0, 0, 0, 0, 0], arm.upper[:7] + 1.0):
+        with pytest.raises(ArmError, match="joint limits"):
+            arm.select(grasps, scene, start=start)
+
+
 def test_bad_inputs_raise_arm_errors(arm):
     with pytest.raises(ArmError):
         grasp_transforms(np.array([[np.nan, 0, 0]]), np.array([[0, 0, 0, 1.0]]))
