@@ -44,6 +44,7 @@ from loadshare_ros.core.frames import (
     quat_to_matrix,
 )
 from loadshare_ros.core.params import check_ranges, param
+from loadshare_ros.core.pointcloud import measured_mask
 from loadshare_ros.node_table import share_dir
 
 HAND_URDF = share_dir() / "urdf" / "barrett_hand.urdf"
@@ -194,14 +195,14 @@ def scene_of(plane_point: np.ndarray, plane_rotation: np.ndarray, points: np.nda
     Args:
         plane_point: (3,) a point of the support plane [m].
         plane_rotation: (3, 3) the support_plane pose's axes (z = the up normal).
-        points: (N, 3) object points [m] (non-finite rows are dropped), or None; with fewer than
-            3 the object is not checked.
+        points: (N, 3) object points [m] (rows beyond ``pointcloud.MAX_COORDINATE``, NaN and Inf
+            among them, are dropped), or None; with fewer than 3 the object is not checked.
     """
     plane_point, plane_rotation = np.asarray(plane_point, float), np.asarray(plane_rotation, float)
     if points is None or len(points) < 3:
         return Scene(plane_point, plane_rotation[:, 2])
     points = np.asarray(points).reshape(-1, 3)
-    points = points[np.all(np.isfinite(points), axis=1)]
+    points = points[measured_mask(points)]
     centers, axes, halves = object_boxes(points, plane_point, plane_rotation)
     return Scene(plane_point, plane_rotation[:, 2], centers, axes, halves, points)
 

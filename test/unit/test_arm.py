@@ -22,6 +22,7 @@ from loadshare_ros.core.arm import (
     grasp_transforms,
     object_boxes,
     reason_counts,
+    scene_of,
     wrench_in_grasp_frame,
 )
 from loadshare_ros.core.frames import matrix_to_quat, quat_to_matrix
@@ -285,6 +286,17 @@ def test_a_start_beyond_the_joint_limits_is_an_arm_error(arm):
     for start in (np.array(ArmConfig().home) + [1e30, 0, 0, 0, 0, 0, 0], arm.upper[:7] + 1.0):
         with pytest.raises(ArmError, match="joint limits"):
             arm.select(grasps, scene, start=start)
+
+
+def test_rows_a_driver_marks_invalid_are_dropped_from_the_scene():
+    """Rows at 1e30 overflowed the integer cells of the object's footprint (an IndexError)."""
+    rng = np.random.default_rng(3)
+    points = shell(rng, np.array([0.2, 0.1, 0.15]), 3000) + [0.3, -0.2, 1.5]
+    plane = (np.array([0.3, -0.2, 1.5]), np.eye(3))
+    expected = scene_of(*plane, points)
+    marked = scene_of(*plane, np.vstack([points, [[1e30, 0.0, 1.0], [0.0, 0.0, -1e30]]]))
+    np.testing.assert_allclose(marked.box_center, expected.box_center)
+    np.testing.assert_allclose(marked.box_half, expected.box_half)
 
 
 def test_bad_inputs_raise_arm_errors(arm):
