@@ -36,7 +36,7 @@ from loadshare_ros.nodes.conversions import (
     pose_array_from_arrays,
     pose_to_arrays,
 )
-from loadshare_ros.nodes.latched import NEW_RECORDING, LatchedInputs, Offer, planner_qos
+from loadshare_ros.nodes.latched import NEW_RECORDING, LatchedInputs, Offer, older_than_latch, planner_qos
 
 FACE_COLOUR = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.9)
 GRASP_COLOUR = ColorRGBA(r=0.1, g=0.9, b=0.2, a=0.9)
@@ -90,6 +90,8 @@ class EgaPreplanner(LoadshareNode):
     def replan(self) -> None:
         cloud, plane_msg = self._inputs.get("object_cloud"), self._inputs.get("support_plane")
         human_msg = self._inputs.get("human_grasp")
+        if human_msg is not None and older_than_latch(human_msg, cloud):
+            human_msg = None  # a grasp of the lift before: plan as before the human grasped
         if cloud is None:
             return
         start = time.perf_counter()
@@ -109,7 +111,7 @@ class EgaPreplanner(LoadshareNode):
             return
         self._publish(header, plan.positions, plan.quats, plan.opening)
         self._pub_markers.publish(plan_markers(header, plan))
-        self._report(plan, 1000.0 * (time.perf_counter() - start))
+        self._report(plan, 1000.0 * (time.perf_counter() - start), human is not None)
 
     def _publish(self, header, positions: np.ndarray, quats: np.ndarray, opening: np.ndarray) -> None:
         # the table first: qp_postplanner ranks on grasp_candidates and takes the openings from
@@ -123,9 +125,9 @@ class EgaPreplanner(LoadshareNode):
         self._pub_markers.publish(MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL)]))
         self.diagnostics.report(ERROR, f"no grasp candidates: {reason}", candidates=0)
 
-    def _report(self, plan: GraspPlan, elapsed_ms: float) -> None:
+    def _report(self, plan: GraspPlan, elapsed_ms: float, human_known: bool) -> None:
         values = {"candidates": len(plan), "faces": len(plan.faces), "plan_ms": elapsed_ms,
-                  "human_grasp_known": "human_grasp" in self._inputs}
+                  "human_grasp_known": human_known}
         values.update({f"rejected_faces.{k}": v for k, v in plan.rejected_faces.items()})
         values.update({f"rejected_sides.{k}": v for k, v in plan.rejected_sides.items()})
         values.update({f"rejected_candidates.{k}": v for k, v in plan.rejected_candidates.items()})

@@ -90,6 +90,13 @@ def remember(history: dict, stamp: int, value, size: int) -> None:
 NEW_RECORDING = "support_plane stamp jumped back (a looped bag, a restarted driver): forgot all inputs"
 
 
+def older_than_latch(human_grasp, latched) -> bool:
+    """Whether a human grasp is stamped before the object's latch (``latched``: object_cog or
+    object_cloud): the detector reports a grasp only on frames after it latched the object, so
+    such a grasp is from a lift before, still on its way through a busy graph."""
+    return stamp_ns(human_grasp.header.stamp) < stamp_ns(latched.header.stamp)
+
+
 class Offer(enum.Enum):
     """What ``LatchedInputs.offer`` did with a message."""
 

@@ -47,6 +47,7 @@ from loadshare_ros.nodes.latched import (
     NEW_RECORDING,
     LatchedInputs,
     Offer,
+    older_than_latch,
     plane_moved,
     planner_qos,
     remember,
@@ -121,6 +122,10 @@ class QpPostPlanner(LoadshareNode):
             self.diagnostics.report(OK, f"waiting for {', '.join(missing)}")
             return
         human, cog = self._inputs["human_grasp"], self._inputs["object_cog"]
+        if older_than_latch(human, cog):
+            self.diagnostics.report(OK, "waiting for a human_grasp of this object_cog's lift (the kept one "
+                                    "is older than the latch)")
+            return
         cands, plane = self._inputs["grasp_candidates"], self._task_plane()
         frames = {m.header.frame_id for m in (human, cog, cands, plane)}
         if len(frames) != 1:
