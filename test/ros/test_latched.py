@@ -8,7 +8,14 @@ from std_msgs.msg import Header
 
 from loadshare_ros.core.frames import frame_from_z, matrix_to_quat
 from loadshare_ros.nodes.conversions import pose_from_arrays
-from loadshare_ros.nodes.latched import LatchedInputs, Offer, plane_moved, point_moved, replans
+from loadshare_ros.nodes.latched import (
+    LatchedInputs,
+    Offer,
+    older_than_latch,
+    plane_moved,
+    point_moved,
+    replans,
+)
 
 
 def _plane(height: float, tilt_deg: float = 0.0, frame: str = "cam") -> PoseStamped:
@@ -91,3 +98,9 @@ def test_after_a_reset_what_upstream_still_sends_from_the_lift_before_is_stale()
     inputs.reset()
     assert inputs.offer("support_plane", _stamped(_plane(0.5), 90.0)) is Offer.NEW_RECORDING
     assert inputs.offer("object_cog", _point(90.3)) is Offer.REPLAN
+
+
+def test_a_human_grasp_older_than_the_latch_is_from_the_lift_before():
+    assert older_than_latch(_point(100.2), _point(100.3))  # the lift before's grasp, late
+    assert not older_than_latch(_point(100.9), _point(100.3))
+    assert not older_than_latch(_point(100.3), _point(100.3))
