@@ -32,6 +32,7 @@ import numpy as np
 from loadshare_ros.core.errors import ConfigError, LoadshareError
 from loadshare_ros.core.frames import cross, skew
 from loadshare_ros.core.params import check_ranges, param
+from loadshare_ros.core.pointcloud import MAX_COORDINATE, measured_mask
 
 GRAVITY = 9.81  # m/s^2
 
@@ -478,8 +479,14 @@ def rank_about(config: PostPlannerConfig, origin: np.ndarray, axes: np.ndarray, 
         origin: (3,) the object frame's origin, the CoG [m]; axes: (3, 3) its axes as columns
             (z = the support normal); human: (3,) and candidates: (N, 3) grasp points [m], all in
             the frame the origin and axes are given in (the cloud's).
+    Raises:
+        RankingError: as ``rank``, or the origin or a grasp point beyond ``MAX_COORDINATE``.
     """
     origin, axes = np.asarray(origin, dtype=float), np.asarray(axes, dtype=float)
+    for name, p in (("the object frame's origin", origin), ("the human grasp", human),
+                    ("a candidate", candidates)):
+        if not np.all(measured_mask(np.asarray(p, dtype=float))):
+            raise RankingError(f"{name} lies beyond MAX_COORDINATE = {MAX_COORDINATE:g} m (or is not finite)")
     p_human = (np.asarray(human, dtype=float) - origin) @ axes
     return rank(p_human[None], (np.asarray(candidates, dtype=float) - origin) @ axes, config.wrenches(),
                 [config.human()], config.robot(), config.cog_sigma, config.human_clearance, config.solver)

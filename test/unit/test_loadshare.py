@@ -17,6 +17,7 @@ from loadshare_ros.core.loadshare import (
     equality_matrix,
     lift_wrench,
     rank,
+    rank_about,
     solve_qp,
 )
 
@@ -205,6 +206,17 @@ def test_bad_inputs_raise_a_typed_error(bad):
     args = dict(human=[0.3, 0, 0], cands=[[-0.3, 0, 0]], wrenches=lift_wrench(1.0)) | bad
     with pytest.raises(RankingError):
         rank(args["human"], args["cands"], args["wrenches"], [HUMAN], ROBOT)
+
+
+@pytest.mark.parametrize("where", ["origin", "human", "candidates"])
+def test_coordinates_beyond_max_coordinate_raise_a_typed_error(where):
+    """Finite but no measurement (1e300: its squares overflow): the costs and wrenches came out NaN
+    and were published."""
+    args = dict(origin=np.zeros(3), human=np.array([0.3, 0.0, 0.0]),
+                candidates=np.array([[-0.3, 0.0, 0.0], [0.0, 0.2, 0.0]]))
+    args[where] = np.full_like(args[where], 1e300)
+    with pytest.raises(RankingError, match="MAX_COORDINATE"):
+        rank_about(PostPlannerConfig(), args["origin"], np.eye(3), args["human"], args["candidates"])
 
 
 @pytest.mark.parametrize("field,value", [("epsilon", -1.0), ("epsilon", 0.0), ("mass", -2.0),
