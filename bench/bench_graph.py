@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import struct
 import sys
 import threading
 import time
@@ -42,28 +41,14 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from loadshare_ros.core.rosbag import BagReader  # noqa: E402
+from loadshare_ros.core.rosbag import BagReader, restamped  # noqa: E402
 from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
-
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """The header stamp of a serialized message (CDR: 4-byte encapsulation, then sec, nanosec)."""
-    sec, nanosec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
-
+from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
 
 WARMUP = 5  # warm-up frames in a row whose targets must come back before the measured ones
 WARMUP_MAX = 90  # [frames] at most (3 s)
-
-
-def restamped(data: bytes, seconds: float) -> bytes:
-    """A serialized message with its header stamp moved by ``seconds``."""
-    stamp = cdr_stamp_ns(data) + round(seconds * 1e9)
-    out = bytearray(data)
-    struct.pack_into("<iI", out, 4, stamp // 1_000_000_000, stamp % 1_000_000_000)
-    return bytes(out)
 
 
 def cpu_seconds(procs: Processes) -> dict[str, float]:
@@ -168,7 +153,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         # object alone), until WARMUP frames in a row came back as targets.
         warm = []
         for i in range(WARMUP_MAX, 0, -1):
-            data = restamped(frames[0], -i / 30.0)
+            data = restamped(frames[0], cdr_stamp_ns(frames[0]) - round(i / 30.0 * 1e9))
             warm.append(cdr_stamp_ns(data))
             pub.publish(data)
             time.sleep(1.0 / 30.0)

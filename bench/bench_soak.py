@@ -16,7 +16,6 @@ frame dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the dr
 from __future__ import annotations
 
 import argparse
-import struct
 import sys
 import tempfile
 import threading
@@ -29,17 +28,18 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rclpy  # noqa: E402
-from bench_graph import ROOT, cdr_stamp_ns, wait_idle, wait_until  # noqa: E402 (it sets the DDS env)
+from bench_graph import ROOT, wait_idle, wait_until  # noqa: E402 (it sets the DDS env)
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from loadshare_ros.core.rosbag import BagReader  # noqa: E402
+from loadshare_ros.core.rosbag import BagReader, restamped  # noqa: E402
 from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
+from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E402
 
 RATE = 30.0  # [Hz]
@@ -64,9 +64,7 @@ def scene_frames(seed: int, folder: Path) -> tuple[Path, list[bytes], list[bytes
 def stamped_now(data: bytes) -> tuple[bytes, int]:
     """A serialized message stamped with the wall clock, as a live driver stamps it."""
     now = time.time_ns()
-    out = bytearray(data)
-    struct.pack_into("<iI", out, 4, now // 1_000_000_000, now % 1_000_000_000)
-    return bytes(out), now
+    return restamped(data, now), now
 
 
 class Streamer:

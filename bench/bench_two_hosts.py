@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -38,22 +37,17 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("ROS_DOMAIN_ID", "63")
 
 from loadshare_ros.core.rosbag import BagReader  # noqa: E402
-from loadshare_ros.graph import Processes, cell_params  # noqa: E402
+from loadshare_ros.graph import Processes, cell_params, player_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
+from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
 from loadshare_ros.sim.netns import Cell, unavailable  # noqa: E402
-from loadshare_ros.sim.two_hosts import endpoints, host_id, player_command, start_nodes  # noqa: E402
+from loadshare_ros.sim.two_hosts import endpoints, host_id, start_nodes  # noqa: E402
 
 TARGET, PLANE = f"{NAMESPACE}/target_cloud", f"{NAMESPACE}/support_plane"
 CAMERA_SIDE = ("cloud_filter", "bag_player")  # the /diagnostics that cross, by node name
 SAMPLE = 0.05  # [s] between two reads of the veth's counters
 DECIDE = 20.0  # [s] at most for a pass's decision after the player ended
 QUIET = 1.0  # [s] without a decision output: the pass is over
-
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """The header stamp of a serialized message (CDR: 4-byte encapsulation, then sec, nanosec)."""
-    sec, nanosec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def percentiles(ms: list[float]) -> str:

@@ -232,12 +232,14 @@ def parser() -> argparse.ArgumentParser:
     return parser
 
 
-def player_command(args: argparse.Namespace, lossless: bool, remaps: list[str]) -> list[str]:
-    """bag_player's command line for the run's recording."""
+def player_command(bag: Path, rate: float, lossless: bool, restamp: bool,
+                   remaps: tuple[str, ...] | list[str] = ()) -> list[str]:
+    """bag_player's command line: ``bag`` at ``rate``, reliable for a lossless replay, stamped
+    afresh with ``restamp``."""
     return [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
-            "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}", "-p", "wait_subscribers:=1",
+            "-p", f"bag:={bag}", "-p", f"rate:={rate}", "-p", "wait_subscribers:=1",
             "-p", "progress:=false", "-p", f"reliable:={str(lossless).lower()}",
-            "-p", f"restamp:={str(args.restamp).lower()}", *remaps]
+            "-p", f"restamp:={str(restamp).lower()}", *remaps]
 
 
 def wait_for_decision(observer, procs: Processes, player: subprocess.Popen | None, timeout: float,
@@ -374,7 +376,8 @@ def main(argv: list[str] | None = None) -> int:
             return startup_failure(missing, watchdog)
         player = None
         if args.bag is not None:
-            player = procs.start("bag_player", player_command(args, lossless, remaps), quiet=not args.verbose)
+            command = player_command(args.bag, args.rate, lossless, args.restamp, remaps)
+            player = procs.start("bag_player", command, quiet=not args.verbose)
         done = wait_for_decision(observer, procs, player, args.timeout, watchdog)
         write_outputs(observer, procs, args)
         loss = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag) if lossless else None

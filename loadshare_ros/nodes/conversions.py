@@ -108,6 +108,14 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def cdr_stamp_ns(data: bytes) -> int:
+    """The header stamp [ns] of a serialized message whose first field is a std_msgs/Header
+    (little-endian CDR: the 4-byte encapsulation, then sec and nanosec), read without
+    deserializing it."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 def stamp_from_ns(ns: int) -> Time:
     """Integer nanoseconds as builtin_interfaces/Time (``stamp_ns``'s inverse)."""
     sec, nanosec = divmod(int(ns), 1_000_000_000)

@@ -26,14 +26,18 @@ import time
 from pathlib import Path
 
 from loadshare_ros.graph import (
-    SETTLE,
     STARTUP,
     Processes,
+    Watchdog,
     cell_params,
+    exit_code,
     node_command,
+    player_command,
     replay_loss,
     replay_overrides,
+    startup_failure,
     to_json,
+    wait_for_decision,
 )
 from loadshare_ros.node_table import CAMERA_TOPIC, NODES, share_dir
 from loadshare_ros.sim.netns import Cell, unavailable
@@ -64,14 +68,6 @@ def inside_command(cell: Cell, argv: list[str]) -> list[str]:
     host of ``cell``."""
     return cell.planner.command([sys.executable, "-m", "loadshare_ros.sim.two_hosts",
                                  "--inside", str(cell.slot), *argv])
-
-
-def player_command(bag: Path, rate: float, lossless: bool, restamp: bool) -> list[str]:
-    """bag_player as loadshare_graph starts it."""
-    return [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
-            "-p", f"bag:={bag}", "-p", f"rate:={rate}", "-p", "wait_subscribers:=1",
-            "-p", "progress:=false", "-p", f"reliable:={str(lossless).lower()}",
-            "-p", f"restamp:={str(restamp).lower()}"]
 
 
 def start_nodes(cell: Cell, procs: Processes, params: list[Path], ros_args: list[str], quiet: bool) -> None:
@@ -110,6 +106,34 @@ def main(argv: list[str] | None = None) -> int:
         return subprocess.call(inside_command(cell, argv))
 
 
+def camera_endpoints(observer, here: bytes, player: subprocess.Popen, watchdog: Watchdog,
+                     timeout: float) -> list[dict]:
+    """The camera topic's endpoints once the player's publisher is on the graph (it ends with the
+    bag); a new participant's node names come a moment after its endpoints."""
+    seen: list[dict] = []
+    deadline = time.monotonic() + timeout
+    while not watchdog() and time.monotonic() < deadline and player.poll() is None:
+        seen = endpoints(observer, CAMERA_TOPIC, here)
+        if any(e["kind"] == "publisher" for e in seen) and not any(UNKNOWN in e["node"] for e in seen):
+            break
+        time.sleep(0.05)
+    return seen
+
+
+def report(observer, cell: Cell, wire: dict, seen: list[dict], out: Path | None) -> None:
+    """The summary and the wire's figures on stdout, the JSON where asked."""
+    print(observer.summary())
+    print(f"wire while playing: camera -> planner {wire['camera_to_planner_bytes']} bytes "
+          f"({wire['camera_to_planner_packets']} packets), planner -> camera "
+          f"{wire['planner_to_camera_bytes']} bytes; camera topic endpoints: "
+          + ", ".join(f"{e['node']} {e['kind']} on the {e['host']} host" for e in seen))
+    if out is not None:
+        snapshot = to_json(observer.snapshot())
+        snapshot["two_hosts"] = {"wire": wire, "camera_topic": seen,
+                                 "addresses": {h.role: h.address for h in cell.hosts}}
+        out.write_text(json.dumps(snapshot, indent=1))
+
+
 def inside(args: argparse.Namespace) -> int:
     """The split graph, from the planner host of the cell in slot ``args.inside``."""
     import rclpy
@@ -127,70 +151,26 @@ def inside(args: argparse.Namespace) -> int:
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(observer)
     spinner = threading.Thread(target=executor.spin, daemon=True)
-    interrupted = threading.Event()
-    old = {s: signal.signal(s, lambda *_: interrupted.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    watchdog = Watchdog(procs, respawn=False)
+    old = {sig: signal.signal(sig, lambda *_: watchdog.interrupted.set())
+           for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         start_nodes(cell, procs, params, qos, quiet=not args.verbose)
         spinner.start()
-
-        def stop() -> bool:
-            return interrupted.is_set() or bool(procs.exited("bag_player"))
-
-        missing = observer.wait_for_graph(NODES, timeout=STARTUP, stop=stop)
+        missing = observer.wait_for_graph(NODES, timeout=STARTUP, stop=watchdog)
         if missing:
-            for name, why in procs.exited().items():
-                print(f"{name} exited during start-up: {why}", file=sys.stderr)
-            if not procs.exited():
-                print(f"not on the graph after {STARTUP:.0f} s: {sorted(missing)}", file=sys.stderr)
-            return 130 if interrupted.is_set() else 2
+            return startup_failure(missing, watchdog)
         here = next(host_id(i.endpoint_gid) for i in observer.get_subscriptions_info_by_topic("/diagnostics")
                     if i.node_name == observer.get_name())
         before = cell.wire()
-        player = procs.start("bag_player", cell.camera.command(
-            player_command(args.bag, args.rate, lossless, args.restamp)), quiet=not args.verbose)
-        start = time.monotonic()
-        seen: list[dict] = []
-        # the camera topic's endpoints once the player's publisher is on the graph (it ends with
-        # the bag); a new participant's node names come a moment after its endpoints
-        while not stop() and time.monotonic() - start < min(args.timeout, 10.0) and player.poll() is None:
-            seen = endpoints(observer, CAMERA_TOPIC, here)
-            if any(e["kind"] == "publisher" for e in seen) and not any(UNKNOWN in e["node"] for e in seen):
-                break
-            time.sleep(0.05)
-        done = observer.wait_for_decision(timeout=args.timeout, stop=stop)
-        if done:  # the decision of a recording: once all of it has been seen
-            while player.poll() is None and not stop() and time.monotonic() - start < args.timeout:
-                time.sleep(0.1)
-            left = args.timeout - (time.monotonic() - start)
-            observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), stop=stop)
-        time.sleep(0.5)  # latched outputs matched later than the decision still arrive
+        command = player_command(args.bag, args.rate, lossless, args.restamp)
+        player = procs.start("bag_player", cell.camera.command(command), quiet=not args.verbose)
+        seen = camera_endpoints(observer, here, player, watchdog, min(args.timeout, 10.0))
+        done = wait_for_decision(observer, procs, player, args.timeout, watchdog)
         after = cell.wire()
-        wire = {k: after[k] - before[k] for k in after}
-        print(observer.summary())
-        print(f"wire while playing: camera -> planner {wire['camera_to_planner_bytes']} bytes "
-              f"({wire['camera_to_planner_packets']} packets), planner -> camera "
-              f"{wire['planner_to_camera_bytes']} bytes; camera topic endpoints: "
-              + ", ".join(f"{e['node']} {e['kind']} on the {e['host']} host" for e in seen))
-        if args.json is not None:
-            out = to_json(observer.snapshot())
-            out["two_hosts"] = {"wire": wire, "camera_topic": seen,
-                                "addresses": {h.role: h.address for h in cell.hosts}}
-            args.json.write_text(json.dumps(out, indent=1))
-        if interrupted.is_set():
-            return 130
-        dead = procs.exited("bag_player")
-        for name, why in dead.items():
-            print(f"{name} stopped before the graph decided: {why}", file=sys.stderr)
-        if dead:
-            return 3
-        if lossless:
-            warning = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag)
-            if warning:
-                print(warning, file=sys.stderr)
-        if not done:
-            print(f"no decision within {args.timeout:.0f} s", file=sys.stderr)
-            return 1
-        return 0
+        report(observer, cell, {k: after[k] - before[k] for k in after}, seen, args.json)
+        loss = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag) if lossless else None
+        return exit_code(watchdog, done, args.timeout, loss)
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
