@@ -486,7 +486,7 @@ def rank_about(config: PostPlannerConfig, origin: np.ndarray, axes: np.ndarray, 
     for name, p in (("the object frame's origin", origin), ("the human grasp", human),
                     ("a candidate", candidates)):
         if not np.all(measured_mask(np.asarray(p, dtype=float))):
-            raise RankingError(f"{name} lies beyond MAX_COORDINATE = {MAX_COORDINATE:g} m (or is not finite)")
+            raise RankingError(f"{name} is non-finite or beyond MAX_COORDINATE = {MAX_COORDINATE:g} m")
     p_human = (np.asarray(human, dtype=float) - origin) @ axes
     return rank(p_human[None], (np.asarray(candidates, dtype=float) - origin) @ axes, config.wrenches(),
                 [config.human()], config.robot(), config.cog_sigma, config.human_clearance, config.solver)
