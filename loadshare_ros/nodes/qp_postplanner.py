@@ -137,8 +137,10 @@ class QpPostPlanner(LoadshareNode):
             origin, axes = self._object_frame(cog, plane)
             if not len(cand_pos):
                 raise RankingError("grasp_candidates is empty: nothing to rank")
-            if not np.all(np.isfinite(cand_quat)):
-                raise RankingError("grasp_candidates has non-finite orientations")
+            norms = np.linalg.norm(cand_quat, axis=1)
+            if not np.all(np.isfinite(norms) & (norms > 1e-12)):
+                raise RankingError("grasp_candidates has non-finite or zero orientations")
+            cand_quat = cand_quat / norms[:, None]  # published as unit quaternions
             start = time.perf_counter()
             config = self.config
             ranking = rank_about(config, origin, axes, point_to_array(human.point), cand_pos)

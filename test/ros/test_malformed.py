@@ -3,10 +3,13 @@ rejects or reports it and answers the next valid input as before."""
 
 from __future__ import annotations
 
+import numpy as np
 from conftest import spin_until
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import ListParameters, SetParameters, SetParametersAtomically
+
+from loadshare_ros.nodes.conversions import pose_array_from_arrays
 
 NODE = "/loadshare/qp_postplanner"
 
@@ -52,3 +55,25 @@ def test_a_parameter_without_a_name_is_rejected(ros_node, start_node):
     assert not result.successful and "name" in result.reason
     lister = ros_node.create_client(ListParameters, f"{NODE}/list_parameters")
     assert "" not in _call(ros_node, lister, ListParameters.Request()).result.names
+
+
+def test_grasp_candidates_with_a_zero_quaternion_are_rejected_and_others_normalised(ros_node, start_node):
+    """A zero orientation passed the finite check, was ranked and published, and the markers'
+    rotation raised (a bug report); an orientation of norm 1000 was published as it came."""
+    from test_qp_postplanner import Inputs, Outputs, candidates
+
+    start_node("qp_postplanner")
+    inputs, out = Inputs(ros_node), Outputs(ros_node)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+    zero = cand_quat.copy()
+    zero[3] = 0.0
+    inputs.publish_all(cand_pos, zero)
+    assert spin_until(ros_node, lambda: any("cannot rank" in m and "orientation" in m for m in out.errors()))
+    long = cand_quat * 1000.0
+    inputs.cands.publish(pose_array_from_arrays(inputs.header(), cand_pos, long))
+    assert spin_until(ros_node, lambda: out.ranked)
+    quats = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
+                      for p in out.ranked[-1].poses])
+    np.testing.assert_allclose(np.linalg.norm(quats, axis=1), 1.0)
+    assert not [m for m in out.errors() if "bug while handling" in m]
