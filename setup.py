@@ -31,7 +31,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml") + glob("config/*.rviz")),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
     ],
-    # the C kernels of cloud_filter's chain (core/target.py): plain C on Python's API
+    # the C kernels of cloud_filter's chain (core/target.py and its stages): plain C on Python's API
     ext_modules=[Extension(f"{PACKAGE}.core._target", [f"{PACKAGE}/core/_target.c"],
                            extra_compile_args=["-O3", "-std=c99"])],
     install_requires=["setuptools"],

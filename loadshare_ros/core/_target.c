@@ -1,4 +1,5 @@
-/* The C kernels of cloud_filter's chain (core/target.py wraps and documents them).
+/* The C kernels of cloud_filter's chain (core/voxels.py, core/clusters.py and core/unstack.py
+ * wrap and document them; core/target.py runs the chain).
  *
  * Why C: in numpy the chain's largest costs were sorts: of the voxel keys of ~100,000 points
  * (voxel grid), and of every edge of the radius graph (the nearest neighbours of the outlier

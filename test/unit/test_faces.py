@@ -15,7 +15,8 @@ from conftest import REAL_DATA
 
 from loadshare_ros.core.faces import FaceError, fit_faces
 from loadshare_ros.core.pcd import read_pcd
-from loadshare_ros.core.target import CloudFilterConfig, extract_target, voxel_grid
+from loadshare_ros.core.target import CloudFilterConfig, extract_target
+from loadshare_ros.core.voxels import voxel_grid
 from loadshare_ros.sim.scenes import make_scene
 from loadshare_ros.sim.sequence import KINECT, simulate
 

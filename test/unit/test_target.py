@@ -12,28 +12,25 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from loadshare_ros.core.params import from_params
-from loadshare_ros.core.pcd import read_pcd
-from loadshare_ros.core.target import (
-    CloudFilterConfig,
-    TargetError,
-    VoxelGrid,
+from loadshare_ros.core.clusters import (
     beneath,
-    columns,
-    crop_cells,
     depth_compressed,
     euclidean_clusters,
-    extract_target,
-    fit_plane,
-    heights,
-    in_box,
-    level_points,
     mean_knn_distance,
     outlier_mask,
     radius_graph,
-    surface_sample,
     touching,
-    unstack,
+)
+from loadshare_ros.core.params import from_params
+from loadshare_ros.core.pcd import read_pcd
+from loadshare_ros.core.plane import fit_plane, heights, surface_sample
+from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_target
+from loadshare_ros.core.unstack import level_points, unstack
+from loadshare_ros.core.voxels import (
+    VoxelGrid,
+    columns,
+    crop_cells,
+    in_box,
     voxel_centroids,
     voxel_grid,
     voxels_above,
