@@ -22,7 +22,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from loadshare_ros.core.loadshare import Agent, lift_wrench, rank  # noqa: E402
+from loadshare_ros.core.agents import Agent, lift_wrench  # noqa: E402
+from loadshare_ros.core.loadshare import rank  # noqa: E402
 
 
 def scene(n_candidates: int, n_poses: int, seed: int = 0):

@@ -8,17 +8,9 @@ import numpy as np
 import pytest
 from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 
-from loadshare_ros.core.loadshare import (
-    GRAVITY,
-    Agent,
-    PostPlannerConfig,
-    RankingError,
-    cost_matrix,
-    equality_matrix,
-    lift_wrench,
-    rank,
-    solve_qp,
-)
+from loadshare_ros.core.agents import GRAVITY, Agent, lift_wrench
+from loadshare_ros.core.limited_qp import cost_matrix, equality_matrix
+from loadshare_ros.core.loadshare import PostPlannerConfig, RankingError, rank, solve_qp
 
 HUMAN, ROBOT = Agent(1.0, 5.0), Agent(1.0, 5.0)
 
