@@ -33,7 +33,8 @@ os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.g
 
 import numpy as np  # noqa: E402
 
-from loadshare_ros.core.rosbag import CLOUD_TOPIC, POINTCLOUD2, BagWriter, read_all, stamps_ns  # noqa: E402
+from loadshare_ros.core.bag_writer import BagWriter, stamps_ns  # noqa: E402
+from loadshare_ros.core.rosbag import CLOUD_TOPIC, POINTCLOUD2, read_all  # noqa: E402
 
 KINECT_HZ = 30.0
 SHIPPED = ROOT / "bags" / "box"

@@ -26,6 +26,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from loadshare_ros.core.bag_info import QosSpec
 from loadshare_ros.core.rosbag import (
     POINTCLOUD2,
     BagDamagedError,
@@ -34,7 +35,6 @@ from loadshare_ros.core.rosbag import (
     BagPlayerConfig,
     BagReader,
     NoCloudTopicError,
-    QosSpec,
     UnknownMessageTypeError,
     restamped,
 )

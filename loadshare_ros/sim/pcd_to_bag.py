@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from loadshare_ros.core.bag_writer import BagWriter, stamps_ns
 from loadshare_ros.core.pcd import PcdCloud, PcdError, read_pcd
 from loadshare_ros.core.pointcloud import DATATYPES, CloudBuffer, Field
 from loadshare_ros.core.rosbag import (
@@ -27,9 +28,7 @@ from loadshare_ros.core.rosbag import (
     CLOUD_TOPIC,
     POINTCLOUD2,
     BagError,
-    BagWriter,
     cloud_message,
-    stamps_ns,
     typestore,
 )
 from loadshare_ros.sim.sequence import RATE_HZ, START_NS

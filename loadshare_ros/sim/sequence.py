@@ -13,16 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from loadshare_ros.core.bag_writer import BagWriter, stamps_ns
 from loadshare_ros.core.frames import matrix_to_quat
 from loadshare_ros.core.pointcloud import openni_buffer
-from loadshare_ros.core.rosbag import (
-    CLOUD_FRAME,
-    CLOUD_TOPIC,
-    POINTCLOUD2,
-    BagWriter,
-    cloud_message,
-    stamps_ns,
-)
+from loadshare_ros.core.rosbag import CLOUD_FRAME, CLOUD_TOPIC, POINTCLOUD2, cloud_message
 from loadshare_ros.sim.camera import DepthFrame, KinectModel, Raycast, cast, expose
 from loadshare_ros.sim.scenes import Part, Scene, graspable
 

@@ -16,8 +16,9 @@ from rosbags.rosbag2 import Writer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
-from loadshare_ros.core import rosbag
-from loadshare_ros.core.rosbag import CLOUD_TOPIC, BagWriter, read_all
+from loadshare_ros.core import bag_writer, rosbag
+from loadshare_ros.core.bag_writer import BagWriter
+from loadshare_ros.core.rosbag import CLOUD_TOPIC, read_all
 from loadshare_ros.nodes.bag_player import EXIT_CODES
 
 BOX = ROOT / "bags" / "box"
@@ -143,7 +144,7 @@ def test_corrupt_metadata(start_node, tmp_path):
 
 
 def test_truncated_mcap_plays_what_is_readable(start_node, ros_node, tmp_path, monkeypatch):
-    monkeypatch.setattr(rosbag, "CHUNK_BYTES", 1 << 20)  # one VGA cloud per chunk
+    monkeypatch.setattr(bag_writer, "CHUNK_BYTES", 1 << 20)  # one VGA cloud per chunk
     frames = [data for _, _, data in read_all(BOX)[1][:6]]
     with BagWriter(tmp_path / "bag") as bag:
         bag.add_topic(CLOUD_TOPIC, rosbag.POINTCLOUD2)

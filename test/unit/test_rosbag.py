@@ -11,7 +11,9 @@ import yaml
 from conftest import REAL_DATA, ROOT
 from rosbags.rosbag2 import Reader
 
-from loadshare_ros.core import rosbag
+from loadshare_ros.core import bag_writer, rosbag
+from loadshare_ros.core.bag_info import QosSpec
+from loadshare_ros.core.bag_writer import BagWriter, stamps_ns
 from loadshare_ros.core.pcd import read_pcd
 from loadshare_ros.core.pointcloud import Field, cloud_view, openni_buffer
 from loadshare_ros.core.rosbag import (
@@ -21,11 +23,8 @@ from loadshare_ros.core.rosbag import (
     BagMetadataError,
     BagNotFoundError,
     BagReader,
-    BagWriter,
-    QosSpec,
     cloud_message,
     read_all,
-    stamps_ns,
 )
 from loadshare_ros.sim.pcd_to_bag import convert
 
@@ -134,7 +133,7 @@ def test_corrupt_metadata(tmp_path, text):
 
 
 def test_truncated_mcap_plays_the_readable_chunks(tmp_path, monkeypatch):
-    monkeypatch.setattr(rosbag, "CHUNK_BYTES", 1500)  # a chunk per two of these small clouds
+    monkeypatch.setattr(bag_writer, "CHUNK_BYTES", 1500)  # a chunk per two of these small clouds
     frames = clouds(10, shape=(6, 8))
     stamps = write(tmp_path / "bag", frames)
     mcap = tmp_path / "bag" / "bag.mcap"
@@ -152,7 +151,7 @@ def test_truncated_mcap_plays_the_readable_chunks(tmp_path, monkeypatch):
 
 
 def test_corrupt_chunk_is_skipped_and_the_rest_played(tmp_path, monkeypatch):
-    monkeypatch.setattr(rosbag, "CHUNK_BYTES", 1500)
+    monkeypatch.setattr(bag_writer, "CHUNK_BYTES", 1500)
     stamps = write(tmp_path / "bag", clouds(10, shape=(6, 8)))
     mcap = tmp_path / "bag" / "bag.mcap"
     raw = bytearray(mcap.read_bytes())
