@@ -1,4 +1,4 @@
-# cell of the box recording, by the population's cell rule (sim/population.py): Panda on
+# cell of the box recording, by the population's cell rule (sim/cell.py): Panda on
 # the floor at world (0.470, 0.171, 0), yaw -160.0 deg, across the object from the human
 # (who holds the -x face's top edge), 0.30 m beyond the footprint's farthest corner, facing it.
 # base_pose: panda_link0 in camera_depth_optical_frame, x y z [m] qx qy qz qw.

@@ -1,4 +1,4 @@
-# cell of the table_pose2 recording, by the population's cell rule (sim/population.py) but 0.40 m
+# cell of the table_pose2 recording, by the population's cell rule (sim/cell.py) but 0.40 m
 # beyond the footprint's farthest corner instead of 0.30: Panda on the floor at world
 # (-0.733, 0.513, 0), yaw -35.0 deg, across the table from the human (who holds the top's +x edge),
 # facing it. From 0.30 m the best grasps (the near edge, hidden from the camera) need pre-grasp

@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from loadshare_ros.sim import population  # noqa: E402
+from loadshare_ros.sim.cell import cell_params  # noqa: E402
 from loadshare_ros.sim.offline import load_configs, run_scene  # noqa: E402
 from loadshare_ros.sim.sequence import KINECT  # noqa: E402
 
@@ -50,7 +51,7 @@ def evaluate(task: tuple[int, str, str]) -> dict:
     draw = population.draw(seed, population.NOISE_MODELS[noise])
     scene = population.build(draw)
     model = dataclasses.replace(KINECT, noise_persistence=draw.noise_persistence)
-    configs = load_configs(params, population.cell_params(scene))
+    configs = load_configs(params, cell_params(scene))
     start = time.perf_counter()
     decision, verdict, _ = run_scene(scene, configs, model, seed)
     return {"seed": seed, "noise": noise, "kind": draw.kind, "name": scene.name,

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from loadshare_ros.core.rosbag import BagError
 from loadshare_ros.sim import population
+from loadshare_ros.sim.cell import cell_params_yaml
 from loadshare_ros.sim.scenes import DEFAULT_CAMERA, SCENES, FrameLayout, make_scene
 from loadshare_ros.sim.sequence import KINECT, RATE_HZ, ground_truth_path, write_scene_bag
 
@@ -83,7 +84,7 @@ def main_random(argv: list[str]) -> int:
             write_scene_bag(bag, scene, population.kinect_model(draw), seed, args.storage,
                             not args.no_compress, args.rate)
             params = bag.with_name(bag.name + ".params.yaml")
-            params.write_text(population.cell_params_yaml(scene))
+            params.write_text(cell_params_yaml(scene))
             size = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
             print(f"{bag}: seed {seed}, {draw.kind}{f' ({draw.style})' if draw.style else ''}, "
                   f"{layout.count} frames, noise persistence {draw.noise_persistence:.2f}, camera "

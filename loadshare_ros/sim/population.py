@@ -4,46 +4,30 @@
 round_table, bench, stool, chair, crate, uniformly) with its dimensions and densities over the
 ranges of ``RANGES``, a yaw over the full turn, the human's grasp on a top edge of the grasped part
 (``GRASPS``) at [-0.6, 0.6] of the edge's half length (a round top: a rim point), the hand's
-approach elevation and forearm angle, the camera and the noise model. ``build(draw)`` turns it
-into a ``Scene`` with the cell: the robot (``panda_link0``) on the floor across the object from
-the human.
+approach elevation and forearm angle, the camera and the noise model. A view is redrawn (same
+rng) until it fits the image and shows the human's hand (``sim.views``), so the grasped side's
+normal is always 60-120 deg from the direction to the camera (rule: 30-120). ``build(draw)`` turns
+it into a ``Scene`` of the object's parts (``sim.objects``) with its cell (``sim.cell``): the
+robot (``panda_link0``) on the floor across the object from the human.
 
-World frame: z up, floor z = 0, the object's footprint centre at the origin. The cell: with n the
-human side's outward horizontal normal and d = -n, the base stands at (e + 0.30) d, where e is the
-footprint's farthest extent along d (max over its corners of c . d), its x axis pointing at the
-origin. The camera looks across the human-robot line from the side: its horizontal direction from
-the object is perpendicular to d (side drawn) turned by up to +-30 deg, 1.0-2.5 m away, 1.1-1.6 m
-high, looking at the footprint centre at 60-90 % of the object's height; a view is redrawn (same
-rng) until the object's bounding box lies in the VGA image, no corner is nearer than 0.6 m and
-the camera sees the human's hand (``grasp_visible``: no part, e.g. a chair's backrest, hides it).
-So the grasped side's normal is always 60-120 deg from the direction to the camera (rule: 30-120).
+World frame: z up, floor z = 0, the object's footprint centre at the origin.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
-from loadshare_ros.core.frames import transform
 from loadshare_ros.sim.camera import KinectModel
-from loadshare_ros.sim.scenes import (
-    FLOOR,
-    FrameLayout,
-    Part,
-    Scene,
-    _box,
-    _edge,
-    look_at,
-    yaw,
-)
+from loadshare_ros.sim.cell import cell_world_T_base
+from loadshare_ros.sim.objects import KINDS, grasp, object_parts
+from loadshare_ros.sim.scenes import FLOOR, FrameLayout, Scene
+from loadshare_ros.sim.views import VGA, bbox_corners, camera_pose, grasp_visible, human_side_angle, view_fits
 
-KINDS = ("box", "table", "round_table", "bench", "stool", "chair", "crate")
 POPULATION_LAYOUT = FrameLayout(alone=30, approach=6, hold=12)
 NOISE_MODELS = {"static": 1.0, "independent": 0.0}  # KinectModel.noise_persistence
-VGA = KinectModel()  # fx = fy = 525, 640 x 480: the image every view must fit in
-BASE_CLEARANCE = 0.30  # [m] from the footprint's farthest corner along d to the robot's base
-MIN_DEPTH = 0.6  # [m] nearest allowed bounding-box corner (the Kinect sees from 0.5 m)
 MAX_VIEWS = 200  # view redraws per grasp side before the side is redrawn
 MAX_SIDES = 20
 
@@ -186,7 +170,7 @@ _OBJECT_FIELDS = ("style", "length", "width", "height", "thickness", "leg", "leg
 def _draw_object(kind: str, rng: np.random.Generator) -> dict:
     """The object fields of a ``SceneDraw`` (``_OBJECT_FIELDS``) for ``kind``."""
     r = RANGES[kind]
-    f = dict.fromkeys(_OBJECT_FIELDS, 0.0) | {"style": "", "leg_count": 0}
+    f: dict[str, Any] = dict.fromkeys(_OBJECT_FIELDS, 0.0) | {"style": "", "leg_count": 0}
 
     def u(key: str) -> float:
         return float(rng.uniform(*r[key]))
@@ -232,175 +216,6 @@ def _draw_object(kind: str, rng: np.random.Generator) -> dict:
     return f
 
 
-def _cyl(name: str, diameter: float, length: float, rotation: np.ndarray, center_local,
-         density: float) -> Part:
-    """A vertical cylinder part centred at ``center_local`` in the object frame (origin at 0)."""
-    return Part(name, "cylinder", (float(diameter), float(diameter), float(length)),
-                transform(rotation, rotation @ np.asarray(center_local, float)), density)
-
-
-def object_parts(d: SceneDraw) -> tuple[Part, ...]:
-    """The object's parts in the world: footprint centre at the origin, turned by ``d.yaw_deg``."""
-    rot = yaw(np.radians(d.yaw_deg))
-    o = np.zeros(3)
-    L, W, H, t = d.length, d.width, d.height, d.thickness
-    parts: list[Part] = []
-    if d.kind == "box":
-        return (_box("box", (L, W, H), rot, o, (0, 0, H / 2), d.density),)
-    if d.kind in ("table", "chair", "bench") or (d.kind == "stool" and d.style == "square"):
-        name = "top" if d.kind == "table" else "seat"
-        parts.append(_box(name, (L, W, t), rot, o, (0, 0, H - t / 2), d.density))
-        if d.kind == "chair":
-            b = (L, d.back_thickness, d.back_height)
-            parts.append(_box("backrest", b, rot, o, (0, W / 2 - b[1] / 2, H + b[2] / 2), d.density))
-        leg_len = H - t
-        if d.kind == "bench" and d.style == "slabs":
-            for i, sx in enumerate((-1, 1)):  # slabs across the seat, inset from its ends
-                c = (sx * (L / 2 - d.leg_inset - d.leg / 2), 0, leg_len / 2)
-                parts.append(_box(f"slab{i}", (d.leg, W - 0.02, leg_len), rot, o, c, d.leg_density))
-            return tuple(parts)
-        # four square legs at the corners (bench: inset from its ends, 0.02 from its long edges)
-        inset_x, inset_y = d.leg_inset, (0.02 if d.kind == "bench" else d.leg_inset)
-        for i, (sx, sy) in enumerate([(-1, -1), (1, -1), (1, 1), (-1, 1)]):
-            c = (sx * (L / 2 - inset_x - d.leg / 2), sy * (W / 2 - inset_y - d.leg / 2), leg_len / 2)
-            parts.append(_box(f"leg{i}", (d.leg, d.leg, leg_len), rot, o, c, d.leg_density))
-        return tuple(parts)
-    if d.kind in ("round_table", "stool"):  # round top or seat
-        name = "top" if d.kind == "round_table" else "seat"
-        parts.append(_cyl(name, L, t, rot, (0, 0, H - t / 2), d.density))
-        if d.style == "pedestal":
-            column = H - t - d.foot_thickness
-            parts.append(_cyl("column", d.leg, column, rot, (0, 0, d.foot_thickness + column / 2),
-                              d.leg_density))
-            parts.append(_cyl("foot", d.foot_diameter, d.foot_thickness, rot, (0, 0, d.foot_thickness / 2),
-                              d.leg_density))
-            return tuple(parts)
-        radius = L / 2 - d.leg_inset - d.leg / 2
-        ang = 2 * np.pi * np.arange(d.leg_count) / d.leg_count
-        for i, a in enumerate(ang):
-            c = (radius * np.cos(a), radius * np.sin(a), (H - t) / 2)
-            parts.append(_cyl(f"leg{i}", d.leg, H - t, rot, c, d.leg_density))
-        return tuple(parts)
-    if d.kind == "crate":
-        wall = H - t
-        parts.append(_box("bottom", (L, W, t), rot, o, (0, 0, t / 2), d.density))
-        for sy in (1, -1):  # long walls over the full length
-            parts.append(_box(f"side_{'+' if sy > 0 else '-'}y", (L, t, wall), rot, o,
-                              (0, sy * (W / 2 - t / 2), t + wall / 2), d.density))
-        low = wall - d.handle_drop
-        for sx in (1, -1):  # short walls between them, lower: the handle holes
-            parts.append(_box(f"end_{'+' if sx > 0 else '-'}x", (t, W - 2 * t, low), rot, o,
-                              (sx * (L / 2 - t / 2), 0, t + low / 2), d.density))
-        return tuple(parts)
-    raise ValueError(f"unknown kind {d.kind!r}; one of {KINDS}")
-
-
-def _rim(part: Part, angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """(point, outward radial normal) on the top rim of a vertical cylinder part."""
-    a = np.radians(angle_deg)
-    radial = np.array([np.cos(a), np.sin(a), 0.0])
-    local = np.array([0.0, 0.0, part.size[2] / 2]) + radial * part.size[0] / 2
-    rot = part.pose[:3, :3]
-    return rot @ local + part.pose[:3, 3], rot @ radial
-
-
-def grasp(d: SceneDraw, parts: tuple[Part, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(point (3,), outward horizontal normal (3,)) of the human's grasp in the world [m]."""
-    part = next(p for p in parts if p.name == d.grasp_part)
-    if d.grasp_side == "rim":
-        return _rim(part, d.grasp_angle_deg)
-    return _edge(part, d.grasp_side, d.grasp_along)
-
-
-def footprint_extent(parts: tuple[Part, ...], direction: np.ndarray) -> float:
-    """max over the footprint of c . direction [m] (the origin is the footprint centre):
-    box parts by their corners, vertical cylinders by centre + radius."""
-    u = np.asarray(direction, float)
-    ext = []
-    for p in parts:
-        if p.shape == "cylinder":
-            ext.append(float(p.center @ u + p.size[0] / 2))
-        else:
-            ext.append(float((p.mesh()[0] @ u).max()))
-    return max(ext)
-
-
-def cell_world_T_base(parts: tuple[Part, ...], normal: np.ndarray) -> np.ndarray:
-    """(4, 4) world_T_base of ``panda_link0``: on the floor along d = -normal (horizontal),
-    ``BASE_CLEARANCE`` beyond the footprint's farthest corner along d, x axis at the origin."""
-    d = -np.asarray(normal, float) * np.array([1.0, 1.0, 0.0])
-    d /= np.linalg.norm(d)
-    position = (footprint_extent(parts, d) + BASE_CLEARANCE) * d
-    x = -d
-    z = np.array([0.0, 0.0, 1.0])
-    return transform(np.column_stack([x, np.cross(z, x), z]), position)
-
-
-def _camera(d: SceneDraw, parts: tuple[Part, ...], normal: np.ndarray) -> np.ndarray:
-    """(4, 4) world_T_camera of the draw's view."""
-    away = -np.asarray(normal, float) * np.array([1.0, 1.0, 0.0])
-    away /= np.linalg.norm(away)
-    nominal = d.camera_side * np.cross([0.0, 0.0, 1.0], away)  # perpendicular to the human-robot line
-    a = np.radians(d.camera_azimuth_deg)
-    direction = yaw(a) @ nominal
-    top = max(float(p.mesh()[0][:, 2].max()) for p in parts)
-    position = direction * d.camera_distance + np.array([0.0, 0.0, d.camera_height])
-    return look_at(position, np.array([0.0, 0.0, d.target_fraction * top]))
-
-
-def bbox_corners(parts: tuple[Part, ...], yaw_deg: float) -> np.ndarray:
-    """(8, 3) world corners of the object's bounding box in its own (yawed) frame [m]."""
-    rot = yaw(np.radians(yaw_deg))
-    local = np.vstack([p.mesh()[0] for p in parts]) @ rot  # rows: rot.T @ v
-    lo, hi = local.min(0), local.max(0)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    return corners @ rot.T
-
-
-def view_fits(world_T_camera: np.ndarray, corners: np.ndarray, model: KinectModel = VGA) -> bool:
-    """Every (N, 3) world corner at least ``MIN_DEPTH`` ahead and inside the image."""
-    cam_T_world = np.linalg.inv(world_T_camera)
-    p = corners @ cam_T_world[:3, :3].T + cam_T_world[:3, 3]
-    if (p[:, 2] < MIN_DEPTH).any():
-        return False
-    uv = model.project(p)
-    return bool(((uv >= 0) & (uv <= [model.width - 1, model.height - 1])).all())
-
-
-def grasp_visible(world_T_camera: np.ndarray, point: np.ndarray, normal: np.ndarray,
-                  parts: tuple[Part, ...]) -> bool:
-    """Whether the camera sees the human's hand at ``point``: the segment from the camera to the
-    point 2 cm out along the grasped side's normal and 2 cm up crosses no part (a chair's
-    backrest hides its seat's far edge)."""
-    eye = world_T_camera[:3, 3]
-    hand = np.asarray(point, float) + 0.02 * np.asarray(normal, float) + np.array([0.0, 0.0, 0.02])
-    ray = hand - eye
-    for part in parts:  # Moller-Trumbore against every triangle of the part at once
-        vertices, tris = part.mesh()
-        v0, e1, e2 = vertices[tris[:, 0]], *(vertices[tris[:, k]] - vertices[tris[:, 0]] for k in (1, 2))
-        h = np.cross(ray, e2)
-        det = np.einsum("ij,ij->i", e1, h)
-        ok = np.abs(det) > 1e-12
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s = eye - v0
-        u = inv * np.einsum("ij,ij->i", s, h)
-        q = np.cross(s, e1)
-        v = inv * (q @ ray)
-        t = inv * np.einsum("ij,ij->i", e2, q)
-        if np.any(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < 1)):
-            return False
-    return True
-
-
-def human_side_angle(normal: np.ndarray, world_T_camera: np.ndarray) -> float:
-    """[deg] between the grasped side's outward normal and the horizontal direction from the
-    footprint centre (the origin) to the camera."""
-    to_cam = world_T_camera[:3, 3] * np.array([1.0, 1.0, 0.0])
-    n = np.asarray(normal, float) * np.array([1.0, 1.0, 0.0])
-    c = to_cam @ n / (np.linalg.norm(to_cam) * np.linalg.norm(n))
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
-
-
 def draw(seed: int, noise_persistence: float | None = None) -> SceneDraw:
     """One scene of the population, deterministic from ``seed``.
 
@@ -444,7 +259,7 @@ def draw(seed: int, noise_persistence: float | None = None) -> SceneDraw:
                 camera_distance=float(rng.uniform(*view["camera_distance"])),
                 camera_height=float(rng.uniform(*view["camera_height"])),
                 target_fraction=float(rng.uniform(*view["target_fraction"])), view_redraws=redraws)
-            cam = _camera(cand, parts, normal)
+            cam = camera_pose(cand, parts, normal)
             angle_ok = HUMAN_SIDE_DEG[0] <= human_side_angle(normal, cam) <= HUMAN_SIDE_DEG[1]
             if angle_ok and view_fits(cam, corners) and grasp_visible(cam, point, normal, parts):
                 p = float(rng.uniform(0.0, 1.0))
@@ -458,49 +273,9 @@ def build(d: SceneDraw, layout: FrameLayout = POPULATION_LAYOUT) -> Scene:
     """The ``Scene`` of a draw (name ``<kind>_<seed>``), with its cell and the draw itself."""
     parts = object_parts(d)
     point, normal = grasp(d, parts)
-    return Scene(d.name, parts, FLOOR, _camera(d, parts, normal), point, normal, d.grasp_part, layout,
+    return Scene(d.name, parts, FLOOR, camera_pose(d, parts, normal), point, normal, d.grasp_part, layout,
                  approach_elevation=d.approach_elevation_deg, forearm_angle=d.forearm_deg,
                  world_T_base=cell_world_T_base(parts, normal), draw=dataclasses.asdict(d))
-
-
-def cell_base_pose(scene: Scene) -> np.ndarray:
-    """(7,) x y z [m] qx qy qz qw of ``panda_link0`` in ``camera_depth_optical_frame``.
-
-    Raises:
-        ValueError: the scene has no cell (``world_T_base`` is None).
-    """
-    if scene.world_T_base is None:
-        raise ValueError(f"scene {scene.name!r} has no cell (world_T_base)")
-    return scene.base_pose
-
-
-def cell_params(scene: Scene) -> dict:
-    """The ROS 2 parameter file of the scene's cell (``<bag>.params.yaml``): the base pose for
-    ``arm_executor``, the world's up in the camera frame for ``cloud_filter``."""
-    up = np.linalg.inv(scene.world_T_camera)[:3, :3] @ np.array([0.0, 0.0, 1.0])
-    return {"/**/arm_executor": {"ros__parameters": {"base_pose": _round(cell_base_pose(scene))}},
-            "/**/cloud_filter": {"ros__parameters": {"plane.up": _round(up)}}}
-
-
-def cell_params_yaml(scene: Scene) -> str:
-    """``cell_params`` as the text of a parameter file, with a header saying what the cell is."""
-    base = scene.world_T_base
-    yaw_deg = np.degrees(np.arctan2(base[1, 0], base[0, 0]))
-    params = cell_params(scene)
-    side = (scene.draw or {}).get("grasp_side", "")
-    edge = "rim" if side == "rim" else f"{side} top edge".lstrip()
-    lines = [f"# cell of the population scene {scene.name}: Panda on the floor at world "
-             f"({base[0, 3]:.3f}, {base[1, 3]:.3f}, 0), yaw {yaw_deg:.1f} deg,",
-             f"# across the object from the human (who holds the {scene.grasp_part}'s {edge}), "
-             f"{BASE_CLEARANCE:.2f} m beyond the footprint's",
-             "# farthest corner, facing the footprint centre (the world origin).",
-             "# base_pose: panda_link0 in camera_depth_optical_frame, x y z [m] qx qy qz qw.",
-             "# plane.up: the world's up in camera_depth_optical_frame."]
-    for node, section in params.items():
-        lines += [f"{node}:", "  ros__parameters:"]
-        lines += [f"    {k}: [{', '.join(repr(x) for x in v)}]"
-                  for k, v in section["ros__parameters"].items()]
-    return "\n".join(lines) + "\n"
 
 
 def kinect_model(d: SceneDraw, model: KinectModel = VGA) -> KinectModel:
@@ -508,5 +283,3 @@ def kinect_model(d: SceneDraw, model: KinectModel = VGA) -> KinectModel:
     return dataclasses.replace(model, noise_persistence=d.noise_persistence)
 
 
-def _round(v) -> list[float]:
-    return [round(float(x), 6) + 0.0 for x in np.asarray(v).ravel()]  # + 0.0: no -0.0

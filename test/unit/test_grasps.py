@@ -264,13 +264,14 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
     the closed-in finger the hand opens wider (``gripper.max_clearance``)."""
     from loadshare_ros.core.target import extract_target
     from loadshare_ros.sim import population
+    from loadshare_ros.sim.cell import cell_params
     from loadshare_ros.sim.offline import load_configs, surface_distance
     from loadshare_ros.sim.sequence import ground_truth, simulate
 
     draw = population.draw(seed, 1.0)
     scene = population.build(draw)
     assert draw.kind == "crate"
-    configs = load_configs(population.cell_params(scene), executor=False)
+    configs = load_configs(cell_params(scene), executor=False)
     model = dataclasses.replace(KINECT, noise_persistence=1.0)
     frame = next(simulate(scene, model, seed, range(1)))
     target = extract_target(frame.xyz, configs.cloud_filter)

@@ -10,6 +10,7 @@ import pytest
 from conftest import PARAMS_FILE
 
 from loadshare_ros.sim import population
+from loadshare_ros.sim.cell import cell_params
 from loadshare_ros.sim.offline import (
     Decision,
     judge,
@@ -31,7 +32,7 @@ def verdicts() -> list:
     for i, seed in enumerate(SEEDS):
         draw = population.draw(seed, 1.0 if i % 2 == 0 else 0.0)
         scene = population.build(draw)
-        configs = load_configs(PARAMS_FILE, population.cell_params(scene))
+        configs = load_configs(PARAMS_FILE, cell_params(scene))
         model = dataclasses.replace(KINECT, noise_persistence=draw.noise_persistence)
         decision, verdict, _ = run_scene(scene, configs, model, seed)
         out.append((draw, decision, verdict))

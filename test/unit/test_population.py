@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from loadshare_ros.core.frames import quat_to_matrix, transform
+from loadshare_ros.sim import cell, objects, views
 from loadshare_ros.sim import population as P
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
 from loadshare_ros.sim.scenes import (
@@ -63,7 +64,7 @@ def test_the_noise_argument_sets_only_the_noise():
 
 
 def test_every_kind_and_style_appears():
-    assert {d.kind for d in DRAWS} == set(P.KINDS)
+    assert {d.kind for d in DRAWS} == set(objects.KINDS)
     styles = {(d.kind, d.style) for d in DRAWS}
     assert styles >= {("round_table", "pedestal"), ("round_table", "legs"), ("bench", "slabs"),
                       ("bench", "legs"), ("stool", "square"), ("stool", "round")}
@@ -127,19 +128,19 @@ def test_camera_view_is_in_range_and_sees_the_whole_object():
         assert within(off, view["camera_azimuth_deg"])
         # the object's bounding box: in the image, nowhere nearer than 0.6 m
         cam_T_world = np.linalg.inv(cam)
-        corners = P.bbox_corners(scene.parts, d.yaw_deg) @ cam_T_world[:3, :3].T + cam_T_world[:3, 3]
-        assert (corners[:, 2] >= P.MIN_DEPTH).all()
-        uv = P.VGA.project(corners)
+        corners = views.bbox_corners(scene.parts, d.yaw_deg) @ cam_T_world[:3, :3].T + cam_T_world[:3, 3]
+        assert (corners[:, 2] >= views.MIN_DEPTH).all()
+        uv = views.VGA.project(corners)
         assert (uv >= 0).all() and (uv[:, 0] <= 639).all() and (uv[:, 1] <= 479).all()
         # and every vertex lies inside that box
         verts = np.vstack([p.mesh()[0] for p in scene.parts]) @ cam_T_world[:3, :3].T + cam_T_world[:3, 3]
-        uv = P.VGA.project(verts)
+        uv = views.VGA.project(verts)
         assert (uv >= -1e-6).all() and (uv <= [639 + 1e-6, 479 + 1e-6]).all()
 
 
 def test_human_side_faces_across_the_camera_and_grasp_is_on_a_top_edge():
     for d, scene in zip(DRAWS, SCENES):
-        angle = P.human_side_angle(scene.grasp_normal, scene.world_T_camera)
+        angle = views.human_side_angle(scene.grasp_normal, scene.world_T_camera)
         assert P.HUMAN_SIDE_DEG[0] <= angle <= P.HUMAN_SIDE_DEG[1]
         assert 60.0 - 1e-9 <= angle <= 120.0 + 1e-9  # the cell puts the camera at 90 +- 30 deg
         assert scene.grasp_normal[2] == pytest.approx(0.0, abs=1e-12)
@@ -169,9 +170,9 @@ def test_human_side_faces_across_the_camera_and_grasp_is_on_a_top_edge():
 
 def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
     for scene in SCENES:
-        assert P.grasp_visible(scene.world_T_camera, scene.grasp_point, scene.grasp_normal, scene.parts)
+        assert views.grasp_visible(scene.world_T_camera, scene.grasp_point, scene.grasp_normal, scene.parts)
     d = DRAWS[first_seed("chair")]
-    parts = P.object_parts(d)
+    parts = objects.object_parts(d)
     back = next(p for p in parts if p.name == "backrest")
     seat = next(p for p in parts if p.name == "seat")
     toward_back = back.center[:2] - seat.center[:2]
@@ -185,8 +186,8 @@ def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
     behind[:3, 3] = [*(seat.center[:2] + 1.5 * toward_back), 0.7]
     front = np.eye(4)
     front[:3, 3] = [*(seat.center[:2] - 1.5 * toward_back), 0.7]
-    assert not P.grasp_visible(behind, edge, out, parts)
-    assert P.grasp_visible(front, edge, out, parts)
+    assert not views.grasp_visible(behind, edge, out, parts)
+    assert views.grasp_visible(front, edge, out, parts)
 
 
 def test_hand_defaults_reproduce_the_recorded_approach():
@@ -218,28 +219,28 @@ def test_cell_base_across_from_the_human_on_the_floor_facing_the_object():
         pos = base[:3, 3]
         assert pos[2] == 0.0  # on the floor
         assert np.linalg.norm(pos - (pos @ d_hat) * d_hat) == pytest.approx(0.0, abs=1e-12)  # on the line
-        assert pos @ d_hat == pytest.approx(footprint_extent(d, d_hat) + P.BASE_CLEARANCE, abs=1e-9)
+        assert pos @ d_hat == pytest.approx(footprint_extent(d, d_hat) + cell.BASE_CLEARANCE, abs=1e-9)
         np.testing.assert_allclose(base[:3, 0], -pos / np.linalg.norm(pos), atol=1e-12)  # x at the centre
         np.testing.assert_allclose(base[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)
         np.testing.assert_allclose(base[:3, :3].T @ base[:3, :3], np.eye(3), atol=1e-12)
         assert np.linalg.det(base[:3, :3]) == pytest.approx(1.0)
         # base_pose round-trips through the camera frame
-        pose = P.cell_base_pose(scene)
+        pose = cell.cell_base_pose(scene)
         back = scene.world_T_camera @ transform(quat_to_matrix(pose[3:]), pose[:3])
         np.testing.assert_allclose(back, base, atol=1e-9)
 
 
 def test_cell_params():
     scene = SCENES[0]
-    params = P.cell_params(scene)
+    params = cell.cell_params(scene)
     base = params["/**/arm_executor"]["ros__parameters"]["base_pose"]
     up = params["/**/cloud_filter"]["ros__parameters"]["plane.up"]
     assert len(base) == 7 and len(up) == 3
     assert all(round(x, 6) == x for x in base + up)
     np.testing.assert_allclose(scene.world_T_camera[:3, :3] @ up, [0.0, 0.0, 1.0], atol=2e-6)
-    assert yaml.safe_load(P.cell_params_yaml(scene)) == params
+    assert yaml.safe_load(cell.cell_params_yaml(scene)) == params
     with pytest.raises(ValueError, match="no cell"):
-        P.cell_base_pose(make_scene("box"))
+        cell.cell_base_pose(make_scene("box"))
 
 
 def test_graspable_rule():
@@ -271,7 +272,7 @@ def test_one_rendered_frame_shows_the_object_and_its_cog(kind):
     u, v = model.project(np.array(truth["object"]["cog"]))[0]
     assert 0 <= u < model.width and 0 <= v < model.height
     assert truth["population"]["kind"] == kind and truth["population"]["cell"]["base_pose"] == pytest.approx(
-        P.cell_base_pose(scene), abs=1e-6)
+        cell.cell_base_pose(scene), abs=1e-6)
     assert truth["camera"]["noise_persistence"] == d.noise_persistence
 
 
