@@ -153,16 +153,10 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
     if n_pts < max(min_points, 3):
         raise FaceError(f"too few points for face fitting (need {max(min_points, 3)})", n_pts)
     rng = np.random.default_rng(seed)
-    anchors = rng.choice(n_pts, min(n_pts, _ANCHORS), replace=False)
-    dist, nbrs = cKDTree(pts.T, balanced_tree=False, compact_nodes=False).query(
-        pts.T[anchors], k=min(_NEIGHBOURS, n_pts))
-    spacing = float(np.median(dist[:, 1]))
+    anchors, anchor_normals, spacing = _anchor_normals(pts, rng)
     # Cells of twice the point spacing keep a patch connected through sensor noise and holes
     # of one missing point, yet separate parts a few centimetres apart.
     cell = max(2.0 * spacing, 0.5 * plane_distance)
-    local = pts.take(nbrs, axis=1)  # (3, anchors, neighbours)
-    local -= local.mean(axis=2, keepdims=True)
-    anchor_normals = np.linalg.eigh(np.einsum("ink,jnk->nij", local, local))[1][:, :, 0].T  # (3, anchors)
 
     remaining = np.ones(n_pts, dtype=bool)
     rejected = dict.fromkeys(FACE_REJECTIONS, 0)
@@ -202,6 +196,20 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
                 rejected[reason] += 1
     faces.sort(key=lambda f: -f.lengths[0] * f.lengths[1])
     return FaceFit(tuple(faces), rejected, planes, spacing)
+
+
+def _anchor_normals(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    """``_ANCHORS`` random points of the (3, N) pts (indices), their local normals (3, anchors) by
+    PCA over their ``_NEIGHBOURS`` nearest neighbours, and the cloud's typical point spacing [m]
+    (the median distance of an anchor to its nearest neighbour)."""
+    n_pts = pts.shape[1]
+    anchors = rng.choice(n_pts, min(n_pts, _ANCHORS), replace=False)
+    dist, nbrs = cKDTree(pts.T, balanced_tree=False, compact_nodes=False).query(
+        pts.T[anchors], k=min(_NEIGHBOURS, n_pts))
+    local = pts.take(nbrs, axis=1)  # (3, anchors, neighbours)
+    local -= local.mean(axis=2, keepdims=True)
+    normals = np.linalg.eigh(np.einsum("ink,jnk->nij", local, local))[1][:, :, 0].T
+    return anchors, normals, float(np.median(dist[:, 1]))
 
 
 def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, anchor_normals: np.ndarray,
