@@ -14,8 +14,8 @@ width from its ends.
 
 Besides the fitted faces (``core.faces``), the thin faces along the borders of a large face (a
 table top's or a seat's 2-3 cm edge, two or three rows of voxels that RANSAC cannot fit well)
-are read from the points just behind each border (``_edge_faces``): their thickness is what the
-hand closes across.
+are read from the points just behind each border (``core.edge_faces``): their thickness is what
+the hand closes across.
 
 The hand is a Barrett-style model of boxes in the grasp frame (`hand_boxes`): a palm behind the
 contact and three fingers (two on +y, one on -y) opened to the face's width plus the clearance
@@ -35,8 +35,9 @@ import dataclasses
 import numpy as np
 
 from loadshare_ros.core.cog import CogError, mirror_completed
+from loadshare_ros.core.edge_faces import edge_faces, same_place
 from loadshare_ros.core.errors import ConfigError, LoadshareError
-from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, as_rows, fit_faces
+from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, FaceFit, as_rows, fit_faces
 from loadshare_ros.core.frames import cross, matrix_to_quat
 from loadshare_ros.core.params import check_ranges, param
 
@@ -193,13 +194,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     Raises:
         GraspError: no support plane, a non-finite or zero support normal, or too few points.
     """
-    if support is None:
-        raise GraspError("no support plane: candidates cannot be checked against it")
-    s_point, s_normal = (np.asarray(v, dtype=float).reshape(3) for v in support)
-    norm = np.linalg.norm(s_normal)
-    if not (np.all(np.isfinite(s_point)) and np.isfinite(norm) and norm > 1e-9):
-        raise GraspError("support plane with a non-finite point or a zero normal")
-    s_normal = s_normal / norm
+    s_point, s_normal = _support_plane(support)
     c = config
     try:
         fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,
@@ -209,24 +204,10 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     pts = as_rows(points)
     if c.face_mirror_hidden:
         # the hidden images come after the points, so that the faces' indices still hold
-        finite = np.count_nonzero(np.all(np.isfinite(pts), axis=0))
-        try:
-            hidden = mirror_completed(points, s_point, s_normal)[finite:]
-        except CogError:  # too few points or none above the support: nothing to mirror
-            hidden = np.zeros((0, 3))
-        pts = np.hstack([pts, as_rows(hidden)])
+        pts = np.hstack([pts, as_rows(_hidden_points(points, pts, s_point, s_normal))])
     rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
     rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
-    thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
-    big = [f for f in fit.faces if f.lengths[1] > thin]
-    edges: list[Face] = []
-    for face in fit.faces:
-        if face.lengths[1] >= c.gripper_palm_width:
-            edges += _edge_faces(face, face.local_rows(pts), big + edges, thin, c)
-    # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
-    # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
-    faces = list(big) + [f for f in fit.faces if f.lengths[1] <= thin and not any(
-        _same_place(f, e, c.face_plane_distance, 45.0) for e in edges)] + edges
+    faces = _planned_faces(fit, pts, c)
     # Against the cloud, the hand grows by the point spacing (at most half the clearance, so the
     # faces the fingers close on stay clear).
     margin = min(fit.spacing, c.gripper_clearance / 2)
@@ -243,36 +224,13 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                  & (np.abs(loc[0]) < half[0]) & (np.abs(loc[1]) < half[1]))
         reach[face.indices] = False
         obstacles = loc.compress(reach, axis=1)
-        to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
         for j in (0, 1):
-            width, length = face.lengths[j], face.lengths[1 - j]
-            if width + 2 * c.gripper_clearance > c.gripper_max_opening:
-                rejected_sides["too_wide"] += 1
+            side = _side_rejection(face.lengths[j], face.lengths[1 - j], depth, c)
+            if side is not None:
+                rejected_sides[side] += 1
                 continue
-            if length < c.gripper_finger_width:
-                rejected_sides["too_narrow"] += 1
-                continue
-            if depth < c.gripper_finger_width:
-                rejected_sides["no_depth"] += 1
-                continue
-            y = face.axes[j]
-            z = -face.normal
-            rot = np.column_stack([cross(y, z), y, z])
-            n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
-            offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
-            positions = face.centre + offsets[:, None] * rot[:, 0]
-            local_obstacles = (to_face @ rot).T @ obstacles
-            # The narrowest opening that is free: the fingers open wider where the faces they
-            # close on are noisier than the clearance (a crate's wall seen from 2 m).
-            opening, pending, first = np.zeros(n), np.arange(n), None
-            for clearance in _clearances(c, width):  # each wider one for the candidates still hit
-                reason = _collisions(rot, face.centre, offsets[pending], width + 2 * clearance,
-                                     local_obstacles, s_point, s_normal, human, c, margin)
-                first = reason if first is None else first  # the rejections counted are the first's
-                opening[pending[reason == 0]] = width + 2 * clearance
-                pending = pending[reason != 0]
-                if not len(pending):
-                    break
+            rot, positions, opening, first = _side_candidates(face, j, obstacles, s_point, s_normal,
+                                                              human, c, margin)
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
                 rejected_cands[name] += int(np.count_nonzero((first == k) & (opening == 0)))
             ok = opening > 0
@@ -290,6 +248,109 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                      rejected_cands)
 
 
+def _support_plane(support: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """The support's (point (3,), unit normal (3,)) as float arrays, the normal normalised.
+
+    Raises:
+        GraspError: no support plane, or a non-finite point or zero normal.
+    """
+    if support is None:
+        raise GraspError("no support plane: candidates cannot be checked against it")
+    s_point, s_normal = (np.asarray(v, dtype=float).reshape(3) for v in support)
+    norm = np.linalg.norm(s_normal)
+    if not (np.all(np.isfinite(s_point)) and np.isfinite(norm) and norm > 1e-9):
+        raise GraspError("support plane with a non-finite point or a zero normal")
+    return s_point, s_normal / norm
+
+
+def _hidden_points(points: np.ndarray, pts: np.ndarray, s_point: np.ndarray,
+                   s_normal: np.ndarray) -> np.ndarray:
+    """(M, 3) images of the object's hidden side by its footprint's mirror symmetry
+    (``cog.mirror_completed``), none when there is nothing to mirror.
+
+    Args:
+        points: (N, 3) the object's points; pts: their ``as_rows``.
+    """
+    finite = np.count_nonzero(np.all(np.isfinite(pts), axis=0))
+    try:
+        return mirror_completed(points, s_point, s_normal)[finite:]
+    except CogError:  # too few points or none above the support: nothing to mirror
+        return np.zeros((0, 3))
+
+
+def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig) -> list[Face]:
+    """The faces to plan on: the fitted large faces, the fitted thin ones, then the edges read
+    along the borders of the faces at least a palm wide (``edge_faces``).
+
+    Args:
+        pts: (3, N) the object's points (rows x, y, z), with the mirrored hidden side if any.
+    """
+    c = config
+    thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
+    big = [f for f in fit.faces if f.lengths[1] > thin]
+    edges: list[Face] = []
+    for face in fit.faces:
+        if face.lengths[1] >= c.gripper_palm_width:
+            edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c)
+    # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
+    # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
+    return list(big) + [f for f in fit.faces if f.lengths[1] <= thin and not any(
+        same_place(f, e, c.face_plane_distance, 45.0) for e in edges)] + edges
+
+
+def _side_rejection(width: float, length: float, depth: float, config: PrePlannerConfig) -> str | None:
+    """Why the hand cannot close across a face's side of ``width`` (``SIDE_REJECTIONS``), the
+    face being ``length`` long the other way and the object ``depth`` deep behind it; None if
+    it can."""
+    c = config
+    if width + 2 * c.gripper_clearance > c.gripper_max_opening:
+        return "too_wide"
+    if length < c.gripper_finger_width:
+        return "too_narrow"
+    if depth < c.gripper_finger_width:
+        return "no_depth"
+    return None
+
+
+def _side_candidates(face: Face, j: int, obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
+                     human: np.ndarray | None, config: PrePlannerConfig,
+                     margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The candidates closing across ``face.axes[j]``, spread along the other side.
+
+    Args:
+        obstacles: (3, M) the points the swept hand can reach, in the face frame (rows along
+            axes[0], axes[1], normal) [m].
+        margin: the hand's boxes grow by this much against the obstacles [m].
+    Returns:
+        rot: (3, 3) the candidates' common rotation; positions: (K, 3) [m]; opening: (K,) the
+        narrowest free opening of each, 0 where none is [m]; first: (K,) the reasons
+        (``_collisions``) of the first opening tried.
+    """
+    c = config
+    width, length = face.lengths[j], face.lengths[1 - j]
+    y = face.axes[j]
+    z = -face.normal
+    rot = np.column_stack([cross(y, z), y, z])
+    n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
+    offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
+    positions = face.centre + offsets[:, None] * rot[:, 0]
+    to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
+    local_obstacles = (to_face @ rot).T @ obstacles
+    # The narrowest opening that is free: the fingers open wider where the faces they close on
+    # are noisier than the clearance (a crate's wall seen from 2 m).
+    opening, pending, first = np.zeros(n), np.arange(n), None
+    for clearance in _clearances(c, width):  # each wider one for the candidates still hit
+        reason = _collisions(rot, face.centre, offsets[pending], width + 2 * clearance,
+                             local_obstacles, s_point, s_normal, human, c, margin)
+        first = reason if first is None else first  # the rejections counted are the first's
+        opening[pending[reason == 0]] = width + 2 * clearance
+        pending = pending[reason != 0]
+        if not len(pending):
+            break
+    assert first is not None  # _clearances gives at least gripper.clearance
+    return rot, positions, opening, first
+
+
 def _clearances(config: PrePlannerConfig, width: float) -> list[float]:
     """The clearances tried around a face of ``width``: ``gripper.clearance``, then doubled up to
     ``gripper.max_clearance`` while the opening fits ``gripper.max_opening``."""
@@ -297,84 +358,6 @@ def _clearances(config: PrePlannerConfig, width: float) -> list[float]:
     out = [c.gripper_clearance]
     while 0 < 2 * out[-1] <= c.gripper_max_clearance + 1e-12 and width + 4 * out[-1] <= c.gripper_max_opening:
         out.append(2 * out[-1])
-    return out
-
-
-def _same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
-    """Two faces facing the same way (within ``angle`` degrees) with centres within their thickness."""
-    return (np.dot(f.normal, g.normal) > np.cos(np.radians(angle))
-            and np.linalg.norm(f.centre - g.centre) < max(f.lengths[1], g.lengths[1]) / 2 + 2 * distance)
-
-
-def _edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
-                config: PrePlannerConfig) -> list[Face]:
-    """Thin faces along the sides of a face, from the points just behind its borders.
-
-    A table top's 2-3 cm edge holds only two or three rows of voxels: too few for a plane of its
-    own, or taken by the top's band. Its thickness is read instead from the points within a band
-    of the top's border that lie behind the top: per 2 cm slot along the border the deepest
-    point still attached to the face (``_attached_depth``: a crate's far wall, seen across the
-    open crate behind its near wall's rim, is not the rim), and the median over the slots (so
-    that a leg flush with the edge does not count).
-    A side gives a face when that thickness is at most ``thin``, the slots along the side are
-    filled (``face.min_fill``) and no face is already there.
-
-    Returns:
-        The new faces (``indices``: the band's points down to the thickness, so they are not
-        obstacles of the edge's own grasps).
-    """
-    c, d = config, config.face_plane_distance
-    depth = -loc[2]
-    behind = (depth > d / 2) & (depth <= c.gripper_max_opening)
-    found = []
-    for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
-        a = 1 - b
-        along = np.abs(loc[a]) <= face.lengths[a] / 2
-        for sign in (-1.0, 1.0):
-            band = np.flatnonzero(behind & along & (np.abs(loc[b] - sign * face.lengths[b] / 2) <= 2 * d))
-            if len(band) < max(c.face_min_points // 2, 3):
-                continue
-            slot = np.floor((loc[a, band] + face.lengths[a] / 2) / 0.02).astype(np.int64)
-            deepest = _attached_depth(slot, depth[band], 2 * d)
-            filled = np.sort(deepest[deepest > 0])
-            if not len(filled):  # nothing behind the border is attached to the face
-                continue
-            thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
-            fill = np.count_nonzero(deepest > 0) / len(deepest)
-            if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
-                continue
-            normal = sign * face.axes[b]
-            axes = np.vstack([face.axes[a], cross(normal, face.axes[a])])
-            lengths = np.array([face.lengths[a], thickness])
-            if lengths[1] > lengths[0]:
-                axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
-            region = band[depth[band] <= thickness + d]  # deeper points (a flush leg) stay obstacles
-            edge = Face(face.centre + normal * face.lengths[b] / 2 - face.normal * thickness / 2,
-                        normal, axes, lengths, fill, 0.0, region)
-            if not any(_same_place(edge, f, d) for f in known + found):
-                found.append(edge)
-    return found
-
-
-def _attached_depth(slot: np.ndarray, depth: np.ndarray, gap: float) -> np.ndarray:
-    """Per slot, the depth [m] where the points behind a border first stop (a gap > ``gap``).
-
-    Args:
-        slot: (N,) int slot index of each point (>= 0).
-        depth: (N,) depth of each point behind the face [m], > 0.
-    Returns:
-        (slot.max() + 1,) the deepest depth of each slot's first run of points that starts
-        within ``gap`` of the face; 0 where a slot has none.
-    """
-    order = np.lexsort((depth, slot))
-    s, z = slot[order], depth[order]
-    first = np.r_[True, s[1:] != s[:-1]]
-    run = np.cumsum(first | np.r_[True, np.diff(z) > gap]) - 1  # run id of each point
-    run_end = np.r_[np.flatnonzero(np.diff(run)), len(run) - 1]  # last point of each run
-    out = np.zeros(s.max() + 1)
-    starts = np.flatnonzero(first)
-    attached = z[starts] <= gap
-    out[s[starts[attached]]] = z[run_end[run[starts[attached]]]]
     return out
 
 

@@ -291,7 +291,7 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
 
 
 def test_attached_depth_stops_at_the_first_gap_and_skips_detached_slots():
-    from loadshare_ros.core.grasps import _attached_depth
+    from loadshare_ros.core.edge_faces import _attached_depth
 
     slot = np.array([0, 0, 0, 0, 1, 1, 3])
     depth = np.array([0.006, 0.012, 0.30, 0.31, 0.25, 0.26, 0.004])
@@ -304,8 +304,8 @@ def test_attached_depth_stops_at_the_first_gap_and_skips_detached_slots():
 def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
     """Points behind a face's border, but none within a gap of the face (a wall seen across an
     open crate, nothing of the rim): no edge, and no failure."""
+    from loadshare_ros.core.edge_faces import edge_faces
     from loadshare_ros.core.faces import Face
-    from loadshare_ros.core.grasps import _edge_faces
 
     rng = np.random.default_rng(0)
     face_pts = np.column_stack([rng.uniform(-0.15, 0.15, (900, 2)), np.zeros(900)])
@@ -314,4 +314,4 @@ def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
     pts = np.vstack([face_pts, behind]).T
     face = Face(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.eye(3)[:2], np.array([0.3, 0.3]), 1.0, 0.001,
                 np.arange(900))
-    assert _edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG) == []
+    assert edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG) == []
