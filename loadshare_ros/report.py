@@ -33,11 +33,20 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
     details = np.asarray(snap.get("ranked_details", np.zeros(0))).reshape(-1, 4)
     ranked_pos = snap["ranked_grasps"][0] if "ranked_grasps" in snap else np.zeros((0, 3))
     cmap = plt.get_cmap("RdYlGn_r")
-    norm_cost = _normalise(details[:, 0]) if len(details) else np.zeros(0)
     selected = snap.get("selected_grasp")
     sel_rank = _rank_of(selected[0], ranked_pos) if selected is not None else None
+    _camera_view(fig, axes[0, 0], snap, ranked_pos, details, cmap)
+    _costs(axes[0, 1], details, sel_rank, cmap)
+    _robot_share(axes[1, 0], details, sel_rank, epsilon)
+    _trajectory(axes[1, 1], snap)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
-    ax = axes[0, 0]
+
+def _camera_view(fig, ax, snap: dict, ranked_pos: np.ndarray, details: np.ndarray, cmap) -> None:
+    """What the camera saw: the object, the human grasp, the CoG, the candidates coloured by cost
+    and the chosen grasp's axes, in pixels."""
     ax.set_title("camera view: object, human grasp (pink), CoG (yellow),\n"
                  "candidates by cost (green = cheap), chosen grasp (axes)")
     if "object_cloud" in snap and len(snap["object_cloud"]):
@@ -53,6 +62,7 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
         if key in snap:
             uv = project(snap[key])
             ax.scatter(uv[:, 0], uv[:, 1], s=180, c=colour, edgecolors="k", zorder=5, label=label)
+    selected = snap.get("selected_grasp")
     if selected is not None:
         origin = project(selected[0])[0]
         for k, colour in enumerate("rgb"):
@@ -65,10 +75,12 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
     ax.set_ylabel("v [px]")
     ax.legend(loc="lower left", fontsize=8)
 
-    ax = axes[0, 1]
+
+def _costs(ax, details: np.ndarray, sel_rank: int | None, cmap) -> None:
+    """The cost of each ranked candidate, best first, the chosen one hatched."""
     ax.set_title("cost of each candidate (load-sharing QP), best first")
     if len(details):
-        colours = cmap(norm_cost)
+        colours = cmap(_normalise(details[:, 0]))
         bars = ax.bar(np.arange(len(details)), details[:, 0], color=colours, edgecolor="k", linewidth=0.3)
         if sel_rank is not None:
             bars[sel_rank].set_hatch("//")
@@ -81,7 +93,10 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
         ax.set_xlabel("rank")
     ax.set_ylabel("total cost  |f1|² + ω1²|τ1|² + ε²|f2|² + ε²ω2²|τ2|²")
 
-    ax = axes[1, 0]
+
+def _robot_share(ax, details: np.ndarray, sel_rank: int | None, epsilon: float) -> None:
+    """The robot's share of the load per candidate against the share the cost aims for (the
+    paper's Fig. 10)."""
     target = 1.0 / (1.0 + epsilon**2)
     ax.set_title("robot's share of the load per candidate")
     if len(details):
@@ -94,7 +109,9 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
     ax.set_ylabel("fraction of the weight the robot carries")
     ax.legend(fontsize=8)
 
-    ax = axes[1, 1]
+
+def _trajectory(ax, snap: dict) -> None:
+    """The chosen trajectory's joint positions, or why there is none."""
     ax.set_title("chosen trajectory: home → pre-grasp → grasp → close → lift")
     if "joint_trajectory" in snap:
         names, t, q = snap["joint_trajectory"]
@@ -106,9 +123,6 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
     else:
         ax.text(0.5, 0.5, "no trajectory (arm_executor not running\nor nothing reachable)",
                 ha="center", va="center", transform=ax.transAxes)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
 
 
 def _normalise(values: np.ndarray) -> np.ndarray:
