@@ -334,6 +334,8 @@ def save_state(path: Path, saved: SavedState) -> None:
     """Write a latched state to ``path`` (its folder created). The file is replaced whole, so a
     kill in the middle leaves the previous one."""
     ref, grasp = saved.state.reference, saved.state.grasp
+    if ref is None:
+        raise ValueError("only a latched state (with a reference) can be saved")
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
     with open(partial, "wb") as f:
@@ -370,5 +372,8 @@ def load_state(path: Path, config: HumanGraspConfig) -> SavedState:
 def resume_overlap(saved: SavedState, points: np.ndarray, config: HumanGraspConfig) -> float:
     """The fraction of the saved object cloud within change_distance of the (N, 3) target
     points of a new frame: ``RESUME_OVERLAP`` or more, the saved object is still there."""
+    reference = saved.state.reference
+    if reference is None:
+        raise ValueError("a saved state without a reference cannot resume")
     current = NearIndex.of(finite_points(points), config.change_distance)
-    return float(np.mean(current.near(saved.state.reference.cloud.astype(float))))
+    return float(np.mean(current.near(reference.cloud.astype(float))))
