@@ -49,7 +49,8 @@ def param_specs(config_cls: type) -> list[ParamSpec]:
     for f in dataclasses.fields(config_cls):
         if "name" not in f.metadata:
             continue
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        factory = f.default_factory
+        default = factory() if callable(factory) else f.default
         m = f.metadata
         specs.append(ParamSpec(f.name, m["name"], m["doc"], default, m["low"], m["high"], m["choices"]))
     return specs

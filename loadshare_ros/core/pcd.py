@@ -65,7 +65,7 @@ class PcdCloud:
 
     @property
     def fields(self) -> tuple[str, ...]:
-        return self.data.dtype.names
+        return self.data.dtype.names or ()
 
     def xyz(self, finite: bool = True) -> np.ndarray:
         """(N, 3) float32 coordinates [m], row-major over the image; only finite points if ``finite``."""

@@ -36,7 +36,7 @@ class Field(NamedTuple):
     name: str
     offset: int
     datatype: int
-    count: int = 1
+    count: int = 1  # type: ignore[assignment]  # PointField's name, shadowing tuple.count
 
 
 XYZ_FIELDS = (Field("x", 0, FLOAT32), Field("y", 4, FLOAT32), Field("z", 8, FLOAT32))
@@ -172,6 +172,8 @@ def xyz_view(cloud: np.ndarray) -> np.ndarray:
     become +-inf, so ``finite_mask`` drops them.
     """
     fields = cloud.dtype.fields
+    if fields is None:
+        raise CloudLayoutError("the cloud has no named fields")
     (tx, ox), (ty, oy), (tz, oz) = (fields[n][:2] for n in "xyz")
     if tx == ty == tz == np.dtype(np.float32) and oy == ox + 4 and oz == ox + 8:
         x = cloud["x"]
