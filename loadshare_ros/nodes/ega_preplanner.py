@@ -90,10 +90,10 @@ class EgaPreplanner(LoadshareNode):
     def replan(self) -> None:
         cloud, plane_msg = self._inputs.get("object_cloud"), self._inputs.get("support_plane")
         human_msg = self._inputs.get("human_grasp")
-        if human_msg is not None and older_than_latch(human_msg, cloud):
-            human_msg = None  # a grasp of the lift before: plan as before the human grasped
         if cloud is None:
             return
+        if human_msg is not None and older_than_latch(human_msg, cloud):
+            human_msg = None  # a grasp of the lift before: plan as before the human grasped
         start = time.perf_counter()
         header = cloud.header
         plane = self._plane()

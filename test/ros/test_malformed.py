@@ -77,3 +77,29 @@ def test_grasp_candidates_with_a_zero_quaternion_are_rejected_and_others_normali
                       for p in out.ranked[-1].poses])
     np.testing.assert_allclose(np.linalg.norm(quats, axis=1), 1.0)
     assert not [m for m in out.errors() if "bug while handling" in m]
+
+
+def test_a_human_grasp_before_any_object_cloud_is_kept_for_it(ros_node, start_node):
+    """The pre-planner compared the human grasp's stamp with the object cloud's before it checked
+    that there was one: a human grasp first (after a reset, a restart) was a bug report."""
+    import sys
+    from pathlib import Path
+
+    from geometry_msgs.msg import PointStamped
+    from test_ega_preplanner import Rig
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit"))
+    from test_faces import sim_object
+
+    start_node("ega_preplanner")
+    rig = Rig(ros_node)
+    assert spin_until(ros_node, lambda: rig.human.get_subscription_count() > 0, 30.0)
+    _, target, *_ = sim_object("box")
+    human = PointStamped(header=rig.header(12))
+    human.point.x, human.point.y, human.point.z = (float(v) for v in target.points[0])
+    rig.human.publish(human)
+    spin_until(ros_node, lambda: False, 1.0)
+    rig.send_plane(target.foot, target.plane[:3])
+    rig.send_cloud(target.points, sec=12)
+    assert len(rig.wait_result(12).poses) > 0
+    assert not [s.message for s in rig.diag if "bug while handling" in s.message]
