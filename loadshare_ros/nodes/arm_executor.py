@@ -80,6 +80,10 @@ INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_clou
           "robot_wrench": WrenchStamped, "ranking": PointCloud2}
 WRENCH_FIELDS = ("x", "y", "z", "fx", "fy", "fz", "tx", "ty", "tz")
 BASE_FRAME = "panda_link0"
+# The ranked grasps tried at most, best first: a ranking holds up to about a hundred (a chair's,
+# a table's); an infeasible grasp costs tens of ms, and a ranking of thousands none of which is
+# feasible would keep the node from everything else for minutes.
+MAX_CANDIDATES = 256
 
 
 class ArmExecutor(LoadshareNode):
@@ -171,7 +175,7 @@ class ArmExecutor(LoadshareNode):
                 raise ArmError("ranked_grasps is empty: nothing to execute")
             grasps = grasp_transforms(positions, quats)
             start = time.perf_counter()
-            plan, rejections = self._arm.select(grasps, scene, start=self._joints)
+            plan, rejections = self._arm.select(grasps, scene, MAX_CANDIDATES, start=self._joints)
             elapsed_ms = (time.perf_counter() - start) * 1e3
         except LoadshareError as exc:  # ArmError, or a cloud whose layout does not describe its data
             self.diagnostics.report(ERROR, f"cannot plan: {exc}")
@@ -180,7 +184,9 @@ class ArmExecutor(LoadshareNode):
         counts["start"] = "home parameter" if self._joints is None else "joint_states"
         if plan is None:
             reasons = "; ".join(f"#{i} {reason}: {detail}" for i, reason, detail in rejections[:5])
-            self.diagnostics.report(ERROR, f"no feasible grasp among {len(grasps)}: {reasons}",
+            n = len(grasps)
+            among = f"the first {MAX_CANDIDATES} of {n}" if n > MAX_CANDIDATES else str(n)
+            self.diagnostics.report(ERROR, f"no feasible grasp among {among}: {reasons}",
                                     candidates=len(grasps), plan_ms=elapsed_ms, **counts)
             return
         self._plan = plan

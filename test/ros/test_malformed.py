@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from conftest import spin_until
+from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import ListParameters, SetParameters, SetParametersAtomically
@@ -103,3 +104,32 @@ def test_a_human_grasp_before_any_object_cloud_is_kept_for_it(ros_node, start_no
     rig.send_cloud(target.points, sec=12)
     assert len(rig.wait_result(12).poses) > 0
     assert not [s.message for s in rig.diag if "bug while handling" in s.message]
+
+
+def test_the_executor_tries_at_most_max_candidates_of_a_long_ranking(rclpy_context, monkeypatch):
+    """A ranked_grasps of 10,000 poses none of which is feasible (here: every plan collides) took
+    the executor minutes, deaf to everything else; it now walks the best MAX_CANDIDATES."""
+    from test_arm_executor import QUAT, TOP, header
+
+    import loadshare_ros.nodes.arm_executor as ae
+    from loadshare_ros.core.arm import ArmModel, GraspRejected
+    from loadshare_ros.nodes.conversions import pose_from_arrays
+
+    calls, reports = [], []
+
+    def collides(self, index, grasp, start=None):
+        calls.append(index)
+        raise GraspRejected("collision", "grasp: panda_link1_0 with support_slab")
+    monkeypatch.setattr(ArmModel, "plan", collides)
+    node = ae.ArmExecutor()  # in this process: its core is made to reject every grasp
+    try:
+        monkeypatch.setattr(node.diagnostics, "report", lambda level, text, **values: reports.append(text))
+        node._inputs.offer("support_plane", PoseStamped(header=header(), pose=pose_from_arrays(TOP, QUAT)))
+        node._inputs.offer("ranked_grasps", pose_array_from_arrays(header(), np.tile(TOP, (10_000, 1)),
+                                                                   np.tile(QUAT, (10_000, 1))))
+        node.replan()
+        tried = len(set(calls))
+        assert tried < 10_000 and f"first {tried} of 10000" in reports[-1]
+        assert tried == ae.MAX_CANDIDATES
+    finally:
+        node.destroy_node()
