@@ -38,6 +38,9 @@ _SUPPORT_OFFSET = 2.0                          # ...within this many plane_dista
 _NEIGHBOURS = 16  # neighbours of an anchor point for its local normal
 _SCORE_POINTS = 512  # hypotheses are scored on a random subset of this many remaining points
 _ANCHORS = 384  # points whose local planes are RANSAC hypotheses
+# Cells of a plane's patch grid at most: an object's face at twice the point spacing needs far
+# fewer; points of one plane spread wider are not one object (the grid would not fit in memory).
+MAX_GRID_CELLS = 1 << 24
 _MIN_RADIUS = 0.5  # [m] a patch whose quadric bends tighter than this radius is curved
 _FIT_POINTS = 800
 _TRIM = 0.005  # fraction of a face's points beyond each side of its rectangle
@@ -46,7 +49,7 @@ _RIDGE = 1e-9 * np.eye(6)  # as the helpers' arithmetic (the ridge keeps _sag's 
 
 
 class FaceError(LoadshareError):
-    """A cloud the face fitting cannot work on (too few finite points).
+    """A cloud the face fitting cannot work on (too few finite points, or spread too wide).
 
     Attributes:
         reason: what is wrong.
@@ -139,7 +142,8 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
     Returns:
         The faces, with rejection counts.
     Raises:
-        FaceError: fewer than ``min_points`` finite points (above the support).
+        FaceError: fewer than ``min_points`` finite points (above the support), or a plane's
+            points spread beyond ``MAX_GRID_CELLS`` cells.
     """
     xyz = as_rows(points)
     keep = np.isfinite(xyz).all(axis=0)
@@ -264,6 +268,10 @@ def _patches(pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float,
     cells (bridges between faces) disappear, with their points.
     """
     uv = _plane_basis(plane[1]) @ (pts - plane[0][:, None])
+    span = np.ptp(uv, axis=1)
+    if np.prod(span / cell + 3.0) > MAX_GRID_CELLS:
+        raise FaceError(f"points of one plane spread over {span[0]:.3g} x {span[1]:.3g} m: a grid of "
+                        f"{cell:.3g} m cells would exceed MAX_GRID_CELLS", pts.shape[1])
     ij = np.floor((uv - uv.min(axis=1, keepdims=True)) / cell).astype(np.int64) + 1
     grid = np.zeros(ij.max(axis=1) + 2, dtype=bool)  # an empty border: see _dilate
     grid[ij[0], ij[1]] = True

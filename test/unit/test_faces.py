@@ -210,3 +210,13 @@ def test_local_rows_equal_local():
         expected = (pts.astype(float) - f.centre) @ np.vstack([f.axes, f.normal]).T
         np.testing.assert_allclose(f.local(pts), expected, atol=1e-12)
         np.testing.assert_allclose(f.local_rows(pts.T.astype(float)), expected.T, atol=1e-12)
+
+
+def test_a_plane_spread_beyond_the_face_grid_is_a_face_error():
+    """A dense face and a few points of its plane a kilometre away (within MAX_COORDINATE) asked
+    numpy for a grid of 1 cm cells across the kilometre: a MemoryError."""
+    rng = np.random.default_rng(0)
+    face = np.column_stack([rng.uniform(-0.15, 0.15, (3000, 2)), np.full(3000, 1.0)])
+    far = np.column_stack([rng.uniform(-900.0, 900.0, (20, 2)), np.full(20, 1.0)])
+    with pytest.raises(FaceError, match="grid"):
+        fit_faces(np.vstack([face, far]).astype(np.float32))
