@@ -65,7 +65,7 @@ def verify(arm: ArmModel, q: np.ndarray, target: np.ndarray) -> bool:
     """Success judged on the full arm + hand model, independently of the solver's own check."""
     if np.any(q < arm.lower[:7]) or np.any(q > arm.upper[:7]):
         return False
-    full = arm._full(np.concatenate([q, arm.hand_open()]))
+    full = arm.full(np.concatenate([q, arm.hand_open()]))
     pin.framesForwardKinematics(arm.model, arm.data, full)
     reached = arm.data.oMf[arm.model.getFrameId("grasp_frame")]
     pos = np.linalg.norm(reached.translation - target[:3, 3])

@@ -9,16 +9,17 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import ROOT
 
 from loadshare_ros.core.arm import (
     HAND_JOINTS,
-    HAND_URDF,
     MAX_OBJECT_BOXES,
     PANDA_READY,
     ArmConfig,
     ArmError,
     ArmModel,
     Scene,
+    find_hand_urdf,
     grasp_transforms,
     object_boxes,
     reason_counts,
@@ -71,7 +72,8 @@ def box_scene() -> Scene:
 # ---- the hand -----------------------------------------------------------------------------
 
 def test_hand_urdf_has_four_actuated_joints_and_coupled_fingers():
-    hand = pin.buildModelFromUrdf(str(HAND_URDF), mimic=True)
+    assert find_hand_urdf() == ROOT / "urdf" / "barrett_hand.urdf"  # the source tree's, run from it
+    hand = pin.buildModelFromUrdf(str(find_hand_urdf()), mimic=True)
     assert hand.nq == 4
     assert {hand.names[j] for j in range(1, hand.njoints) if hand.joints[j].nq} == set(HAND_JOINTS)
     data = hand.createData()
@@ -88,8 +90,8 @@ def test_hand_urdf_has_four_actuated_joints_and_coupled_fingers():
 
 
 def test_grasp_frame_follows_the_convention_and_the_opening_matches_the_preplanner():
-    hand = pin.buildModelFromUrdf(str(HAND_URDF), mimic=True)
-    geom = pin.buildGeomFromUrdf(hand, str(HAND_URDF), pin.COLLISION)
+    hand = pin.buildModelFromUrdf(str(find_hand_urdf()), mimic=True)
+    geom = pin.buildGeomFromUrdf(hand, str(find_hand_urdf()), pin.COLLISION)
     data, gdata = hand.createData(), geom.createData()
     tcp = hand.getFrameId("grasp_frame")
 
@@ -124,11 +126,11 @@ def test_the_arm_model_has_no_panda_hand_and_the_hand_on_the_flange(arm):
     assert {"panda_link7_0", "bh_base_link_0", "bh_finger_33_link_0"} <= geoms
     # the grasp frame of the IK model and of the full model agree
     q = np.concatenate([PANDA_READY, [0.3, 0.2, 0.1, 0.4]])
-    pin.framesForwardKinematics(arm.model, arm.data, arm._full(q))
+    pin.framesForwardKinematics(arm.model, arm.data, arm.full(q))
     full = arm.data.oMf[arm.model.getFrameId("grasp_frame")].homogeneous
     np.testing.assert_allclose(arm.tcp_pose(q[:7]), full, atol=1e-12)
     # 0.08 m palm + 0.107 m flange in front of panda_link7, along its z
-    pin.framesForwardKinematics(arm.model, arm.data, arm._full(q))
+    pin.framesForwardKinematics(arm.model, arm.data, arm.full(q))
     link7 = arm.data.oMf[arm.model.getFrameId("panda_link7")]
     local = link7.actInv(pin.SE3(full))
     np.testing.assert_allclose(local.translation, [0, 0, 0.187], atol=1e-9)
@@ -166,7 +168,7 @@ def test_the_local_jacobian_matches_finite_differences(arm):
     q = np.array(PANDA_READY) + 0.2
     pin.computeJointJacobians(arm.ik_model, arm.ik_data, q)
     pin.updateFramePlacements(arm.ik_model, arm.ik_data)
-    jac = pin.getFrameJacobian(arm.ik_model, arm.ik_data, arm._tcp, pin.LOCAL)
+    jac = pin.getFrameJacobian(arm.ik_model, arm.ik_data, arm.tcp_frame, pin.LOCAL)
     t0 = pin.SE3(arm.tcp_pose(q).copy())
     eps = 1e-6
     for j in range(7):
@@ -184,7 +186,7 @@ def robot_points(arm: ArmModel, q: np.ndarray) -> dict[str, np.ndarray]:
     model, data = arm.model, arm.model.createData()
     geom = arm.collision_model
     gdata = geom.createData()
-    pin.framesForwardKinematics(model, data, arm._full(q))
+    pin.framesForwardKinematics(model, data, arm.full(q))
     pin.updateGeometryPlacements(model, data, geom, gdata)
     out = {}
     for k, g in enumerate(geom.geometryObjects):
@@ -272,9 +274,9 @@ def test_the_object_box_blocks_the_arm_but_not_the_hand_at_its_grasp(arm):
     plan, _ = arm.select(np.array([to_cloud(TOP_GRASP)]), scene)
     arm.set_scene(scene)
     q = np.concatenate([plan.q_grasp, plan.hand_closed])
-    arm._set_pairs(hand_touches_object=True)
+    arm.set_pairs(hand_touches_object=True)
     assert not arm.in_collision(q)
-    arm._set_pairs(hand_touches_object=False)
+    arm.set_pairs(hand_touches_object=False)
     assert arm.colliding_pair(q)[1] == "object_box_0"  # the closed fingers are inside the box
 
 
@@ -297,6 +299,20 @@ def test_rows_a_driver_marks_invalid_are_dropped_from_the_scene():
     marked = scene_of(*plane, np.vstack([points, [[1e30, 0.0, 1.0], [0.0, 0.0, -1e30]]]))
     np.testing.assert_allclose(marked.box_center, expected.box_center)
     np.testing.assert_allclose(marked.box_half, expected.box_half)
+
+
+def test_a_new_config_applies_to_the_ik_and_the_planning_at_once(arm):
+    # the node swaps in the base pose that /tf_static gives without building a new model
+    grasps, right = np.array([to_cloud(TOP_GRASP)]), arm.config
+    try:
+        arm.config = dataclasses.replace(right, base_pose=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+        assert arm.ik.config is arm.config and arm.planner.config is arm.config
+        plan, rejections = arm.select(grasps, box_scene())
+        assert plan is None and rejections[0][1] == "unreachable"
+    finally:
+        arm.config = right
+    plan, _ = arm.select(grasps, box_scene())
+    assert plan is not None
 
 
 def test_bad_inputs_raise_arm_errors(arm):

@@ -1,0 +1,313 @@
+"""Grasp feasibility, and the first feasible grasp along the ranking.
+
+Feasibility of a grasp pose G (grasp convention of docs/interface.md, the hand's ``grasp_frame`` is
+placed on G, or on G turned half a turn about its approach axis, which the three-finger hand
+cannot tell apart): IK for G, then for the straight line back to the pre-grasp (G moved
+``pregrasp_distance`` back along its approach z) and up to the lifted pose (G moved
+``lift_height`` up the support normal), every ``continuity.path_step`` along them seeded with its
+neighbour's solution: the solutions are continuous when each one converges from its neighbour and
+no joint moves more than ``continuity.max_joint_step`` between neighbours (no flip). Every sample
+(``check.step`` apart) of home -> pre-grasp -> grasp -> hand closed -> lift must be
+collision-free: self-collision, a slab under the support plane, the object's bounding boxes (the
+hand may touch the object from the pre-grasp on). When the straight joint motion from home to
+the pre-grasp collides, the hand comes down onto the pre-grasp from ``VIA_HEIGHT`` above it.
+Poses in the cloud frame are mapped to the arm's base frame through the configured ``base_pose``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+from loadshare_ros.core.arm.config import ARM_JOINTS, ArmConfig, ArmError, GraspRejected
+from loadshare_ros.core.arm.ik import IkSolver
+from loadshare_ros.core.arm.model import RobotModel, hand_closed, hand_open
+from loadshare_ros.core.arm.scene import Scene, check_scene, object_width
+from loadshare_ros.core.arm.trajectory import Trajectory, time_parameterise
+
+ALTERNATIVE_SEEDS = 8     # more IK seeds tried when the grasp configuration collides
+# Panda joint 2 (shoulder) in the base frame, and an upper bound of the grasp frame's distance
+# from it: the sum of the link offsets |(0.0825, 0.316)| + |(0.0825, 0.384)| + |(0.088, 0.107)|
+# + the hand's 0.08 m = 0.938 m (triangle inequality).
+SHOULDER = np.array([0.0, 0.0, 0.333])
+MAX_REACH = 0.94
+OUT_OF_REACH = f"the arm reaches {MAX_REACH} m"
+VIA_HEIGHT = 0.25          # [m] above the pre-grasp, where the hand comes down from when needed
+START_LIMIT_TOLERANCE = 0.01  # [rad] a measured start may overshoot a joint limit by this much
+# A half turn about the grasp's z (approach) axis: swaps the hand's finger sides, same grasp.
+TURN_OVER = np.diag([-1.0, -1.0, 1.0, 1.0])
+Rejection = tuple[int, str, str]  # (ranking index, reason, detail)
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionPlan:
+    """A feasible grasp: its ranking index, the pose the hand takes (4, 4, cloud frame; the
+    ranked pose, or that pose turned over about its approach axis when ``turned``), the three IK
+    solutions (7,), the closed hand (4,) and the trajectory."""
+
+    index: int
+    pose: np.ndarray
+    turned: bool
+    q_pregrasp: np.ndarray
+    q_grasp: np.ndarray
+    q_lift: np.ndarray
+    hand_closed: np.ndarray
+    trajectory: Trajectory
+
+
+def dense(path: np.ndarray, step: float) -> np.ndarray:
+    """(S, n) configurations along the polyline ``path`` (K, n), at most ``step`` apart in every
+    joint, every vertex included."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, math.ceil(float(np.abs(b - a).max()) / step))
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(a + s * (b - a))
+    return np.vstack(out)
+
+
+def with_hand(path: np.ndarray, hand: np.ndarray) -> np.ndarray:
+    """(K, 11) full configurations of an arm path (K, 7) with the hand joints (4,) fixed."""
+    return np.column_stack([path, np.tile(hand, (len(path), 1))])
+
+
+class Planner:
+    """Plans the motion to grasp poses on a RobotModel with its IkSolver, in the scene last set."""
+
+    def __init__(self, robot: RobotModel, ik: IkSolver, config: ArmConfig) -> None:
+        self.robot, self.ik, self.config = robot, ik, config
+        self.scene: Scene | None = None
+
+    def set_scene(self, scene: Scene) -> None:
+        """Place the support slab and the object boxes (cloud frame) for the plans that follow."""
+        self.robot.place_scene(scene, self.config.base_transform())
+        self.scene = scene
+
+    def trajectory(self, segments: Sequence[np.ndarray], names: Sequence[str]) -> Trajectory:
+        """The polylines of full configurations (7 arm then 4 hand joints) [rad] timed within
+        ``velocity_scale`` times the joints' velocity and acceleration limits (time_parameterise)."""
+        scale = self.config.velocity_scale
+        return time_parameterise(segments, names, self.robot.joint_names, scale * self.robot.velocity_limit,
+                                 scale * self.robot.acceleration_limit)
+
+    def select(self, grasps: np.ndarray, scene: Scene, max_candidates: int | None = None,
+               start: np.ndarray | None = None) -> tuple[MotionPlan | None, list[Rejection]]:
+        """Walk the ranking and plan the first feasible grasp.
+
+        Args:
+            grasps: (N, 4, 4) grasp poses in the cloud frame, best first.
+            scene: support plane and object boxes, cloud frame.
+            max_candidates: stop after this many (None: all).
+            start: (7,) the arm's measured configuration [rad], where the motion starts (None:
+                the ``home`` parameter).
+        Returns:
+            (the plan of the first feasible grasp or None, the (index, reason, detail) of every
+            grasp rejected before it).
+        Raises:
+            ArmError: a pose, the scene or the start is not finite, or the start is not 7 joints
+                within the joint limits (``START_LIMIT_TOLERANCE``).
+        """
+        grasps = np.asarray(grasps, dtype=float)
+        if start is not None:
+            start = np.asarray(start, dtype=float)
+            if start.shape != (len(ARM_JOINTS),) or not np.all(np.isfinite(start)):
+                raise ArmError(f"the start configuration must be {len(ARM_JOINTS)} finite joint angles")
+            lo = self.robot.lower[:7] - START_LIMIT_TOLERANCE
+            hi = self.robot.upper[:7] + START_LIMIT_TOLERANCE
+            if np.any(start < lo) or np.any(start > hi):
+                raise ArmError(f"the start configuration {np.round(start, 3).tolist()} is outside the "
+                               "joint limits")
+        if grasps.ndim != 3 or grasps.shape[1:] != (4, 4) or not np.all(np.isfinite(grasps)):
+            raise ArmError("grasp poses must be finite (N, 4, 4) transforms")
+        check_scene(scene)
+        self.set_scene(scene)
+        rejections: list[Rejection] = []
+        for i in range(len(grasps) if max_candidates is None else min(len(grasps), max_candidates)):
+            outcome = self._plan_either_way(i, grasps[i], start)
+            if isinstance(outcome, MotionPlan):
+                return outcome, rejections
+            rejections.append((i, outcome.reason, outcome.detail))
+        return None, rejections
+
+    def _plan_either_way(self, index: int, grasp: np.ndarray,
+                         start: np.ndarray | None) -> MotionPlan | GraspRejected:
+        """The plan of the grasp, else of the grasp turned over (the hand is symmetric under a
+        half turn about its approach axis), else the grasp's own rejection."""
+        try:
+            return self.plan(index, grasp, start)
+        except GraspRejected as exc:
+            first = exc
+        if first.detail.endswith(OUT_OF_REACH):  # the turned-over pose is just as far
+            return first
+        try:
+            return dataclasses.replace(self.plan(index, grasp @ TURN_OVER, start), turned=True)
+        except GraspRejected:
+            return first
+
+    def plan(self, index: int, grasp: np.ndarray, start: np.ndarray | None = None) -> MotionPlan:
+        """The motion to one grasp pose, or GraspRejected saying why not.
+
+        The grasp configuration is solved first (seeded with the start, then the seed table); the approach
+        and the lift are straight Cartesian lines walked from it in steps of at most
+        ``continuity.path_step``, each IK seeded with its neighbour's solution.
+
+        Args:
+            index: the grasp's index in the ranking (kept in the plan).
+            grasp: (4, 4) grasp pose in the cloud frame (docs/interface.md convention).
+            start: (7,) the arm's configuration the motion starts from [rad] (None: ``home``).
+        Raises:
+            ArmError: no scene set yet.
+            GraspRejected: unreachable, joint_limits, collision or discontinuity.
+        """
+        cfg, scene = self.config, self.scene
+        if scene is None:
+            raise ArmError("set_scene() first: the support plane is unknown")
+        base_inv = np.linalg.inv(cfg.base_transform())
+        t_grasp = base_inv @ grasp
+        up = base_inv[:3, :3] @ (np.asarray(scene.plane_normal) / np.linalg.norm(scene.plane_normal))
+        home = np.asarray(cfg.home if start is None else start, dtype=float)
+
+        reach = float(np.linalg.norm(t_grasp[:3, 3] - SHOULDER))
+        if reach > MAX_REACH:  # no IK needed to know
+            raise GraspRejected("unreachable", f"grasp pose {reach:.2f} m from the shoulder, "
+                                f"{OUT_OF_REACH}")
+        q_grasp = self._ik_or_reject("grasp", t_grasp, [home], cfg.ik_seeds - 1)
+        opened, closed = hand_open(), hand_closed(object_width(scene, grasp))
+        # one check at the grasp itself before walking the lines: rejects most colliding grasps
+        # at a fraction of the cost
+        q_grasp = self._free_grasp(q_grasp, t_grasp, opened)
+        at_grasp = np.concatenate([q_grasp, opened])
+        approach = self._line("pre-grasp", t_grasp, -cfg.pregrasp_distance * t_grasp[:3, 2], q_grasp)[::-1]
+        lift = self._line("lift", t_grasp, cfg.lift_height * up, q_grasp)
+
+        q_pre = approach[0]
+        grasping = [with_hand(approach, opened), np.array([at_grasp, np.concatenate([q_grasp, closed])]),
+                    with_hand(lift, closed)]
+        begin = np.concatenate([home, opened])
+        if self.robot.in_collision(begin):
+            raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
+        self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
+        to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, q_pre, up)
+        return MotionPlan(index, grasp, False, q_pre, q_grasp, lift[-1], closed,
+                          self.trajectory(to_pregrasp + grasping, names + ("grasp", "closed", "lift")))
+
+    def _to_pregrasp(self, begin: np.ndarray, opened: np.ndarray, t_grasp: np.ndarray, q_pre: np.ndarray,
+                     up: np.ndarray) -> tuple[list[np.ndarray], tuple[str, ...]]:
+        """The collision-free segments from the start ``begin`` (11,) to the pre-grasp, the hand
+        ``opened``, and their waypoint names: the straight joint motion, else down onto the
+        pre-grasp from ``VIA_HEIGHT`` above it."""
+        direct = [np.array([begin, np.concatenate([q_pre, opened])])]
+        names: tuple[str, ...] = ("home", "pregrasp")
+        if self._first_collision(direct, names, hand_touches_object=False) is None:
+            return direct, names
+        t_pre = t_grasp.copy()
+        t_pre[:3, 3] -= self.config.pregrasp_distance * t_grasp[:3, 2]
+        down = self._line("above pre-grasp", t_pre, VIA_HEIGHT * up, q_pre)[::-1]
+        to_pregrasp = [np.array([begin, np.concatenate([down[0], opened])]), with_hand(down, opened)]
+        names = ("home", "above_pregrasp", "pregrasp")
+        self._check(to_pregrasp, names, hand_touches_object=False)
+        return to_pregrasp, names
+
+    def _free_grasp(self, q_grasp: np.ndarray, t_grasp: np.ndarray, opened: np.ndarray) -> np.ndarray:
+        """A collision-free arm configuration at the grasp: ``q_grasp`` if it is one, else the
+        first of the other IK solutions from the next ``ALTERNATIVE_SEEDS`` table seeds (the
+        7-DOF arm reaches one pose with its elbow elsewhere: above a table's leg, not into it).
+
+        Raises:
+            GraspRejected: collision, when every solution tried collides (q_grasp's pair).
+        """
+        def collision(q: np.ndarray) -> GraspRejected | None:
+            return self._first_collision([np.concatenate([q, opened])[None]], ("grasp",),
+                                         hand_touches_object=True)
+
+        first = collision(q_grasp)
+        if first is None:
+            return q_grasp
+        for q in self._alternative_grasps(t_grasp):
+            if collision(q) is None:
+                return q
+        raise first
+
+    def _alternative_grasps(self, t_grasp: np.ndarray) -> Iterator[np.ndarray]:
+        """The IK solutions of t_grasp from the table seeds after those that gave q_grasp."""
+        tried = self.config.ik_seeds - 1  # the home seed and these table seeds gave q_grasp
+        for k in self.ik.nearest_seeds(t_grasp, tried + 1 + ALTERNATIVE_SEEDS)[tried:]:
+            result = self.ik.solve(t_grasp, [self.ik.seed_q[k]])
+            if result.success:
+                yield result.q
+
+    def _first_collision(self, segments: Sequence[np.ndarray], names: tuple[str, ...],
+                         hand_touches_object: bool) -> GraspRejected | None:
+        """The rejection (collision) at the first colliding sample of the segments (each checked
+        after its first configuration; a one-configuration segment is checked itself), None
+        when every sample is free."""
+        self.robot.set_pairs(hand_touches_object)
+        try:
+            for seg, path in enumerate(segments):
+                for q in dense(path, self.config.check_step)[1 if len(path) > 1 else 0:]:
+                    if self.robot.in_collision(q):
+                        where = " -> ".join(names[seg:seg + 2])
+                        return GraspRejected("collision", f"{where}: {self._pair_text(q)}")
+            return None
+        finally:
+            self.robot.set_pairs(hand_touches_object=False)
+
+    def _check(self, segments: Sequence[np.ndarray], names: tuple[str, ...],
+               hand_touches_object: bool) -> None:
+        """Raise the first collision of the segments (_first_collision), if any."""
+        rejection = self._first_collision(segments, names, hand_touches_object)
+        if rejection is not None:
+            raise rejection
+
+    def _pair_text(self, q: np.ndarray) -> str:
+        pair = self.robot.colliding_pair(q)
+        return f"{pair[0]} with {pair[1]}" if pair else "collision"
+
+    def _ik_or_reject(self, what: str, target: np.ndarray, seeds: list[np.ndarray],
+                      table_seeds: int) -> np.ndarray:
+        """The IK solution of target (seeds, then table seeds), or GraspRejected: joint_limits
+        when only a solution outside the limits exists, else unreachable."""
+        result = self.ik.solve(target, seeds, table_seeds)
+        if result.success:
+            return result.q
+        free = self.ik.solve(target, [result.q, *seeds], 2, limits=False)
+        if free.success:
+            # a revolute joint a full turn out is the same joint inside its range
+            lo, hi = self.robot.lower[:7], self.robot.upper[:7]
+            wrapped = lo + np.mod(free.q - lo, 2 * math.pi)
+            if np.all(wrapped <= hi):
+                return wrapped
+            raise GraspRejected("joint_limits", f"{what} pose needs joints outside their limits")
+        raise GraspRejected("unreachable", f"{what} pose out of reach (best error "
+                            f"{result.position_error * 1e3:.1f} mm, "
+                            f"{math.degrees(result.angle_error):.1f} deg)")
+
+    def _line(self, what: str, start: np.ndarray, offset: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+        """(K, 7) IK solutions along the straight line from pose ``start`` (solved: ``q_start``)
+        to ``start`` translated by ``offset`` (3,) [m], orientation fixed, continuation-seeded.
+
+        Raises:
+            GraspRejected: a pose on the line has no solution near its neighbour's
+                (discontinuity when the end pose is reachable from elsewhere), or a joint jumps
+                more than ``continuity.max_joint_step`` between neighbours (discontinuity).
+        """
+        cfg = self.config
+        n = max(1, math.ceil(float(np.linalg.norm(offset)) / cfg.continuity_path_step))
+        path = [q_start]
+        target = start.copy()
+        for k in range(1, n + 1):
+            target[:3, 3] = start[:3, 3] + offset * (k / n)
+            result = self.ik.solve(target, [path[-1]])
+            if not result.success:
+                self._ik_or_reject(what, target, [], cfg.ik_seeds)  # raises unless reachable elsewhere
+                raise GraspRejected("discontinuity", f"{what}: the straight line leaves the grasp's "
+                                    f"IK branch after {(k - 1) / n * 100:.0f}%")
+            jump = float(np.abs(result.q - path[-1]).max())
+            if jump > cfg.continuity_max_joint_step:
+                raise GraspRejected("discontinuity", f"{what}: a joint jumps {jump:.2f} rad between "
+                                    "neighbouring poses")
+            path.append(result.q)
+        return np.array(path)
