@@ -6,9 +6,9 @@ import dataclasses
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
 
 from loadshare_ros.core.arm.config import HAND_HALF_OPENING, PALM_HALF_WIDTH, ArmError
+from loadshare_ros.core.cog import CogError, footprint_yaw
 from loadshare_ros.core.pointcloud import measured_mask
 
 FACE_LAYER = 0.02          # [m] object points this close to the grasp plane make the grasped face
@@ -105,7 +105,7 @@ def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np
     if len(points) < 3:
         raise ArmError(f"object box needs >= 3 finite points, got {len(points)}")
     local = (points - plane_point) @ plane_rotation
-    axes2 = _min_area_axes(local[:, :2])
+    axes2 = _footprint_axes(local[:, :2])
     uv = local[:, :2] @ axes2
     groups = _height_groups(uv, local[:, 2], layer, merge, max_boxes)
     # a group that holds separate parts side by side (a table's legs) gets a box per part, so
@@ -165,21 +165,14 @@ def _side_by_side(uv: np.ndarray, gap: float) -> list[tuple[np.ndarray, np.ndarr
     return [(uv[which == k].min(axis=0), uv[which == k].max(axis=0)) for k in range(count)]
 
 
-def _min_area_axes(xy: np.ndarray) -> np.ndarray:
-    """(2, 2) right-handed axes (columns) of the minimum-area rectangle around 2-D points (N, 2):
-    the best of the directions of the convex hull's edges (rotating calipers)."""
+def _footprint_axes(xy: np.ndarray) -> np.ndarray:
+    """(2, 2) right-handed axes (columns) of the minimum-area rectangle around 2-D points (N, 2)."""
     try:
-        hull = xy[ConvexHull(xy).vertices]
-    except QhullError:  # collinear or repeated points: any axes bound them
-        return np.eye(2)
-    edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
-    angles = np.arctan2(edges[:, 1], edges[:, 0]) % (np.pi / 2)
-    c, s = np.cos(angles), np.sin(angles)
-    u = hull @ np.stack([c, s])  # (H, E): coordinates along each candidate axis
-    v = hull @ np.stack([-s, c])
-    area = np.ptp(u, axis=0) * np.ptp(v, axis=0)
-    k = int(np.argmin(area))
-    return np.array([[c[k], -s[k]], [s[k], c[k]]])
+        yaw = footprint_yaw(xy)
+    except CogError:  # collinear or repeated points: any axes bound them
+        yaw = 0.0
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])
 
 
 def object_width(scene: Scene, grasp: np.ndarray) -> float:
