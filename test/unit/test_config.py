@@ -45,15 +45,41 @@ def test_every_node_in_the_table_is_a_console_script():
         assert (ROOT / (module.replace(".", "/") + ".py")).exists(), name
 
 
-def test_the_core_never_imports_ros():
+# The ROS layer and the deployment layer sit on top of the core, never under it.
+NOT_IN_CORE = ("loadshare_ros.nodes", "loadshare_ros.node_table")
+
+
+def imported_modules(source: str, package: tuple[str, ...]) -> list[str]:
+    """The absolute names of the modules that the source's imports name, relative imports
+    resolved in ``package``; ``from a import b`` names both a and a.b (b may be a module)."""
+    names = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = list(package[:len(package) - node.level + 1]) if node.level else []
+            module = ".".join(base + ([node.module] if node.module else []))
+            names += [module] + [f"{module}.{a.name}" for a in node.names]
+    return names
+
+
+def test_imported_modules_resolves_every_form_of_import():
+    source = ("import loadshare_ros.nodes.common\nfrom loadshare_ros import node_table\n"
+              "from ...nodes import conversions\nfrom .. import node_table as table\nfrom . import ik\n")
+    names = imported_modules(source, ("loadshare_ros", "core", "arm"))
+    assert {"loadshare_ros.nodes.common", "loadshare_ros.node_table", "loadshare_ros.nodes.conversions",
+            "loadshare_ros.core.node_table", "loadshare_ros.core.arm.ik"} <= set(names)
+
+
+def test_the_core_never_imports_ros_nor_the_nodes():
     for path in (ROOT / "loadshare_ros" / "core").rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            for name in names:
-                root = name.split(".")[0]
-                assert root not in {"rclpy", "rosidl_runtime_py"} and not root.endswith("_msgs") \
-                    and root not in {"std_srvs", "builtin_interfaces"}, f"{path.name} imports {name}"
+        package = path.relative_to(ROOT).with_suffix("").parts[:-1]
+        for name in imported_modules(path.read_text(), package):
+            where = f"{path.relative_to(ROOT)} imports {name}"
+            root = name.split(".")[0]
+            assert root not in {"rclpy", "rosidl_runtime_py"} and not root.endswith("_msgs") \
+                and root not in {"std_srvs", "builtin_interfaces"}, where
+            assert not any(name == m or name.startswith(m + ".") for m in NOT_IN_CORE), where
 
 
 def test_rviz_layout_shows_the_graphs_topics():
