@@ -52,6 +52,12 @@ def test_colcon_build_and_ros2_run_qp_postplanner(tmp_path, ros_node):
                              "print(m.__file__)"], env=env, capture_output=True, text=True, cwd="/")
     assert kernel.returncode == 0, kernel.stderr
     assert Path(kernel.stdout.strip()).is_relative_to(tmp_path / "install")
+    # the arm executor finds the hand's URDF in the installed share directory
+    urdf = subprocess.run([sys.executable, "-c", "from loadshare_ros.core.arm import find_hand_urdf; "
+                           "print(find_hand_urdf())"], env=env, capture_output=True, text=True, cwd="/")
+    assert urdf.returncode == 0, urdf.stderr
+    share = tmp_path / "install" / "loadshare_ros" / "share" / "loadshare_ros"
+    assert Path(urdf.stdout.strip()) == share / "urdf" / "barrett_hand.urdf"
     exe = ros2_run_path(env, "qp_postplanner")
     assert exe == tmp_path / "install" / "loadshare_ros" / "lib" / "loadshare_ros" / "qp_postplanner"
     params = tmp_path / "install" / "loadshare_ros" / "share" / "loadshare_ros" / "config" / "loadshare.yaml"
