@@ -40,7 +40,7 @@ if [ "$(cat "$tf_stamp" 2>/dev/null || true)" != "$tf_want" ]; then
   build="$venv/.loadshare-build/tf2_msgs"
   rm -rf "$build"
   (export AMENT_PREFIX_PATH="$venv" PATH="$venv/bin:$PATH"
-   cmake -Wno-dev -S "$root/msg/tf2_msgs" -B "$build" -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
+   cmake -Wno-author -S "$root/msg/tf2_msgs" -B "$build" -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
      -DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF >/dev/null
    cmake --build "$build" -j "$(nproc)" >/dev/null
    cmake --install "$build" >/dev/null)
