@@ -112,7 +112,7 @@ def test_the_executor_tries_at_most_max_candidates_of_a_long_ranking(rclpy_conte
     from test_arm_executor import QUAT, TOP, header
 
     import loadshare_ros.nodes.arm_executor as ae
-    from loadshare_ros.core.arm import ArmModel, GraspRejected
+    from loadshare_ros.core.arm import GraspRejected, Planner
     from loadshare_ros.nodes.conversions import pose_from_arrays
 
     calls, reports = [], []
@@ -120,7 +120,7 @@ def test_the_executor_tries_at_most_max_candidates_of_a_long_ranking(rclpy_conte
     def collides(self, index, grasp, start=None):
         calls.append(index)
         raise GraspRejected("collision", "grasp: panda_link1_0 with support_slab")
-    monkeypatch.setattr(ArmModel, "plan", collides)
+    monkeypatch.setattr(Planner, "plan", collides)
     node = ae.ArmExecutor()  # in this process: its core is made to reject every grasp
     try:
         monkeypatch.setattr(node.diagnostics, "report", lambda level, text, **values: reports.append(text))
