@@ -66,7 +66,8 @@ class EgaPreplanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            offer = self._inputs.offer(topic, msg)
+            stale = (lambda: self._inputs.stale_grasp("object_cloud")) if topic == "human_grasp" else None
+            offer = self._inputs.offer(topic, msg, stale)
             if offer is Offer.NEW_RECORDING:
                 self.diagnostics.report(WARN, NEW_RECORDING)
             elif offer is not Offer.REPLAN:

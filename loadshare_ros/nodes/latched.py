@@ -145,6 +145,12 @@ class LatchedInputs:
         self.messages[topic] = msg
         return Offer.NEW_RECORDING if jumped else Offer.REPLAN
 
+    def stale_grasp(self, latch_topic: str) -> bool:
+        """Whether the kept human grasp is older than the kept ``latch_topic`` message (object_cog,
+        object_cloud): a grasp of the lift before, which the next one replaces however close."""
+        kept, latch = self.messages.get("human_grasp"), self.messages.get(latch_topic)
+        return kept is not None and latch is not None and older_than_latch(kept, latch)
+
     def forget(self) -> None:
         """Forget every input (a new recording)."""
         self.messages.clear()

@@ -81,8 +81,9 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            remembered = (lambda: self._remember(msg)) if topic == "support_plane" else None
-            offer = self._inputs.offer(topic, msg, remembered)
+            replace = {"support_plane": lambda: self._remember(msg),
+                       "human_grasp": lambda: self._inputs.stale_grasp("object_cog")}.get(topic)
+            offer = self._inputs.offer(topic, msg, replace)
             if offer is Offer.NEW_RECORDING:
                 self.diagnostics.report(WARN, NEW_RECORDING)
             elif offer is not Offer.REPLAN:

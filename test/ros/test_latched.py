@@ -104,3 +104,14 @@ def test_a_human_grasp_older_than_the_latch_is_from_the_lift_before():
     assert older_than_latch(_point(100.2), _point(100.3))  # the lift before's grasp, late
     assert not older_than_latch(_point(100.9), _point(100.3))
     assert not older_than_latch(_point(100.3), _point(100.3))
+
+
+def test_a_kept_grasp_older_than_the_latch_is_replaced_by_the_next_however_close():
+    inputs = LatchedInputs()
+    inputs.offer("object_cog", _point(100.3))
+    inputs.offer("human_grasp", _point(100.2))  # the lift before's
+    assert inputs.stale_grasp("object_cog")
+    assert inputs.offer("human_grasp", _point(100.9)) is Offer.KEPT  # unmoved: kept, as any grasp
+    stale = lambda: inputs.stale_grasp("object_cog")  # noqa: E731
+    assert inputs.offer("human_grasp", _point(100.9), stale) is Offer.REPLAN
+    assert not inputs.stale_grasp("object_cog")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from conftest import spin_until
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import ListParameters, SetParameters, SetParametersAtomically
@@ -133,3 +133,32 @@ def test_the_executor_tries_at_most_max_candidates_of_a_long_ranking(rclpy_conte
         assert tried == ae.MAX_CANDIDATES
     finally:
         node.destroy_node()
+
+
+def test_a_kept_human_grasp_older_than_the_latch_gives_way_to_the_next(ros_node, start_node):
+    """The post-planner waits while its human grasp is older than object_cog (the lift before's),
+    but kept that one against every newer grasp within 1 cm of it: a detector that re-latched (a
+    parameter change, a stamp-only garbage grasp before) never got its grasp ranked."""
+    from test_qp_postplanner import AXES, COG, HUMAN, Inputs, Outputs, candidates
+
+    from loadshare_ros.core.frames import matrix_to_quat
+    from loadshare_ros.nodes.conversions import pose_from_arrays
+
+    start_node("qp_postplanner")
+    inputs, out = Inputs(ros_node), Outputs(ros_node)
+    assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0)
+    cand_pos, cand_quat = candidates()
+
+    def point(pub, p, sec):
+        msg = PointStamped(header=inputs.header())
+        msg.header.stamp.sec = sec
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in p)
+        pub.publish(msg)
+    point(inputs.human, HUMAN, 5)  # stamped before the CoG's latch at 7
+    inputs.plane.publish(PoseStamped(header=inputs.header(), pose=pose_from_arrays(
+        COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))
+    point(inputs.cog, COG, 7)
+    inputs.cands.publish(pose_array_from_arrays(inputs.header(), cand_pos, cand_quat))
+    assert spin_until(ros_node, lambda: any("older than the latch" in s.message for s in out.diag))
+    point(inputs.human, HUMAN + [0.0, 0.0, 0.005], 9)  # this lift's grasp, 5 mm from the kept one
+    assert spin_until(ros_node, lambda: out.ranked and len(out.ranked[-1].poses) > 0)
