@@ -186,7 +186,8 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
 
     Args:
         points: (N, 3) float32 object points [m], the support plane removed; rows beyond
-            ``pointcloud.MAX_COORDINATE`` (NaN, Inf, a driver's 1e30) are dropped.
+            ``pointcloud.MAX_COORDINATE`` (NaN, Inf, a driver's 1e30) and exact duplicates are
+            dropped.
         support: (point (3,), unit normal (3,) pointing up) of the support plane [m].
         config: the pre-planner's parameters.
         human: (3,) the human's grasp point [m], or None when not known.
@@ -199,6 +200,9 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     s_point, s_normal = _support_plane(support)
     points = np.asarray(points).reshape(-1, 3)
     points = points[measured_mask(points)]
+    # a twin adds nothing to a face, and the fitting takes the spacing to the nearest point
+    _, first = np.unique(points, axis=0, return_index=True)
+    points = points[np.sort(first)]
     c = config
     try:
         fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,

@@ -181,7 +181,8 @@ def test_config_validation():
 @pytest.mark.parametrize("n", [0, 5])
 def test_empty_or_tiny_cloud_raises(n):
     with pytest.raises(GraspError) as info:
-        plan_grasps(np.zeros((n, 3), np.float32), (np.zeros(3), np.array([0.0, -1.0, 0.0])), CONFIG)
+        points = np.column_stack([np.arange(n), np.zeros(n), np.ones(n)]).astype(np.float32)  # distinct
+        plan_grasps(points, (np.zeros(3), np.array([0.0, -1.0, 0.0])), CONFIG)
     assert info.value.n_points == n and "too few points" in str(info.value)
 
 
@@ -326,3 +327,13 @@ def test_rows_a_driver_marks_invalid_are_no_measurement():
     result = plan_grasps(marked, support(target), CONFIG)
     assert len(result) == len(expected) > 0
     np.testing.assert_allclose(result.positions, expected.positions)
+
+
+def test_duplicated_points_give_the_plan_of_the_cloud():
+    """Every point twice (a merged cloud, a driver's repeated rows): a twin at distance 0 broke
+    the face fitting (no candidate at all), and many copies made it take seconds."""
+    _, target, *_ = sim_object("box")
+    expected = plan_grasps(target.points, support(target), CONFIG)
+    twice = plan_grasps(np.tile(target.points, (2, 1)), support(target), CONFIG)
+    assert len(twice) == len(expected) > 0
+    np.testing.assert_allclose(twice.positions, expected.positions)
