@@ -262,10 +262,11 @@ class ArmExecutor(LoadshareNode):
         if optimum is None:
             return
         force, torque, about = optimum
-        if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below: a huge one overflows here
+            f, tau = wrench_in_grasp_frame(force, torque, about, self._plan.pose)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(tau))):
             self.diagnostics.report(ERROR, "the selected grasp's optimal wrench is not finite")
             return
-        f, tau = wrench_in_grasp_frame(force, torque, about, self._plan.pose)
         out = WrenchStamped(wrench=wrench_from_arrays(f, tau))
         out.header.stamp = ranked.header.stamp
         out.header.frame_id = "grasp_frame"

@@ -162,3 +162,23 @@ def test_a_kept_human_grasp_older_than_the_latch_gives_way_to_the_next(ros_node,
     assert spin_until(ros_node, lambda: any("older than the latch" in s.message for s in out.diag))
     point(inputs.human, HUMAN + [0.0, 0.0, 0.005], 9)  # this lift's grasp, 5 mm from the kept one
     assert spin_until(ros_node, lambda: out.ranked and len(out.ranked[-1].poses) > 0)
+
+
+def test_a_robot_wrench_that_overflows_in_the_grasp_frame_is_not_published(ros_node, start_node):
+    """robot_wrench was checked for finiteness before it was rotated into the grasp frame: a force
+    near float64's largest overflowed there and expected_wrench went out with inf."""
+    from geometry_msgs.msg import WrenchStamped
+    from test_arm_executor import BASE_POSE, TOP, Harness, header
+
+    from loadshare_ros.nodes.conversions import wrench_from_arrays
+
+    start_node("arm_executor", "-p", f"base_pose:={BASE_POSE}")
+    h = Harness(ros_node)
+    h.connect()
+    h.send_plane()
+    h.send_grasps([TOP])
+    assert spin_until(ros_node, lambda: h.selected, 60), [s.message for s in h.diag]
+    huge = np.array([1.5e308, -1.5e308, 1.5e308])
+    h.wrench.publish(WrenchStamped(header=header(), wrench=wrench_from_arrays(huge, np.zeros(3))))
+    h.wait_error("optimal wrench is not finite")
+    assert all(np.isfinite(w.wrench.force.x) and np.isfinite(w.wrench.torque.z) for w in h.expected)
