@@ -123,6 +123,7 @@ class _Watcher:
         import rclpy
         import rclpy.executors
         from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped
+        from rclpy.qos import QoSProfile
         from trajectory_msgs.msg import JointTrajectory
 
         from loadshare_ros.nodes.common import LATCHED_QOS
@@ -132,11 +133,14 @@ class _Watcher:
         self.node = rclpy.create_node("loadshare_fault_watcher", context=self.context)
         self.lock = threading.Lock()
         self.messages: dict[str, list[tuple[float, object]]] = {t: [] for t in self.TOPICS}
+        # every message, not the last one: a ranking replaced before this process took it would
+        # leave its selected grasp looking stale
+        qos = QoSProfile(depth=1000, reliability=LATCHED_QOS.reliability, durability=LATCHED_QOS.durability)
         types = {"support_plane": PoseStamped, "object_cog": PointStamped, "human_grasp": PointStamped,
                  "grasp_candidates": PoseArray, "ranked_grasps": PoseArray, "selected_grasp": PoseStamped,
                  "joint_trajectory": JointTrajectory}
         for topic, msg_type in types.items():
-            self.node.create_subscription(msg_type, f"{NAMESPACE}/{topic}", self._keeper(topic), LATCHED_QOS)
+            self.node.create_subscription(msg_type, f"{NAMESPACE}/{topic}", self._keeper(topic), qos)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
