@@ -244,6 +244,10 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while the executor took a message, whose conversion failed
     finally:
         if node is not None:
             node.destroy_node()

@@ -182,3 +182,27 @@ def test_a_robot_wrench_that_overflows_in_the_grasp_frame_is_not_published(ros_n
     h.wrench.publish(WrenchStamped(header=header(), wrench=wrench_from_arrays(huge, np.zeros(3))))
     h.wait_error("optimal wrench is not finite")
     assert all(np.isfinite(w.wrench.force.x) and np.isfinite(w.wrench.torque.z) for w in h.expected)
+
+
+def test_a_take_that_fails_in_the_shutdown_ends_the_node_cleanly():
+    """SIGINT while messages stream in: the executor could still take one as the context shut down,
+    and rclpy's conversion of it raised RuntimeError, ending the process with a traceback and
+    exit code 1 instead of 0."""
+    import subprocess
+    import sys
+    import textwrap
+
+    from conftest import ROOT
+
+    code = textwrap.dedent("""
+        import rclpy
+        from loadshare_ros.nodes import common
+        def spin(node):
+            rclpy.shutdown()  # what SIGINT does, then the executor's take fails
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+        common.rclpy.spin = spin
+        raise SystemExit(common.run(lambda: rclpy.create_node("shutdown_race")))
+    """)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                            cwd=ROOT)
+    assert result.returncode == 0, result.stderr
