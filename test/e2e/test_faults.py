@@ -15,7 +15,8 @@ from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
 from loadshare_ros.sim.offline import judge_snapshot
 
 SEED = 515  # a box that the live graph decides (test_live_population.py)
-HOLD = 150  # [frames] 5 s held: a respawned node is back with the hand still on the object
+HOLD = 300  # [frames] 10 s held: a respawned node is back with the hand still on the object,
+# also on a loaded machine (a respawn took over 5 s at load 7)
 BACK_WITHIN = 15.0  # [s] from the fault to the faulty part's next output (a planner restarts idle)
 
 
