@@ -63,7 +63,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters, SetParametersAtomically  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
@@ -813,6 +813,7 @@ class Fuzz:
         self.pubs: dict[tuple[str, str], object] = {}
         self.set_params: dict[str, object] = {}
         self.set_atomic: dict[str, object] = {}
+        self.get_params: dict[str, object] = {}
         for t in self.targets:
             for topic, inp in t.inputs.items():
                 self.pubs[t.name, topic] = node.create_publisher(msg_class(inp.msgtype), t.resolve(topic),
@@ -822,6 +823,7 @@ class Fuzz:
             self.set_params[t.name] = node.create_client(SetParameters, f"{t.fqn}/set_parameters")
             self.set_atomic[t.name] = node.create_client(SetParametersAtomically,
                                                          f"{t.fqn}/set_parameters_atomically")
+            self.get_params[t.name] = node.create_client(GetParameters, f"{t.fqn}/get_parameters")
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  qos(1000, latched=False))
         self.executor = SingleThreadedExecutor()
@@ -857,7 +859,7 @@ class Fuzz:
         while time.monotonic() < deadline:
             self._check_alive()
             names = set(self.node.get_node_names_and_namespaces())
-            clients = (*self.set_params.values(), *self.set_atomic.values())
+            clients = (*self.set_params.values(), *self.set_atomic.values(), *self.get_params.values())
             if all(p.get_subscription_count() > 0 for p in self.pubs.values()) and \
                     all(c.service_is_ready() for c in clients) and \
                     all((t.name, t.ns) in names for t in self.targets):
@@ -941,6 +943,13 @@ class Fuzz:
             time.sleep(0.02)
         return False
 
+    def _barrier(self, t: Target) -> bool:
+        """Whether the node answered a get_parameters call: its executor takes the subscriptions'
+        messages that are waiting before a service's request, so the phase before was taken (a
+        busy node is quiet too)."""
+        name = param_specs(type(getattr(self.sc.configs, CONFIGS[t.name])))[0].name
+        return self._call(self.get_params[t.name], GetParameters.Request(names=[name])) is not None
+
     def _publish(self, t: Target, topic: str, msg) -> None:
         self.pubs[t.name, topic].publish(fuzz.serialize(msg))
 
@@ -949,7 +958,7 @@ class Fuzz:
         stamp = self.clock()
         phases = t.probe(stamp)
         for i, phase in enumerate(phases):
-            if i and not self._quiet(t, time.monotonic()):
+            if i and not (self._quiet(t, time.monotonic()) and self._barrier(t)):
                 st.fail(f"still busy {QUIET_TIMEOUT} s into probe phase {i}")
             deadline = time.monotonic() + ANSWER_TIMEOUT
             while not t.ready(i, stamp) and time.monotonic() < deadline:
