@@ -228,10 +228,13 @@ class ArmExecutor(LoadshareNode):
     def _optimum(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The robot's optimal (force, torque, the point the torque is about) for the selected
         grasp: its row of ``ranking`` (the ranking of ranked_grasps: same header, same pose), or
-        robot_wrench when grasp #0 is selected. None (and a diagnostic) when neither has it."""
+        robot_wrench when grasp #0 is selected. None when the ranking of ranked_grasps is yet to
+        come, None and a diagnostic when neither has it."""
         ranked, ranking = self._inputs["ranked_grasps"], self._inputs.get("ranking")
         i = self._plan.index
         position = point_to_array(ranked.poses[i].position)
+        if ranking is not None and ranking.header != ranked.header and i != 0:
+            return None  # the two topics of one ranking arrive apart: the other one is on its way
         if ranking is not None and ranking.header == ranked.header:
             try:
                 table = cloud_to_array(ranking, WRENCH_FIELDS).reshape(-1)

@@ -41,10 +41,10 @@ FAR = C[:3, :3] @ [2.0, 0.0, 0.2] + C[:3, 3]
 QUAT = matrix_to_quat(C[:3, :3] @ DOWN)
 
 
-def header(frame: str = FRAME):
+def header(frame: str = FRAME, sec: int = 11):
     msg = PoseStamped()
     msg.header.frame_id = frame
-    msg.header.stamp.sec = 11
+    msg.header.stamp.sec = sec
     return msg.header
 
 
@@ -83,12 +83,13 @@ class Harness:
         self.ranked.publish(pose_array_from_arrays(header(frame), positions,
                                                    np.tile(QUAT, (len(positions), 1))))
 
-    def send_ranking(self, positions, wrenches):
-        """qp_postplanner's table of the grasps ``send_grasps`` sent: (N, 6) optimal wrenches."""
+    def send_ranking(self, positions, wrenches, sec: int = 11):
+        """qp_postplanner's table of the grasps ``send_grasps`` sent (another ranking's with
+        another ``sec``): (N, 6) optimal wrenches."""
         positions = np.asarray(positions, dtype=float).reshape(-1, 3)
         n = len(positions)
         table = np.column_stack([positions, np.tile(QUAT, (n, 1)), np.ones((n, 4)), wrenches, np.arange(n)])
-        self.ranking.publish(cloud_from_buffer(header(), table_buffer(RANKING_FIELDS, table)))
+        self.ranking.publish(cloud_from_buffer(header(sec=sec), table_buffer(RANKING_FIELDS, table)))
 
     def wait_error(self, text: str, timeout=30.0) -> DiagnosticStatus:
         def found():
@@ -150,8 +151,15 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     values = {kv.key: kv.value for kv in status.values}
     assert values["selected_index"] == "1" and values["rejected.unreachable"] == "1"
     assert values["start"] == "home parameter"
-    # the expected wrench is grasp #1's own optimum (its row of the ranking), in its frame
+    # the next ranking's table, come before its ranked_grasps: no wrench yet, and no error
     own = np.array([0.0, 0.0, 4.9, 0.0, 0.3, 0.0])
+    errors = len([s for s in h.diag if s.level == DiagnosticStatus.ERROR])
+    h.send_ranking([FAR, TOP], [np.r_[force, torque], own], sec=12)
+    spin_until(h.node, lambda: False, 1.5)
+    assert not h.expected
+    assert len([s for s in h.diag if s.level == DiagnosticStatus.ERROR]) == errors, \
+        [s.message for s in h.diag]
+    # the expected wrench is grasp #1's own optimum (its row of the ranking), in its frame
     h.send_ranking([FAR, TOP], [np.r_[force, torque], own])
     assert spin_until(h.node, lambda: h.expected, 30), [s.message for s in h.diag]
     w = h.expected[-1]
