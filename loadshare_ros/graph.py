@@ -34,6 +34,7 @@ import numpy as np
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, NodeEntry, prefix, share_dir
 
 SETTLE = 1.5  # [s] without a new output after the recording ended: the graph has decided
+RESPAWN_GRACE = 20.0  # [s] for a respawned node to take its latched inputs and work again
 # [frames] a node may fall behind in a replay: 8 VGA clouds are 39 MB of the 64 MB shared-memory
 # segment of config/fastdds_shm.xml
 REPLAY_DEPTH = 8
@@ -251,8 +252,10 @@ def wait_for_decision(observer, procs: Processes, player: subprocess.Popen | Non
     if done and player is not None:
         while player.poll() is None and not stop() and time.monotonic() - start < timeout:
             time.sleep(0.1)
-        # a respawned node is back once it reports again: its outputs belong to the decision
-        observer.wait_for_reports(procs.respawned_at, timeout=timeout - (time.monotonic() - start), stop=stop)
+        # a respawned node is back once it works again: its outputs belong to the decision (one
+        # whose inputs never come waits RESPAWN_GRACE at most)
+        left = timeout - (time.monotonic() - start)
+        observer.wait_for_reports(procs.respawned_at, timeout=min(RESPAWN_GRACE, left), stop=stop)
         left = timeout - (time.monotonic() - start)
         observer.wait_until_quiet(SETTLE, timeout=max(SETTLE, left), stop=stop)
     time.sleep(0.5)  # latched outputs matched later than the decision still arrive

@@ -94,12 +94,15 @@ class Observer(Node):
         return False
 
     def wait_for_reports(self, since: dict[str, float], timeout: float, stop: Callable[[], bool]) -> bool:
-        """Wait until every node of ``since`` (name -> time.monotonic()) has published a
-        diagnostic after its time (or ``stop()``)."""
+        """Wait until every node of ``since`` (name -> time.monotonic()) has published, after its
+        time, a diagnostic that is not "waiting for" an input (or ``stop()``): a respawned node's
+        first reports come before discovery has matched it to the latched inputs it needs."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not stop():
             with self._lock:
-                if all(self._reported_at.get(name, 0.0) > t for name, t in since.items()):
+                if all(self._reported_at.get(name, 0.0) > t
+                       and not self.diagnostics[name][1].startswith("waiting for")
+                       for name, t in since.items()):
                     return True
             time.sleep(0.05)
         return False
