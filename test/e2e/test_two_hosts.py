@@ -66,7 +66,9 @@ def test_the_planner_host_decides_what_one_host_decides_and_no_raw_cloud_crosses
     np.testing.assert_allclose(split["ranked_costs"], one["ranked_costs"], rtol=1e-9)
     np.testing.assert_allclose(split["selected_grasp"][0], one["selected_grasp"][0], atol=1e-6)
     np.testing.assert_allclose(split["selected_grasp"][1], one["selected_grasp"][1], atol=1e-6)
-    np.testing.assert_allclose(split["joint_trajectory"][2], one["joint_trajectory"][2], atol=1e-6)
+    # IK stops once within its tolerance (1 mm), so grasps equal to 1e-6 give joints that may
+    # differ by an iteration's step: 0.1 mrad is the same motion
+    np.testing.assert_allclose(split["joint_trajectory"][2], one["joint_trajectory"][2], atol=1e-4)
     # every target crossed: the detector on the planner host took each one cloud_filter made
     cloud_filter, detector = (split["diagnostics"][n][2] for n in ("cloud_filter", "human_grasp_detector"))
     assert int(detector["count.clouds"]) == int(cloud_filter["count.targets"]) > 0
