@@ -228,20 +228,18 @@ class ArmExecutor(LoadshareNode):
     def _optimum(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The robot's optimal (force, torque, the point the torque is about) for the selected
         grasp: its row of ``ranking`` (the ranking of ranked_grasps: same header, same pose), or
-        robot_wrench when grasp #0 is selected. None when the ranking of ranked_grasps is yet to
-        come, None and a diagnostic when neither has it."""
+        robot_wrench when grasp #0 is selected. None while the ranking of ranked_grasps is yet to
+        come, None and a diagnostic when there is no ranking at all."""
         ranked, ranking = self._inputs["ranked_grasps"], self._inputs.get("ranking")
         i = self._plan.index
         position = point_to_array(ranked.poses[i].position)
-        if ranking is not None and ranking.header != ranked.header and i != 0:
-            return None  # the two topics of one ranking arrive apart: the other one is on its way
-        if ranking is not None and ranking.header == ranked.header:
+        if ranking is not None:
             try:
                 table = cloud_to_array(ranking, WRENCH_FIELDS).reshape(-1)
             except CloudLayoutError as exc:  # a layout that does not describe its data
                 self.diagnostics.report(ERROR, f"ranking: {exc}")
                 return None
-            if len(table) == len(ranked.poses):
+            if ranking.header == ranked.header and len(table) == len(ranked.poses):
                 row = np.array([table[name][i] for name in WRENCH_FIELDS], dtype=float)
                 if np.allclose(row[:3], position, atol=1e-6):
                     return row[3:6], row[6:9], row[:3]
@@ -252,9 +250,13 @@ class ArmExecutor(LoadshareNode):
                                         f"ranked_grasps in '{ranked.header.frame_id}'")
                 return None
             return point_to_array(wrench.wrench.force), point_to_array(wrench.wrench.torque), position
-        if ranking is not None or wrench is not None:
-            self.diagnostics.report(ERROR, f"no optimal wrench for the selected grasp #{i}: ranking "
-                                    "does not match ranked_grasps, and robot_wrench is grasp #0's")
+        if ranking is not None:
+            # one ranking's table and poses come from two writers, apart (a replan for a new human
+            # grasp keeps the candidates' header): the other one is on its way
+            self.diagnostics.count("wrench_waits_for_ranking")
+        elif wrench is not None:
+            self.diagnostics.report(ERROR, f"no optimal wrench for the selected grasp #{i}: no "
+                                    "ranking, and robot_wrench is grasp #0's")
         return None
 
     def _publish_wrench(self) -> None:

@@ -151,10 +151,12 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     values = {kv.key: kv.value for kv in status.values}
     assert values["selected_index"] == "1" and values["rejected.unreachable"] == "1"
     assert values["start"] == "home parameter"
-    # the next ranking's table, come before its ranked_grasps: no wrench yet, and no error
+    # the next rankings' tables, come before their ranked_grasps (another cloud's; a replan of
+    # the same candidates, same header): no wrench yet, and no error
     own = np.array([0.0, 0.0, 4.9, 0.0, 0.3, 0.0])
     errors = len([s for s in h.diag if s.level == DiagnosticStatus.ERROR])
     h.send_ranking([FAR, TOP], [np.r_[force, torque], own], sec=12)
+    h.send_ranking([TOP, FAR], [own, np.r_[force, torque]])
     spin_until(h.node, lambda: False, 1.5)
     assert not h.expected
     assert len([s for s in h.diag if s.level == DiagnosticStatus.ERROR]) == errors, \
