@@ -610,7 +610,7 @@ class ParamFuzz:
         spec = list(self.specs.values())[int(rng.integers(len(self.specs)))]
         default = spec.default
         if kind == "undeclared":
-            name = str(fuzz._choice(rng, ("no_such_parameter", "", "crop", spec.name + ".x",
+            name = str(fuzz.choice(rng, ("no_such_parameter", "", "crop", spec.name + ".x",
                                           spec.name.upper())))
             return kind, name, ros_value(1.0), 1.0
         if kind == "unknown_type":
@@ -626,7 +626,7 @@ class ParamFuzz:
         if kind == "out_of_range" and spec.low is not None and not isinstance(default, (bool, str)):
             value = self._out_of_range(spec, value, rng)
         elif kind in ("nan", "inf") and isinstance(default, (float, tuple)):
-            bad = np.nan if kind == "nan" else float(fuzz._choice(rng, (np.inf, -np.inf)))
+            bad = np.nan if kind == "nan" else float(fuzz.choice(rng, (np.inf, -np.inf)))
             if isinstance(default, tuple):
                 values = list(value)
                 values[int(rng.integers(len(values)))] = bad
@@ -634,7 +634,7 @@ class ParamFuzz:
             else:
                 value = bad
         elif kind == "bad_choice" and isinstance(default, str):
-            value = str(fuzz._choice(rng, ("", "dance", spec.default.upper(), spec.default + " ")))
+            value = str(fuzz.choice(rng, ("", "dance", spec.default.upper(), spec.default + " ")))
         elif kind == "wrong_length" and isinstance(default, tuple):
             n = len(default)
             value = tuple(value[:int(rng.integers(0, n))]) if rng.random() < 0.5 else (*value, 0.5)
@@ -649,8 +649,8 @@ class ParamFuzz:
         if isinstance(default, bool):
             return bool(rng.random() < 0.5)
         if isinstance(default, str):
-            return str(fuzz._choice(rng, spec.choices)) if spec.choices else \
-                str(fuzz._choice(rng, ("", "panda_link0", "fuzz_frame")))
+            return str(fuzz.choice(rng, spec.choices)) if spec.choices else \
+                str(fuzz.choice(rng, ("", "panda_link0", "fuzz_frame")))
         if isinstance(default, tuple):
             noise = rng.normal(scale=0.05, size=len(default)) * (np.abs(default) + 0.1)
             values = np.asarray(default, float) + noise
