@@ -14,10 +14,12 @@ from conftest import ROOT
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
 from loadshare_ros.sim.offline import judge_snapshot
 
-# A stool, a bench and a box with per-frame noise, decided by the offline chain too. Not every
-# scene the offline chain decides is decided live: on table 503 the live graph latched other
-# frames, whose candidates all failed the executor (see docs/benchmarks.md, the population benchmark).
-SEEDS = (507, 508, 515)
+# A stool, a bench and a box with per-frame noise, whose top-ranked grasp the executor takes in
+# the offline chain. Not every scene the offline chain decides is decided live: the live graph
+# latches other frames, so other candidates. On table 503 all of them failed the executor; on
+# stool 507 (offline: rank 2, 1.007 x the best) the live runs selected ranks 2-27, 1.005-1.106 x
+# the best, as the top ones' approaches failed (docs/benchmarks.md, the population benchmark).
+SEEDS = (519, 508, 515)
 
 
 def run_live(seed: int, folder) -> tuple[dict, dict, str]:
