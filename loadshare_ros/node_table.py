@@ -15,13 +15,13 @@ class NodeEntry(NamedTuple):
         config: "module:Class" of the core config dataclass its parameters come from.
         reads_camera: True for the node that subscribes the camera topic (remapped by the
             launch file's ``camera_topic`` argument).
-        idle: True to run it under Linux's SCHED_IDLE policy (``chrt --idle 0``, allowed
-            without privileges): it gets a core only when no ordinary process of its session
-            wants it. The planners work once per grasp and the perception nodes on every frame:
-            on a machine with fewer cores than busy nodes, the planners wait so that cloud_filter
-            keeps the camera's rate. Linux schedules each session as a group (autogroup) and a
-            policy ranks only the processes within one: the graph's nodes share its session
-            (``graph.Processes``).
+        idle: True to run it under Linux's SCHED_IDLE policy once it has started (``IDLE_ENV``
+            in its environment; allowed without privileges): it gets a core only when no
+            ordinary process of its session wants it. The planners work once per grasp and the
+            perception nodes on every frame: on a machine with fewer cores than busy nodes, the
+            planners wait so that cloud_filter keeps the camera's rate. Linux schedules each
+            session as a group (autogroup) and a policy ranks only the processes within one:
+            the graph's nodes share its session (``graph.Processes``).
         keeps_state: True for the node with a ``state_file`` parameter: what it latched
             survives a respawn (``human_grasp_detector``).
     """
@@ -37,6 +37,8 @@ class NodeEntry(NamedTuple):
 # worker threads spin, taking the cores the other nodes need (bench_graph: 0 of 900 frames
 # dropped at 30 Hz with this, 6 of 1,800 without)
 NODE_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+# Set to 1, the node puts itself under SCHED_IDLE once built (``nodes.common.idle_once_started``)
+IDLE_ENV = "LOADSHARE_SCHED_IDLE"
 
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("cloud_filter", "loadshare_ros.core.target:CloudFilterConfig", reads_camera=True),
@@ -65,9 +67,9 @@ NAMESPACE = "/loadshare"  # docs/interface.md: every node starts here unless -r 
 
 def prefix(entry: NodeEntry) -> list[str]:
     """The command the node's command line runs under (a launch file's ``prefix``): ``env`` with
-    ``NODE_ENV``, then ``chrt --idle 0`` for an idle node."""
-    idle = ["chrt", "--idle", "0"] if entry.idle else []
-    return ["env", *(f"{k}={v}" for k, v in NODE_ENV.items()), *idle]
+    ``NODE_ENV``, and ``IDLE_ENV=1`` for an idle node."""
+    idle = {IDLE_ENV: "1"} if entry.idle else {}
+    return ["env", *(f"{k}={v}" for k, v in {**NODE_ENV, **idle}.items())]
 
 
 def launch_nodes() -> list[dict]:

@@ -3,6 +3,7 @@ diagnostics and the main entry point."""
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 from collections.abc import Callable
@@ -20,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from loadshare_ros.core.params import param_specs
-from loadshare_ros.node_table import NAMESPACE
+from loadshare_ros.node_table import IDLE_ENV, NAMESPACE
 
 # Sensor data: best effort, the newest two frames. A frame that comes while one is processed
 # waits, so a node that keeps up on average loses none to a moment without a core (another
@@ -226,6 +227,16 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+def idle_once_started() -> None:
+    """With ``IDLE_ENV`` set, put the thread that runs the callbacks under SCHED_IDLE (allowed
+    without privileges). Once the node is built: a node started idle waits for a free core
+    through its imports and discovery, seconds long while the perception nodes keep the cores
+    busy (a respawn mid-lift). That thread only: the middleware's threads stay ordinary, so that
+    a late subscriber gets this node's latched outputs without waiting for a free core."""
+    if os.environ.get(IDLE_ENV) == "1":
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """The Jazzy main: init, spin until Ctrl-C or shutdown, always clean up.
 
@@ -241,6 +252,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
             # the config dataclass, or rclpy's range check, rejected the start-up parameters
             print(f"[FATAL] invalid parameters: {exc}", file=sys.stderr)
             return 1
+        idle_once_started()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -74,7 +74,7 @@ def test_launch_file_starts_the_node_table(monkeypatch):
     # and every node with single-threaded numpy
     env = "env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1"
     prefixes = {n["executable"]: n["prefix"] for n in launch_nodes()}
-    idle = f"{env} chrt --idle 0"
+    idle = f"{env} LOADSHARE_SCHED_IDLE=1"
     assert prefixes == {"cloud_filter": env, "human_grasp_detector": env, "ega_preplanner": idle,
                         "qp_postplanner": idle, "arm_executor": idle}
     for entry in NODES:
@@ -135,8 +135,15 @@ def test_graph_timeout_stops_every_node():
     # (a process exec'ing from its prefix to python shows an empty command line for a moment)
     assert spin_until_true(lambda: all(p.cmdline()[:1] == [sys.executable] for p in kids), timeout=10)
     module = {p.cmdline()[p.cmdline().index("-m") + 1]: p.pid for p in kids}
-    policy = {name.rsplit(".", 1)[1]: os.sched_getscheduler(pid) for name, pid in module.items()}
-    assert policy == {n.executable: os.SCHED_IDLE if n.idle else os.SCHED_OTHER for n in NODES}
+    # (the thread that runs the callbacks, once the node is built: a respawned planner starts at
+    # the ordinary policy, and the middleware's threads stay there)
+    def policies() -> dict[str, tuple[int, set[int]]]:
+        return {name.rsplit(".", 1)[1]: (os.sched_getscheduler(pid),
+                                         {os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task")
+                                          if int(t) != pid})
+                for name, pid in module.items()}
+    want = {n.executable: (os.SCHED_IDLE if n.idle else os.SCHED_OTHER, {os.SCHED_OTHER}) for n in NODES}
+    assert spin_until_true(lambda: policies() == want, timeout=20), policies()
     assert {os.getsid(p.pid) for p in kids} == {os.getsid(graph.pid)}
     assert all(os.getpgid(p.pid) == p.pid for p in kids)  # each its own group, stopped as one
     out, _ = graph.communicate(timeout=60)
