@@ -138,9 +138,9 @@ def test_graph_timeout_stops_every_node():
     # (the thread that runs the callbacks, once the node is built: a respawned planner starts at
     # the ordinary policy, and the middleware's threads stay there)
     def policies() -> dict[str, tuple[int, set[int]]]:
-        return {name.rsplit(".", 1)[1]: (os.sched_getscheduler(pid),
-                                         {os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task")
-                                          if int(t) != pid})
+        def threads(pid: int) -> set[int]:
+            return {os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task") if int(t) != pid}
+        return {name.rsplit(".", 1)[1]: (os.sched_getscheduler(pid), threads(pid))
                 for name, pid in module.items()}
     want = {n.executable: (os.SCHED_IDLE if n.idle else os.SCHED_OTHER, {os.SCHED_OTHER}) for n in NODES}
     assert spin_until_true(lambda: policies() == want, timeout=20), policies()
