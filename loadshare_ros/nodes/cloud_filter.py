@@ -21,6 +21,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from loadshare_ros.core.errors import LoadshareError
@@ -39,12 +40,10 @@ from loadshare_ros.nodes.common import (
     run,
 )
 from loadshare_ros.nodes.conversions import (
-    RawCloud,
-    cloud_from_cdr,
     cloud_from_points,
-    cloud_to_xyz,
     pose_from_arrays,
     stamp_ns,
+    xyz_from_cdr,
 )
 from loadshare_ros.nodes.static_transforms import StaticTransforms, waiting_message
 
@@ -55,7 +54,7 @@ class CloudFilter(LoadshareNode):
         self._pub_target = self.create_publisher(PointCloud2, "target_cloud", SENSOR_QOS,
                                                  qos_overriding_options=SENSOR_OVERRIDES)
         self._pub_plane = self.create_publisher(PoseStamped, "support_plane", LATCHED_QOS)
-        # raw: the serialized bytes, read without copying the points (conversions.cloud_from_cdr)
+        # raw: the serialized bytes, read without copying the points (conversions.xyz_from_cdr)
         self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS, raw=True,
                                  qos_overriding_options=SENSOR_OVERRIDES)
         self.create_service(Trigger, "~/reset", self._reset)
@@ -73,23 +72,20 @@ class CloudFilter(LoadshareNode):
     def _on_cloud(self, data: bytes) -> None:
         self.diagnostics.count("clouds")
         start = time.perf_counter()
-        msg = None
         try:
-            msg = cloud_from_cdr(data)
-            self._check_sequence(msg)
-            xyz = cloud_to_xyz(msg)
+            header, xyz = xyz_from_cdr(data)
         except CloudLayoutError as exc:
             self.diagnostics.count("bad_layout")
-            self.diagnostics.report(ERROR, f"unreadable cloud ({type(exc).__name__}): {exc}",
-                                    frame_id=msg.header.frame_id if msg is not None else "")
+            self.diagnostics.report(ERROR, f"unreadable cloud ({type(exc).__name__}): {exc}")
             return
+        self._check_sequence(header)
         convert_ms = 1000.0 * (time.perf_counter() - start)
         config = self.config
         if config.crop_frame == "base":
-            config = self._transforms.base_config(config, msg.header.frame_id)
+            config = self._transforms.base_config(config, header.frame_id)
             if config is None:
                 self.diagnostics.count("no_transform")
-                self.diagnostics.report(WARN, waiting_message(self.config, msg.header.frame_id))
+                self.diagnostics.report(WARN, waiting_message(self.config, header.frame_id))
                 return
         try:
             target = extract_target(xyz, config)
@@ -100,15 +96,15 @@ class CloudFilter(LoadshareNode):
             return
         except LoadshareError as exc:  # a cloud the chain cannot handle: reported, the node goes on
             self.diagnostics.count("chain_errors")
-            self.diagnostics.report(ERROR, f"filter chain failed: {exc}", frame_id=msg.header.frame_id)
+            self.diagnostics.report(ERROR, f"filter chain failed: {exc}", frame_id=header.frame_id)
             return
         start = time.perf_counter()
-        plane = PoseStamped(header=msg.header)
+        plane = PoseStamped(header=header)
         rotation = frame_from_z(target.plane[:3], x_hint=(1.0, 0.0, 0.0))
         plane.pose = pose_from_arrays(target.foot, matrix_to_quat(rotation))
         # the plane first: the detector then pairs each target with its own frame's plane
         self._pub_plane.publish(plane)
-        self._pub_target.publish(cloud_from_points(msg.header, target.points))
+        self._pub_target.publish(cloud_from_points(header, target.points))
         publish_ms = 1000.0 * (time.perf_counter() - start)
         self.diagnostics.count("targets")
         self.diagnostics.report(
@@ -117,8 +113,8 @@ class CloudFilter(LoadshareNode):
             normal=" ".join(f"{v:.4f}" for v in target.plane[:3]), plane_offset=float(target.plane[3]),
             **{"ms.convert": convert_ms, "ms.publish": publish_ms}, **_flat(target.counts, target.timings))
 
-    def _check_sequence(self, msg: RawCloud) -> None:
-        frame, stamp = msg.header.frame_id, stamp_ns(msg.header.stamp)
+    def _check_sequence(self, header: Header) -> None:
+        frame, stamp = header.frame_id, stamp_ns(header.stamp)
         if self._last_frame is not None and frame != self._last_frame:
             self.diagnostics.count("frame_changes")
             self.diagnostics.report(WARN, f"frame_id changed from {self._last_frame!r} to {frame!r}; "

@@ -205,6 +205,18 @@ def cloud_from_cdr(data: bytes) -> RawCloud:
                     bool(read("B", 1)))
 
 
+def xyz_from_cdr(data: bytes) -> tuple[Header, np.ndarray]:
+    """The header and (height, width, 3) float32 coordinates [m] of a serialized PointCloud2,
+    without copying the points: a ``raw=True`` subscription's one call in.
+
+    Raises:
+        CloudLayoutError: not a whole CDR PointCloud2 (``SerializedCloudError``), or a layout
+            that does not describe its data.
+    """
+    msg = cloud_from_cdr(data)
+    return msg.header, cloud_to_xyz(msg)
+
+
 def cloud_to_xyz(msg: PointCloud2 | RawCloud) -> np.ndarray:
     """(height, width, 3) float32 coordinates [m] of a PointCloud2 (zero-copy where possible).
 

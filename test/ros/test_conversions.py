@@ -11,13 +11,14 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from loadshare_ros.core.pointcloud import FLOAT32, FLOAT64, UINT8, CloudBuffer, Field, xyz_buffer, xyz_view
+from loadshare_ros.core.pointcloud import FLOAT32, FLOAT64, UINT8, CloudBuffer, Field, xyz_buffer
 from loadshare_ros.nodes.conversions import (
     SerializedCloudError,
     cloud_from_buffer,
     cloud_from_cdr,
     cloud_to_array,
     cloud_to_xyz,
+    xyz_from_cdr,
 )
 
 RNG = np.random.default_rng(3)
@@ -64,11 +65,12 @@ def test_cloud_from_cdr_equals_rclpy_deserialization(layout, frame):
             assert ours[name].tobytes() == theirs[name].tobytes(), name
 
 
-def test_cloud_from_cdr_shares_the_bytes():
+def test_xyz_from_cdr_shares_the_bytes():
+    """cloud_filter's one call in: the header and the points, viewed in the serialized bytes."""
     points = RNG.normal(size=(480, 640, 3)).astype(np.float32)
     serialized = serialize_message(cloud_from_buffer(Header(frame_id="f"), xyz_buffer(points)))
-    raw = cloud_from_cdr(serialized)
-    view = xyz_view(cloud_to_array(raw))
+    header, view = xyz_from_cdr(serialized)
+    assert header.frame_id == "f"
     np.testing.assert_array_equal(view, points)
     assert np.shares_memory(np.frombuffer(serialized, np.uint8), view)  # no copy of the points
 
