@@ -10,7 +10,11 @@ did not, and no process outlives the graph. Baseline: the same scenes without a 
 one row per fault (passed, time until the faulty part's next output, its median and worst), the
 failures and the ratio of faulty runs decided within the bounds to the baseline's.
 
-    python bench/bench_faults.py [--seeds 507 508 515] [--faults kill:arm_executor ...]
+The scenes are test_live_population.py's: ones the live graph decides without a fault every time
+(stool 507, decided at 1.005-1.106 x the best without one, would count the fault for its own
+spread).
+
+    python bench/bench_faults.py [--seeds 519 508 515] [--faults kill:arm_executor ...]
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ def verdict(run: faults.FaultRun, truth: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[507, 508, 515],
+    parser.add_argument("--seeds", type=int, nargs="+", default=[519, 508, 515],
                         help="population scenes (bench_population.py seeds)")
     parser.add_argument("--faults", nargs="+", default=list(faults.FAULTS), help="faults to inject")
     args = parser.parse_args(argv)
