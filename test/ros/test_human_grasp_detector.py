@@ -207,6 +207,20 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     import signal
     import time
 
+    def endpoints() -> set[bytes]:
+        infos = (*ros_node.get_subscriptions_info_by_topic("/loadshare/target_cloud"),
+                 *ros_node.get_publishers_info_by_topic("/diagnostics"))
+        return {bytes(e.endpoint_gid) for e in infos}
+
+    def restart() -> object:
+        """Start the node again, and wait until its own cloud subscription and diagnostics
+        publisher are discovered: the killed node's stay discovered for a while, and a warning
+        the node gives once is lost before (a loaded machine took over 10 s)."""
+        before = endpoints()
+        proc = start_node("human_grasp_detector", *arg)
+        assert spin_until(ros_node, lambda: len(endpoints() - before) >= 2, 60)
+        return proc
+
     def kill(proc) -> None:
         os.kill(proc.proc.pid, signal.SIGKILL)
         proc.proc.wait(10)
@@ -225,8 +239,7 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     for topic in h.received.values():
         topic.clear()
 
-    proc = start_node("human_grasp_detector", *arg)
-    assert spin_until(ros_node, lambda: h.cloud_pub.get_subscription_count() > 0, 30)
+    proc = restart()
     h.send(cloud_from_points(h.header(), box_cloud(rng, hand=True)),
            wait_for=h.expect(DiagnosticStatus.OK, "resumed the latched object"))
     assert spin_until(ros_node, lambda: h.received["object_cog"] and h.received["human_grasp"], 10)
@@ -252,7 +265,6 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     # another object in view: not resumed either
     latch(h, rng)
     kill(proc)
-    start_node("human_grasp_detector", *arg)
-    assert spin_until(ros_node, lambda: h.cloud_pub.get_subscription_count() > 0, 30)
+    restart()
     elsewhere = cloud_from_points(h.header(), box_cloud(rng) + np.float32(0.5))
     h.send(elsewhere, wait_for=h.expect(DiagnosticStatus.WARN, "state_file not resumed"))
