@@ -17,7 +17,7 @@ table top's or a seat's 2-3 cm edge, two or three rows of voxels that RANSAC can
 are read from the points just behind each border (``core.edge_faces``): their thickness is what
 the hand closes across.
 
-The hand is a Barrett-style model of boxes in the grasp frame (`hand_boxes`): a palm behind the
+The hand is a Barrett-style model of boxes in the grasp frame (`hand_sweep.hand_boxes`): a palm behind the
 contact and three fingers (two on +y, one on -y) opened to the face's width plus the clearance
 on each side (doubled, up to ``gripper.max_clearance``, where that collides), reaching
 ``gripper.finger_depth`` behind the face. Each box is swept along z from
@@ -38,17 +38,13 @@ from loadshare_ros.core.cog import CogError, mirror_completed
 from loadshare_ros.core.edge_faces import edge_faces, same_place
 from loadshare_ros.core.errors import ConfigError, LoadshareError
 from loadshare_ros.core.faces import FACE_REJECTIONS, Face, FaceError, FaceFit, as_rows, fit_faces
-from loadshare_ros.core.frames import cross, matrix_to_quat
+from loadshare_ros.core.frames import matrix_to_quat
+from loadshare_ros.core.hand_sweep import CANDIDATE_REJECTIONS, side_candidates
 from loadshare_ros.core.params import check_ranges, param
 from loadshare_ros.core.pointcloud import measured_mask
 
-# Rejection reasons of a (face, closing side) pair, then of single candidates.
+# Rejection reasons of a (face, closing side) pair (those of single candidates: hand_sweep).
 SIDE_REJECTIONS = ("too_wide", "too_narrow", "no_depth")
-CANDIDATE_REJECTIONS = ("support_collision", "human_collision", "object_collision")
-
-# (8, 3) the corners of a box as indices (0: min, 1: max) per axis.
-_CORNERS = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
-
 
 class GraspError(LoadshareError):
     """Inputs the pre-planner cannot plan on (no usable cloud, a bad support plane).
@@ -155,30 +151,6 @@ class GraspPlan:
         return len(self.positions)
 
 
-def hand_boxes(config: PrePlannerConfig, opening: float, swept: float = 0.0) -> np.ndarray:
-    """The hand's boxes in the grasp frame when opened to ``opening``.
-
-    Args:
-        opening: distance between the opposed fingers' inner faces [m].
-        swept: extend every box this far back along -z (the approach sweep) [m].
-    Returns:
-        (4, 2, 3) boxes (min, max corners): palm, the two fingers on +y, the finger on -y [m].
-    """
-    c = config
-    half_palm = c.gripper_palm_width / 2
-    inner = opening / 2
-    outer = inner + c.gripper_finger_thickness
-    hw, sx = c.gripper_finger_width / 2, c.gripper_finger_spread / 2
-    z0 = -c.gripper_palm_depth - swept
-    zf = c.gripper_finger_depth
-    return np.array([
-        [[-half_palm, -half_palm, z0], [half_palm, half_palm, 0.0]],
-        [[-sx - hw, inner, z0], [-sx + hw, outer, zf]],
-        [[sx - hw, inner, z0], [sx + hw, outer, zf]],
-        [[-hw, -outer, z0], [hw, -inner, zf]],
-    ])
-
-
 def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | None,
                 config: PrePlannerConfig, human: np.ndarray | None = None,
                 viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> GraspPlan:
@@ -237,7 +209,7 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
             if side is not None:
                 rejected_sides[side] += 1
                 continue
-            rot, positions, opening, first = _side_candidates(face, j, obstacles, s_point, s_normal,
+            rot, positions, opening, first = side_candidates(face, j, obstacles, s_point, s_normal,
                                                               human, c, margin)
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
                 rejected_cands[name] += int(np.count_nonzero((first == k) & (opening == 0)))
@@ -320,55 +292,6 @@ def _side_rejection(width: float, length: float, depth: float, config: PrePlanne
     return None
 
 
-def _side_candidates(face: Face, j: int, obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
-                     human: np.ndarray | None, config: PrePlannerConfig,
-                     margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The candidates closing across ``face.axes[j]``, spread along the other side.
-
-    Args:
-        obstacles: (3, M) the points the swept hand can reach, in the face frame (rows along
-            axes[0], axes[1], normal) [m].
-        margin: the hand's boxes grow by this much against the obstacles [m].
-    Returns:
-        rot: (3, 3) the candidates' common rotation; positions: (K, 3) [m]; opening: (K,) the
-        narrowest free opening of each, 0 where none is [m]; first: (K,) the reasons
-        (``_collisions``) of the first opening tried.
-    """
-    c = config
-    width, length = face.lengths[j], face.lengths[1 - j]
-    y = face.axes[j]
-    z = -face.normal
-    rot = np.column_stack([cross(y, z), y, z])
-    n = int(np.floor((length - c.gripper_finger_width) / c.candidate_spacing + 1e-9)) + 1
-    offsets = (np.arange(n) - (n - 1) / 2) * c.candidate_spacing
-    positions = face.centre + offsets[:, None] * rot[:, 0]
-    to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
-    local_obstacles = (to_face @ rot).T @ obstacles
-    # The narrowest opening that is free: the fingers open wider where the faces they close on
-    # are noisier than the clearance (a crate's wall seen from 2 m).
-    opening, pending, first = np.zeros(n), np.arange(n), None
-    for clearance in _clearances(c, width):  # each wider one for the candidates still hit
-        reason = _collisions(rot, face.centre, offsets[pending], width + 2 * clearance,
-                             local_obstacles, s_point, s_normal, human, c, margin)
-        first = reason if first is None else first  # the rejections counted are the first's
-        opening[pending[reason == 0]] = width + 2 * clearance
-        pending = pending[reason != 0]
-        if not len(pending):
-            break
-    assert first is not None  # _clearances gives at least gripper.clearance
-    return rot, positions, opening, first
-
-
-def _clearances(config: PrePlannerConfig, width: float) -> list[float]:
-    """The clearances tried around a face of ``width``: ``gripper.clearance``, then doubled up to
-    ``gripper.max_clearance`` while the opening fits ``gripper.max_opening``."""
-    c = config
-    out = [c.gripper_clearance]
-    while 0 < 2 * out[-1] <= c.gripper_max_clearance + 1e-12 and width + 4 * out[-1] <= c.gripper_max_opening:
-        out.append(2 * out[-1])
-    return out
-
-
 def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndarray,
                   s_normal: np.ndarray) -> float:
     """How far the object reaches behind a face [m]: the deepest point over its footprint, and
@@ -383,56 +306,3 @@ def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndar
     if np.dot(face.normal, s_normal) > np.cos(np.radians(30.0)):
         depth = max(depth, float(np.dot(face.centre - s_point, s_normal)))
     return depth
-
-
-def _collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, opening: float,
-                obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
-                human: np.ndarray | None, config: PrePlannerConfig, margin: float) -> np.ndarray:
-    """First failing check of each candidate of one face and closing side (0 = none).
-
-    The candidates differ only by their offset along x, so the obstacles are expressed once in
-    the frame at the face's centre and each box test becomes an interval test along x: sorted
-    x coordinates and two binary searches per box and candidate.
-
-    Args:
-        rot: (3, 3) the candidates' common rotation (columns x, y, z).
-        centre: (3,) the face's centre; candidate k sits at centre + offsets[k] * x [m].
-        offsets: (K,) candidate offsets along x [m].
-        opening: the hand's opening (``hand_boxes``) [m].
-        obstacles: (3, M) object points outside the grasped face's region, in the frame of
-            ``rot`` at ``centre`` (rows x, y, z) [m].
-        margin: the boxes grow by this much against the obstacle points [m].
-    Returns:
-        (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``.
-    """
-    boxes = hand_boxes(config, opening, swept=config.approach_clearance)
-    # Palm contact: points of the adjacent faces within the face band's thickness of the face
-    # plane are its edge's noise, not obstacles.
-    boxes[0, 1, 2] = -config.face_plane_distance
-    reason = np.zeros(len(offsets), dtype=int)
-    # Support: the lowest corner of every box (a box's height is linear in its corners).
-    local = boxes[:, _CORNERS, [0, 1, 2]]  # (B, 8, 3)
-    base = (centre - s_point) @ s_normal + local @ (rot.T @ s_normal)  # (B, 8)
-    low = base.min(axis=(0, 1)) + offsets * (rot[:, 0] @ s_normal)  # x-offset shifts every corner
-    reason[low < config.support_margin] = 1
-    if human is not None and config.human_radius > 0:
-        h = (np.asarray(human, dtype=float) - centre) @ rot  # the human grasp in the face frame
-        shift = np.zeros((len(offsets), 1, 3))
-        shift[:, 0, 0] = offsets
-        lo, hi = boxes[:, 0] + shift, boxes[:, 1] + shift  # (K, B, 3)
-        gap = np.linalg.norm(h - np.clip(h, lo, hi), axis=2).min(axis=1)
-        reason[(reason == 0) & (gap < config.human_radius)] = 2
-    if obstacles.shape[1]:
-        x, y, z = obstacles
-        # A cloud sampled every `margin` shows a surface up to that far short of its true end.
-        grown = boxes + np.array([[-margin], [margin]])[None]
-        grown[0, 1, 2] = boxes[0, 1, 2]
-        lo, hi = grown[:, 0], grown[:, 1]  # (B, 3)
-        # (B, M): the obstacles within each box's y and z extent, every box at once
-        inside = (y > lo[:, 1:2]) & (y < hi[:, 1:2]) & (z > lo[:, 2:3]) & (z < hi[:, 2:3])
-        hit = np.zeros(len(offsets), dtype=bool)
-        for box_lo, box_hi, box_inside in zip(lo[:, 0], hi[:, 0], inside):  # a loop over the hand's parts
-            xs = np.sort(x[box_inside])
-            hit |= np.searchsorted(xs, offsets + box_hi) > np.searchsorted(xs, offsets + box_lo, side="right")
-        reason[(reason == 0) & hit] = 3
-    return reason

@@ -10,7 +10,8 @@ import pytest
 from test_faces import sim_object, support
 
 from loadshare_ros.core.frames import quat_to_matrix
-from loadshare_ros.core.grasps import GraspError, PrePlannerConfig, hand_boxes, plan_grasps
+from loadshare_ros.core.grasps import GraspError, PrePlannerConfig, plan_grasps
+from loadshare_ros.core.hand_sweep import hand_boxes
 from loadshare_ros.sim.sequence import KINECT
 
 CONFIG = PrePlannerConfig()
@@ -215,7 +216,7 @@ def test_faces_larger_than_any_opening_give_no_candidates():
 def test_collision_check_equals_a_per_candidate_check():
     """The vectorised check (interval searches along x shared by all candidates of a side) gives
     the same first failing reason as testing every candidate's boxes against every point."""
-    from loadshare_ros.core.grasps import _collisions
+    from loadshare_ros.core.hand_sweep import collisions
 
     rng = np.random.default_rng(4)
     q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
@@ -233,7 +234,7 @@ def test_collision_check_equals_a_per_candidate_check():
     obstacles[0] = [offsets[9] + CONFIG.gripper_finger_width / 2 + margin / 2, -inner - 0.01, 0.0]
     obstacles[1] = [offsets[4], 0.0, -CONFIG.face_plane_distance + margin / 2]
     opening = width + 2 * CONFIG.gripper_clearance
-    reason = _collisions(rot, centre, offsets, opening, obstacles.T, s_point, s_normal, human, CONFIG, margin)
+    reason = collisions(rot, centre, offsets, opening, obstacles.T, s_point, s_normal, human, CONFIG, margin)
 
     boxes = hand_boxes(CONFIG, opening, swept=CONFIG.approach_clearance)
     boxes[0, 1, 2] = -CONFIG.face_plane_distance
