@@ -176,34 +176,18 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     _, first = np.unique(points, axis=0, return_index=True)
     points = points[np.sort(first)]
     c = config
-    try:
-        fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,
-                        c.face_max_planes, c.face_iterations, (s_point, s_normal), viewpoint)
-    except FaceError as exc:
-        raise GraspError(str(exc), exc.n_points) from exc
-    pts = as_rows(points)
-    if c.face_mirror_hidden:
-        # the hidden images come after the points, so that the faces' indices still hold
-        pts = np.hstack([pts, as_rows(_hidden_points(points, pts, s_point, s_normal))])
+    fit, pts = _fit(points, c, s_point, s_normal, viewpoint)
     rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
     rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
     faces = _planned_faces(fit, pts, c)
     # Against the cloud, the hand grows by the point spacing (at most half the clearance, so the
     # faces the fingers close on stay clear).
     margin = min(fit.spacing, c.gripper_clearance / 2)
-    reach_z = (-c.gripper_finger_depth - margin, c.gripper_palm_depth + c.approach_clearance + margin)
-    reach_xy = max(c.gripper_palm_width / 2, c.gripper_finger_spread / 2 + c.gripper_finger_width / 2,
-                   max(c.gripper_clearance, c.gripper_max_clearance) + c.gripper_finger_thickness) + margin
     out_pos, out_rot, out_face, out_open = [], [], [], []
     for fi, face in enumerate(faces):
         loc = face.local_rows(pts)  # once per face; non-finite points fail every comparison below
         depth = _depth_behind(face, loc, c.face_plane_distance, s_point, s_normal)
-        # Obstacles: the points outside the face's region that the swept hand can reach.
-        half = face.lengths / 2 + reach_xy
-        reach = ((loc[2] > reach_z[0]) & (loc[2] < reach_z[1])
-                 & (np.abs(loc[0]) < half[0]) & (np.abs(loc[1]) < half[1]))
-        reach[face.indices] = False
-        obstacles = loc.compress(reach, axis=1)
+        obstacles = _obstacles(face, loc, c, margin)
         for j in (0, 1):
             side = _side_rejection(face.lengths[j], face.lengths[1 - j], depth, c)
             if side is not None:
@@ -226,6 +210,37 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
                      np.concatenate(out_open) if out_open else np.zeros(0),
                      tuple(faces), {k: fit.rejected[k] for k in FACE_REJECTIONS}, rejected_sides,
                      rejected_cands)
+
+
+def _fit(points: np.ndarray, config: PrePlannerConfig, s_point: np.ndarray, s_normal: np.ndarray,
+         viewpoint: tuple[float, float, float]) -> tuple[FaceFit, np.ndarray]:
+    """The faces fitted to ``points`` (N, 3), and the points as rows (3, N'), followed by the
+    hidden side's mirror images when ``face.mirror_hidden`` (after them, so that the faces'
+    indices still hold)."""
+    c = config
+    try:
+        fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,
+                        c.face_max_planes, c.face_iterations, (s_point, s_normal), viewpoint)
+    except FaceError as exc:
+        raise GraspError(str(exc), exc.n_points) from exc
+    pts = as_rows(points)
+    if c.face_mirror_hidden:
+        pts = np.hstack([pts, as_rows(_hidden_points(points, pts, s_point, s_normal))])
+    return fit, pts
+
+
+def _obstacles(face: Face, loc: np.ndarray, config: PrePlannerConfig, margin: float) -> np.ndarray:
+    """(3, M) the points outside the face's region that the swept hand can reach, in the face
+    frame; ``loc`` (3, N) all of them (``Face.local_rows``), the hand grown by ``margin`` [m]."""
+    c = config
+    reach_z = (-c.gripper_finger_depth - margin, c.gripper_palm_depth + c.approach_clearance + margin)
+    reach_xy = max(c.gripper_palm_width / 2, c.gripper_finger_spread / 2 + c.gripper_finger_width / 2,
+                   max(c.gripper_clearance, c.gripper_max_clearance) + c.gripper_finger_thickness) + margin
+    half = face.lengths / 2 + reach_xy
+    reach = ((loc[2] > reach_z[0]) & (loc[2] < reach_z[1])
+             & (np.abs(loc[0]) < half[0]) & (np.abs(loc[1]) < half[1]))
+    reach[face.indices] = False
+    return loc.compress(reach, axis=1)
 
 
 def _support_plane(support: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
