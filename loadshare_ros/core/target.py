@@ -149,6 +149,40 @@ class Target:
     timings: dict
 
 
+def _support_plane(cols: Sequence[np.ndarray], inside: np.ndarray, up: np.ndarray, config: CloudFilterConfig,
+                   rng: np.random.Generator) -> np.ndarray:
+    """(4,) the support plane: RANSAC on a sample of the cropped points (``plane.fit_plane``).
+
+    Raises:
+        PlaneError: no plane within ``plane.max_angle`` of ``up``.
+    """
+    sample = surface_sample(cols, inside, PLANE_SAMPLE, rng)
+    c = config
+    plane, _ = fit_plane(sample, c.plane_distance, c.plane_iterations, rng, up, c.plane_max_angle)
+    return plane
+
+
+def _target_mask(above: np.ndarray, labels: np.ndarray, plane: np.ndarray,
+                 config: CloudFilterConfig) -> np.ndarray:
+    """Which of the voxels ``above`` the support are the target: the largest cluster (label 0),
+    or the clusters standing beneath it (``cluster.beneath``), and the clusters touching it."""
+    target = (beneath(above, labels, plane, config.cluster_tolerance) if config.cluster_beneath
+              else labels == 0)
+    return target | touching(above, labels, target, config.cluster_join_distance)
+
+
+def _crop(cols: Sequence[np.ndarray], config: CloudFilterConfig) -> tuple[np.ndarray, np.ndarray,
+                                                                           Sequence[float]]:
+    """The crop box's mask over ``cols`` (x, y, z columns), ``plane.up`` and the voxel grid's
+    upper corner, all in the cloud's frame (the box given in the base frame: ``crop.frame``)."""
+    up = np.asarray(config.plane_up, dtype=float)
+    if config.crop_frame != "base":
+        return in_box(cols, config.crop_min, config.crop_max), up, config.crop_max
+    base = pose_matrix(config.base_pose)
+    inside = in_box(in_frame(cols, base), config.crop_min, config.crop_max)
+    return inside, base[:3, :3] @ up, [col.max(where=inside, initial=-np.inf) for col in cols]
+
+
 def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) -> Target:
     """The whole chain on one cloud.
 
@@ -168,28 +202,21 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
         clock.append(time.perf_counter())
         timings[stage] = 1000.0 * (clock[-1] - clock[-2])
 
+    def failed(stage: str, why: str) -> TargetError:  # with the counts and timings so far
+        return TargetError(stage, why, counts, timings)
+
     cols = columns(xyz)
-    up = np.asarray(config.plane_up, dtype=float)
-    top: Sequence[float]  # the voxel grid's upper corner
-    if config.crop_frame == "base":
-        base = pose_matrix(config.base_pose)
-        up = base[:3, :3] @ up
-        inside = in_box(in_frame(cols, base), config.crop_min, config.crop_max)
-        top = [col.max(where=inside, initial=-np.inf) for col in cols]
-    else:
-        inside = in_box(cols, config.crop_min, config.crop_max)
-        top = config.crop_max
+    inside, up, top = _crop(cols, config)
     counts["crop"] = int(np.count_nonzero(inside))
     lap("crop")
     if counts["crop"] < 3:
-        raise TargetError("crop", f"{counts['crop']} finite points in the crop box "
-                          f"{config.crop_min}..{config.crop_max}", counts, timings)
+        raise failed("crop", f"{counts['crop']} finite points in the crop box "
+                     f"{config.crop_min}..{config.crop_max}")
     rng = np.random.default_rng(seed)
     try:
-        plane, _ = fit_plane(surface_sample(cols, inside, PLANE_SAMPLE, rng), config.plane_distance,
-                             config.plane_iterations, rng, up, config.plane_max_angle)
+        plane = _support_plane(cols, inside, up, config, rng)
     except PlaneError as exc:
-        raise TargetError("plane", f"no support plane: {exc}", counts, timings) from None
+        raise failed("plane", f"no support plane: {exc}") from None
     height = heights(cols, plane)
     counts["plane_inliers"] = int(np.count_nonzero(inside & (np.abs(height) < config.plane_distance)))
     lap("plane")
@@ -200,8 +227,8 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     counts["above_plane"] = len(above)
     lap("voxel")
     if len(above) < config.cluster_min_points:
-        raise TargetError("cluster", f"{len(above)} voxels above the support plane, fewer than "
-                          f"cluster.min_points {config.cluster_min_points}", counts, timings)
+        raise failed("cluster", f"{len(above)} voxels above the support plane, fewer than "
+                     f"cluster.min_points {config.cluster_min_points}")
     # the outlier filter and the clustering see depth compressed beyond the range where the
     # camera's depth steps approach the tolerance
     graph = radius_graph(depth_compressed(above, config.cluster_tolerance, config.cluster_depth_step),
@@ -210,9 +237,7 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     counts["outliers_kept"] = int(keep.sum())
     lap("outliers")
     labels = euclidean_clusters(graph, config.cluster_min_points, keep)
-    target = (beneath(above, labels, plane, config.cluster_tolerance) if config.cluster_beneath
-              else labels == 0)
-    points = above[target | touching(above, labels, target, config.cluster_join_distance)]
+    points = above[_target_mask(above, labels, plane, config)]
     lap("cluster")
     if config.cluster_unstack and len(points):
         # the cluster's own graph: cheaper than picking its pairs from the whole scene's
@@ -221,8 +246,8 @@ def extract_target(xyz: np.ndarray, config: CloudFilterConfig, seed: int = 0) ->
     lap("unstack")
     timings["total"] = 1000.0 * (clock[-1] - clock[0])
     if not len(points):
-        raise TargetError("cluster", f"no cluster of at least {config.cluster_min_points} points "
-                          f"among {counts['outliers_kept']}", counts, timings)
+        raise failed("cluster", f"no cluster of at least {config.cluster_min_points} points "
+                     f"among {counts['outliers_kept']}")
     centre = points.mean(axis=0, dtype=np.float64)
     foot = centre - (plane[:3] @ centre + plane[3]) * plane[:3]
     return Target(points, plane, foot, int(labels.max()) + 1, counts, timings)
