@@ -32,6 +32,7 @@ from loadshare_ros.core.frames import cross, pca_plane
 
 # Rejection reasons of patches, in the order they are tested (diagnostics count each).
 FACE_REJECTIONS = ("too_few_points", "curved", "degenerate", "poorly_filled", "support_plane")
+Support = tuple[np.ndarray, np.ndarray]  # the support plane: point (3,), unit normal (3,) up
 
 _SUPPORT_ANGLE_COS = np.cos(np.radians(15.0))  # a patch this parallel to the support and...
 _SUPPORT_OFFSET = 2.0                          # ...within this many plane_distance of it is the support
@@ -124,7 +125,7 @@ class FaceFit:
 
 def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int = 50,
               min_fill: float = 0.6, max_planes: int = 16, iterations: int = 128,
-              support: tuple[np.ndarray, np.ndarray] | None = None,
+              support: Support | None = None,
               viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0), seed: int = 0) -> FaceFit:
     """The rectangular faces of an object's partial cloud.
 
@@ -145,14 +146,7 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
         FaceError: fewer than ``min_points`` finite points (above the support), or a plane's
             points spread beyond ``MAX_GRID_CELLS`` cells.
     """
-    xyz = as_rows(points)
-    keep = np.isfinite(xyz).all(axis=0)
-    if support is not None:
-        s_point, s_normal = (np.asarray(v, dtype=float).reshape(3) for v in support)
-        support = (s_point, s_normal / np.linalg.norm(s_normal))
-        keep &= support[1] @ (xyz - s_point[:, None]) > -plane_distance
-    index = np.flatnonzero(keep)
-    pts = xyz.take(index, axis=1)  # take: five times faster than fancy indexing along axis 1
+    index, pts, support = _fitted_points(points, support, plane_distance)
     n_pts = pts.shape[1]
     if n_pts < max(min_points, 3):
         raise FaceError(f"too few points for face fitting (need {max(min_points, 3)})", n_pts)
@@ -194,12 +188,27 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
                 # An adjacent face crossing the band draws a thin line of points that can join
                 # two faces into one sparse (or, fitted as one, bent) patch: split once more
                 # with that line opened away.
-                todo += [(patch[p], True) for p in _patches(plane_pts.take(patch, axis=1), plane, cell,
-                                                            opening=True)]
+                split = _patches(plane_pts.take(patch, axis=1), plane, cell, opening=True)
+                todo += [(patch[p], True) for p in split]
             else:
                 rejected[reason] += 1
     faces.sort(key=lambda f: -f.lengths[0] * f.lengths[1])
     return FaceFit(tuple(faces), rejected, planes, spacing)
+
+
+def _fitted_points(points: np.ndarray, support: Support | None,
+                   plane_distance: float) -> tuple[np.ndarray, np.ndarray, Support | None]:
+    """The points faces are fitted to: the indices (M,) of the finite ones not more than
+    ``plane_distance`` below the support, those points as rows (3, M), and the support with a
+    unit normal."""
+    xyz = as_rows(points)
+    keep = np.isfinite(xyz).all(axis=0)
+    if support is not None:
+        s_point, s_normal = (np.asarray(v, dtype=float).reshape(3) for v in support)
+        support = (s_point, s_normal / np.linalg.norm(s_normal))
+        keep &= support[1] @ (xyz - s_point[:, None]) > -plane_distance
+    index = np.flatnonzero(keep)
+    return index, xyz.take(index, axis=1), support  # take: five times faster than fancy indexing
 
 
 def _anchor_normals(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
