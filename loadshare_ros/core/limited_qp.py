@@ -32,6 +32,22 @@ def cost_matrix(agents: Sequence[Agent]) -> np.ndarray:
     return np.diag(diag)
 
 
+def _osqp(q: np.ndarray, a: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+          x0: np.ndarray | None) -> np.ndarray | None:
+    """argmin x.q.x subject to lower <= a x <= upper, by OSQP (warm-started at ``x0``); None
+    when the constraints cannot be met."""
+    import osqp  # imported here: only candidates with active limits need it
+    from scipy import sparse
+
+    solver = osqp.OSQP()
+    solver.setup(P=sparse.csc_matrix(2 * q), q=np.zeros(len(q)), A=sparse.csc_matrix(a), l=lower, u=upper,
+                 eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, polishing=True, verbose=False)
+    if x0 is not None:
+        solver.warm_start(x=x0)
+    result = solver.solve(raise_error=False)
+    return None if "infeasible" in result.info.status else result.x
+
+
 def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.ndarray,
                   x0: np.ndarray | None = None, tolerance: float = 1e-4,
                   max_cuts: int = 100) -> tuple[float, np.ndarray] | None:
@@ -50,9 +66,6 @@ def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.nda
         (cost, x) with x (6n,) = [f_1, tau_1, ..., f_n, tau_n], or None when the limits cannot
         be met (the problem is primal infeasible).
     """
-    import osqp  # imported here: only candidates with active limits need it
-    from scipy import sparse
-
     n = len(agents)
     q = cost_matrix(agents)
     eq = equality_matrix(np.asarray(positions, dtype=float))
@@ -68,17 +81,9 @@ def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.nda
         lower.append(np.full(3, -lim))
         upper.append(np.full(3, lim))
     for _ in range(max_cuts):
-        a = np.vstack(rows)
-        solver = osqp.OSQP()
-        solver.setup(P=sparse.csc_matrix(2 * q), q=np.zeros(6 * n), A=sparse.csc_matrix(a),
-                     l=np.concatenate(lower), u=np.concatenate(upper), eps_abs=1e-10,
-                     eps_rel=1e-10, max_iter=20000, polishing=True, verbose=False)
-        if x0 is not None:
-            solver.warm_start(x=x0)
-        result = solver.solve(raise_error=False)
-        if "infeasible" in result.info.status:
+        x = _osqp(q, np.vstack(rows), np.concatenate(lower), np.concatenate(upper), x0)
+        if x is None:
             return None
-        x = result.x
         cuts, bounds = [], []
         for col, lim in limits:
             v = x[col:col + 3]
