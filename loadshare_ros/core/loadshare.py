@@ -132,6 +132,27 @@ def solve_qp(positions: np.ndarray, agents: Sequence[Agent], wrench: np.ndarray)
     return result
 
 
+def _checked(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarray,
+             fixed_agents: Sequence[Agent], solver: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``rank``'s positions (M, 3), candidates (N, 3) and wrenches (K, 6) as float arrays.
+
+    Raises:
+        RankingError: see ``rank``.
+    """
+    fixed = np.asarray(fixed_positions, dtype=float).reshape(-1, 3)
+    cand = np.asarray(candidates, dtype=float).reshape(-1, 3)
+    w = np.asarray(wrenches, dtype=float).reshape(-1, 6)
+    if len(fixed) != len(fixed_agents) or len(fixed) == 0:
+        raise RankingError(f"{len(fixed)} placed positions for {len(fixed_agents)} placed agents")
+    if not (np.all(np.isfinite(fixed)) and np.all(np.isfinite(cand)) and np.all(np.isfinite(w))):
+        raise RankingError("non-finite grasp position or task wrench")
+    if len(w) == 0:
+        raise RankingError("the task has no wrench")
+    if solver not in ("closed_form", "osqp"):
+        raise RankingError(f"unknown solver {solver!r}")
+    return fixed, cand, w
+
+
 def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarray,
          fixed_agents: Sequence[Agent], new_agent: Agent, cog_sigma: float = 0.0,
          clearance: float = 0.0, solver: str = "closed_form") -> Ranking:
@@ -152,17 +173,7 @@ def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarr
     Raises:
         RankingError: non-finite or mis-shaped inputs, or an empty task.
     """
-    fixed = np.asarray(fixed_positions, dtype=float).reshape(-1, 3)
-    cand = np.asarray(candidates, dtype=float).reshape(-1, 3)
-    w = np.asarray(wrenches, dtype=float).reshape(-1, 6)
-    if len(fixed) != len(fixed_agents) or len(fixed) == 0:
-        raise RankingError(f"{len(fixed)} placed positions for {len(fixed_agents)} placed agents")
-    if not (np.all(np.isfinite(fixed)) and np.all(np.isfinite(cand)) and np.all(np.isfinite(w))):
-        raise RankingError("non-finite grasp position or task wrench")
-    if len(w) == 0:
-        raise RankingError("the task has no wrench")
-    if solver not in ("closed_form", "osqp"):
-        raise RankingError(f"unknown solver {solver!r}")
+    fixed, cand, w = _checked(fixed_positions, candidates, wrenches, fixed_agents, solver)
     agents = [*fixed_agents, new_agent]
     n_cand = len(cand)
     too_close = np.zeros(n_cand, dtype=bool)
