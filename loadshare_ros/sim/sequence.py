@@ -18,7 +18,7 @@ from loadshare_ros.core.frames import matrix_to_quat
 from loadshare_ros.core.pointcloud import openni_buffer
 from loadshare_ros.core.rosbag import CLOUD_FRAME, CLOUD_TOPIC, POINTCLOUD2, cloud_message
 from loadshare_ros.sim.camera import DepthFrame, KinectModel, Raycast, cast, expose
-from loadshare_ros.sim.scenes import Part, Scene, graspable
+from loadshare_ros.sim.scenes import FrameLayout, Part, Scene, graspable
 
 GROUND_TRUTH_SCHEMA = "loadshare_ros/scene_ground_truth/1"
 RATE_HZ = 30.0
@@ -63,7 +63,6 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
     foot = np.array([cog[0], cog[1], 0.0])
     up = cam_T_world[:3, :3] @ np.array([0.0, 0.0, 1.0])
     lay = scene.layout
-    stamps = stamps_ns(lay.count, rate_hz, start_ns)
     truth = {
         "schema": GROUND_TRUTH_SCHEMA,
         "scene": scene.name,
@@ -71,9 +70,7 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
         "frame_id": CLOUD_FRAME,
         "topic": CLOUD_TOPIC,
         "units": {"length": "m", "mass": "kg", "force": "N", "time": "ns"},
-        "frames": {"count": lay.count, "rate_hz": rate_hz, "first_stamp_ns": int(stamps[0]),
-                   "alone": [0, lay.alone - 1], "approach": [lay.alone, lay.touch - 1],
-                   "touch": lay.touch, "hold": [lay.touch, lay.count - 1]},
+        "frames": _frames(lay, rate_hz, start_ns),
         "camera": {**{k: v for k, v in dataclasses.asdict(model).items()},
                    "position_world": _round(scene.world_T_camera[:3, 3]),
                    "quaternion_world": _round(matrix_to_quat(scene.world_T_camera[:3, :3])),
@@ -94,6 +91,15 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
             truth["population"]["cell"] = {"base_pose": _round(scene.base_pose),
                                            "world_T_base": [_round(r) for r in scene.world_T_base]}
     return truth
+
+
+def _frames(lay: FrameLayout, rate_hz: float, start_ns: int) -> dict:
+    """The ground truth's frame ranges (inclusive): the object alone, the approach, the touch,
+    the hold."""
+    first = int(stamps_ns(lay.count, rate_hz, start_ns)[0])
+    return {"count": lay.count, "rate_hz": rate_hz, "first_stamp_ns": first,
+            "alone": [0, lay.alone - 1], "approach": [lay.alone, lay.touch - 1],
+            "touch": lay.touch, "hold": [lay.touch, lay.count - 1]}
 
 
 def _round(v) -> list[float]:
