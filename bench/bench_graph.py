@@ -42,10 +42,11 @@ from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from loadshare_ros.core.rosbag import BagReader, restamped  # noqa: E402
-from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
+from loadshare_ros.graph import cell_params, node_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
 from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
+from loadshare_ros.processes import Processes  # noqa: E402
 
 WARMUP = 5  # warm-up frames in a row whose targets must come back before the measured ones
 WARMUP_MAX = 90  # [frames] at most (3 s)

@@ -36,10 +36,11 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from loadshare_ros.core.rosbag import BagReader, restamped  # noqa: E402
-from loadshare_ros.graph import Processes, cell_params, node_command  # noqa: E402
+from loadshare_ros.graph import cell_params, node_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
 from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
+from loadshare_ros.processes import Processes  # noqa: E402
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E402
 
 RATE = 30.0  # [Hz]

@@ -37,9 +37,10 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("ROS_DOMAIN_ID", "63")
 
 from loadshare_ros.core.rosbag import BagReader  # noqa: E402
-from loadshare_ros.graph import Processes, cell_params, player_command  # noqa: E402
+from loadshare_ros.graph import cell_params, player_command  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E402
 from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
+from loadshare_ros.processes import Processes  # noqa: E402
 from loadshare_ros.sim.netns import Cell, unavailable  # noqa: E402
 from loadshare_ros.sim.two_hosts import endpoints, host_id, start_nodes  # noqa: E402
 

@@ -21,7 +21,7 @@ class NodeEntry(NamedTuple):
             perception nodes on every frame: on a machine with fewer cores than busy nodes, the
             planners wait so that cloud_filter keeps the camera's rate. Linux schedules each
             session as a group (autogroup) and a policy ranks only the processes within one:
-            the graph's nodes share its session (``graph.Processes``).
+            the graph's nodes share its session (``processes.Processes``).
         keeps_state: True for the node with a ``state_file`` parameter: what it latched
             survives a respawn (``human_grasp_detector``).
     """

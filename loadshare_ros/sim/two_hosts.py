@@ -27,7 +27,6 @@ from pathlib import Path
 
 from loadshare_ros.graph import (
     STARTUP,
-    Processes,
     Watchdog,
     cell_params,
     exit_code,
@@ -40,6 +39,7 @@ from loadshare_ros.graph import (
     wait_for_decision,
 )
 from loadshare_ros.node_table import CAMERA_TOPIC, NODES, share_dir
+from loadshare_ros.processes import Processes
 from loadshare_ros.sim.netns import Cell, unavailable
 
 CAMERA_NODES = tuple(n for n in NODES if n.reads_camera)  # with the camera, on the camera host

@@ -1,0 +1,89 @@
+"""The graph's node processes: started in this session (the idle policy ranks them against each
+other only there), respawned when they die, stopped as process groups so that none is orphaned."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from typing import IO
+
+
+class Processes:
+    """Child processes, each in its own process group, stopped together.
+
+    The groups stay in this process's session: Linux schedules each session as one group
+    (autogroup), and the node table's scheduling prefix only ranks processes within a group, so
+    a planner in a session of its own would take as much CPU as cloud_filter however idle its
+    policy (measured: two busy loops on one core, one under SCHED_IDLE, got 50% each in two
+    sessions, 99.7% and 0.3% in one).
+    """
+
+    def __init__(self) -> None:
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+        self._errors: dict[str, IO[bytes]] = {}
+        self._commands: dict[str, tuple[list[str], bool]] = {}
+        self.respawns: dict[str, int] = {}
+        self.respawned_at: dict[str, float] = {}  # name -> time.monotonic() of the last respawn
+
+    def start(self, name: str, cmd: list[str], quiet: bool = True) -> subprocess.Popen:
+        """Start ``cmd``; a quiet one's log is dropped, but its stderr is kept for ``exited``."""
+        if quiet and name not in self._errors:
+            self._errors[name] = tempfile.TemporaryFile()
+        # stdin: in a background group of the terminal's session, a read would stop the node
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL if quiet else None,
+                                stderr=self._errors.get(name), process_group=0)
+        self.procs = [(n, p) for n, p in self.procs if n != name] + [(name, proc)]
+        self._commands[name] = (cmd, quiet)
+        return proc
+
+    def respawn(self, *ignore: str) -> list[str]:
+        """Start again the processes that exited (but those in ``ignore``); their names."""
+        dead = [name for name, proc in self.procs if name not in ignore and proc.poll() is not None]
+        for name in dead:
+            self.start(name, *self._commands[name])
+            self.respawns[name] = self.respawns.get(name, 0) + 1
+            self.respawned_at[name] = time.monotonic()
+        return dead
+
+    def exited(self, *ignore: str) -> dict[str, str]:
+        """The processes that have exited (but those in ``ignore``): name -> exit code and the
+        end of their stderr."""
+        out = {}
+        for name, proc in self.procs:
+            if name not in ignore and proc.poll() is not None:
+                log = self._errors.get(name)
+                tail = ""
+                if log is not None:
+                    log.seek(0)
+                    tail = log.read().decode(errors="replace")[-2000:]
+                out[name] = f"exit code {proc.returncode}" + (f"\n{tail}" if tail else "")
+        return out
+
+    def stop(self, grace: float = 10.0) -> dict[str, int]:
+        for _, proc in self.procs:
+            if proc.poll() is None:
+                _signal_group(proc, signal.SIGINT)
+        deadline = time.monotonic() + grace
+        codes = {}
+        for name, proc in self.procs:
+            try:
+                proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(proc, signal.SIGKILL)
+                proc.wait()
+            codes[name] = proc.returncode
+        self.procs.clear()
+        for log in self._errors.values():
+            log.close()
+        self._errors.clear()
+        return codes
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except ProcessLookupError:
+        pass
