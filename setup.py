@@ -32,8 +32,11 @@ setup(
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
     ],
     # the C kernels of cloud_filter's chain (core/target.py and its stages): plain C on Python's API
-    ext_modules=[Extension(f"{PACKAGE}.core._target", [f"{PACKAGE}/core/_target.c"],
-                           extra_compile_args=["-O3", "-std=c99"])],
+    ext_modules=[
+        Extension(
+            f"{PACKAGE}.core._target", [f"{PACKAGE}/core/_target.c"], extra_compile_args=["-O3", "-std=c99"]
+        )
+    ],
     install_requires=["setuptools"],
     zip_safe=False,
     maintainer="loadshare_ros maintainers",

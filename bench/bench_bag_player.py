@@ -59,13 +59,35 @@ def run_once(node, bag: Path, expected: list[bytes], reliable: bool) -> tuple[fl
 
     arrivals: list[tuple[float, bytes]] = []
     policy = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
-    sub = node.create_subscription(PointCloud2, CLOUD_TOPIC,
-                                   lambda m: arrivals.append((time.perf_counter(), m)),
-                                   QoSProfile(depth=200, reliability=policy), raw=True)
-    proc = subprocess.Popen([sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
-                             "-p", f"bag:={bag}", "-p", "rate:=100.0", "-p", "wait_subscribers:=1",
-                             "-p", f"reliable:={str(reliable).lower()}", "-p", "progress:=false"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    sub = node.create_subscription(
+        PointCloud2,
+        CLOUD_TOPIC,
+        lambda m: arrivals.append((time.perf_counter(), m)),
+        QoSProfile(depth=200, reliability=policy),
+        raw=True,
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "loadshare_ros.nodes.bag_player",
+            "--ros-args",
+            "-p",
+            f"bag:={bag}",
+            "-p",
+            "rate:=100.0",
+            "-p",
+            "wait_subscribers:=1",
+            "-p",
+            f"reliable:={str(reliable).lower()}",
+            "-p",
+            "progress:=false",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=ROOT,
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(arrivals) < len(expected) and proc.poll() is None:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -114,25 +136,32 @@ def main() -> int:
         bag = Path(tmp) / "bench"
         frames = make_bench_bag(bag, args.messages)
         shipped = [data for _, _, data in read_all(SHIPPED)[1]]
-        cases = {"uncompressed, reliable": (bag, frames, True),
-                 "uncompressed, best effort": (bag, frames, False),
-                 "shipped zstd, reliable": (SHIPPED, shipped, True)}
+        cases = {
+            "uncompressed, reliable": (bag, frames, True),
+            "uncompressed, best effort": (bag, frames, False),
+            "shipped zstd, reliable": (SHIPPED, shipped, True),
+        }
         for name, (path, expected, reliable) in cases.items():
             runs = [run_once(node, path, expected, reliable) for _ in range(args.repeats)]
             if not all(ok for _, _, ok in runs):
-                print(f"FAILED check: {name}: clouds out of order or not the recording's bytes "
-                      f"(lost {[n for _, n, _ in runs]})")
+                print(
+                    f"FAILED check: {name}: clouds out of order or not the recording's bytes "
+                    f"(lost {[n for _, n, _ in runs]})"
+                )
                 return 1
             rates = [r for r, _, _ in runs]
             results[name] = rates
             lost = [n for _, n, _ in runs]
-            print(f"{name:28s} median {statistics.median(rates):6.1f} clouds/s  p95-low "
-                  f"{np.percentile(rates, 5):6.1f}  lost {lost} of {len(expected)}  (order and bytes OK)")
+            print(
+                f"{name:28s} median {statistics.median(rates):6.1f} clouds/s  p95-low "
+                f"{np.percentile(rates, 5):6.1f}  lost {lost} of {len(expected)}  (order and bytes OK)"
+            )
     node.destroy_node()
     rclpy.try_shutdown()
     fps = bench_simulator(max(args.repeats, 5))
-    print(f"simulator (box scene, VGA, shadows + noise): {fps:.1f} frames/s "
-          f"({fps / KINECT_HZ:.2f}x of 30 Hz)")
+    print(
+        f"simulator (box scene, VGA, shadows + noise): {fps:.1f} frames/s ({fps / KINECT_HZ:.2f}x of 30 Hz)"
+    )
     best = statistics.median(results["uncompressed, reliable"])
     print(f"bag_player VGA clouds/s vs live Kinect 30 Hz: ratio {best / KINECT_HZ:.2f}x (target >= 2x)")
     return 0

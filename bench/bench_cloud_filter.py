@@ -51,8 +51,9 @@ def open3d_chain(xyz: np.ndarray, config: CloudFilterConfig) -> np.ndarray:
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz.reshape(-1, 3).astype(np.float64)))
     pcd = pcd.remove_non_finite_points()
-    box = o3d.geometry.AxisAlignedBoundingBox(np.array(config.crop_min, float),
-                                              np.array(config.crop_max, float))
+    box = o3d.geometry.AxisAlignedBoundingBox(
+        np.array(config.crop_min, float), np.array(config.crop_max, float)
+    )
     pcd = pcd.crop(box).voxel_down_sample(config.voxel_size)
     (a, b, c, d), inliers = pcd.segment_plane(config.plane_distance, 3, config.plane_iterations)
     if d < 0:  # orient towards the camera, as ours, to keep what is above the support
@@ -72,14 +73,20 @@ def open3d_chain(xyz: np.ndarray, config: CloudFilterConfig) -> np.ndarray:
 def frames(bag_frames: int) -> list[tuple[str, np.ndarray, CloudFilterConfig]]:
     default = CloudFilterConfig()
     near = dataclasses.replace(default, crop_max=(*default.crop_max[:2], 2.0))
-    out = [(p.name, read_pcd(p).xyz(finite=False).reshape(480, 640, 3), near)
-           for p in sorted(REAL.glob("*.pcd")) if p.name != "office1.pcd"]
+    out = [
+        (p.name, read_pcd(p).xyz(finite=False).reshape(480, 640, 3), near)
+        for p in sorted(REAL.glob("*.pcd"))
+        if p.name != "office1.pcd"
+    ]
     if BAGS.is_dir():
         from loadshare_ros.core.rosbag import CLOUD_TOPIC, POINTCLOUD2, BagError, BagReader, decode
 
         # the simulated bags (with ground truth); the real frames are read from the PCD files
-        for bag in sorted(p for p in BAGS.iterdir() if (p / "metadata.yaml").is_file()
-                          and (BAGS / f"{p.name}.ground_truth.json").is_file()):
+        for bag in sorted(
+            p
+            for p in BAGS.iterdir()
+            if (p / "metadata.yaml").is_file() and (BAGS / f"{p.name}.ground_truth.json").is_file()
+        ):
             try:
                 reader = BagReader(bag)
                 for i, (_, _, data) in enumerate(reader.messages([CLOUD_TOPIC])):
@@ -87,8 +94,9 @@ def frames(bag_frames: int) -> list[tuple[str, np.ndarray, CloudFilterConfig]]:
                         break
                     m = decode(data, POINTCLOUD2)
                     fields = [Field(f.name, f.offset, f.datatype, f.count) for f in m.fields]
-                    view = cloud_view(fields, m.point_step, m.row_step, m.height, m.width,
-                                      m.is_bigendian, m.data)
+                    view = cloud_view(
+                        fields, m.point_step, m.row_step, m.height, m.width, m.is_bigendian, m.data
+                    )
                     out.append((f"{bag.name}#{i}", np.array(xyz_view(view)), default))
             except BagError as exc:
                 print(f"skipping {bag.name}: {exc}")
@@ -96,8 +104,11 @@ def frames(bag_frames: int) -> list[tuple[str, np.ndarray, CloudFilterConfig]]:
 
 
 # the cell (config/*.params.yaml) each real cloud is also run with
-CELLS = {"office1": "office1.params.yaml", "mosd_test5": "small_objects.params.yaml",
-         "mosd_test35": "small_objects.params.yaml"}
+CELLS = {
+    "office1": "office1.params.yaml",
+    "mosd_test5": "small_objects.params.yaml",
+    "mosd_test35": "small_objects.params.yaml",
+}
 
 
 def real_table() -> None:
@@ -132,23 +143,28 @@ def real_table() -> None:
             inside = np.all((xyz >= config.crop_min) & (xyz < config.crop_max), axis=1)
             on_plane = inside & (np.abs(xyz @ target.plane[:3] + target.plane[3]) < config.plane_distance)
             extent = 100 * (target.points.max(axis=0) - target.points.min(axis=0))
-            line = (f"{name:34s} plane ({', '.join(f'{v:.2f}' for v in target.plane[:3])}), "
-                    f"{target.plane[3]:.2f} m; {100 * on_plane.sum() / inside.sum():.0f}% on it; target "
-                    f"{len(target.points)} voxels, {' x '.join(f'{v:.0f}' for v in extent)} cm")
+            line = (
+                f"{name:34s} plane ({', '.join(f'{v:.2f}' for v in target.plane[:3])}), "
+                f"{target.plane[3]:.2f} m; {100 * on_plane.sum() / inside.sum():.0f}% on it; target "
+                f"{len(target.points)} voxels, {' x '.join(f'{v:.0f}' for v in extent)} cm"
+            )
             if "label" in (cloud.data.dtype.names or ()):
                 label_field = cloud.data.reshape(-1)["label"]
                 finite = np.isfinite(xyz).all(axis=1)
                 objects = label_field[finite][cKDTree(xyz[finite]).query(target.points)[1]] // 10
                 table, counts = (label_field >= 1) & (label_field <= 9), np.bincount(objects)
-                line += (f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
-                         f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}")
+                line += (
+                    f"; inliers {100 * table[on_plane].mean():.1f}% table; target "
+                    f"{100 * counts.max() / len(objects):.0f}% label {10 * counts.argmax()}"
+                )
             print(line + (f"; {np.median(cpu_ms):.1f} ms CPU median" if cpu_ms else ""))
 
 
 def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:
     # the textbook chain has neither the depth-compressed clustering nor the parts beneath
-    textbook = dataclasses.replace(config, cluster_depth_step=0.0, cluster_beneath=False,
-                                   cluster_join_distance=0.0)
+    textbook = dataclasses.replace(
+        config, cluster_depth_step=0.0, cluster_beneath=False, cluster_join_distance=0.0
+    )
     try:
         ours = extract_target(xyz, textbook).points
     except TargetError as exc:
@@ -161,8 +177,10 @@ def compare(name: str, xyz: np.ndarray, config: CloudFilterConfig) -> bool:
     dc = np.linalg.norm((ours.min(0) + ours.max(0)) / 2 - (ref.min(0) + ref.max(0)) / 2)
     dn = abs(len(ours) - len(ref)) / len(ref)
     ok = dc <= 0.01 and dn <= 0.10
-    print(f"{name:42s} target {len(ours):5d} pts vs Open3D {len(ref):5d} ({100 * dn:4.1f}%), bbox "
-          f"centres {100 * dc:4.2f} cm apart {'OK' if ok else 'MISMATCH'}")
+    print(
+        f"{name:42s} target {len(ours):5d} pts vs Open3D {len(ref):5d} ({100 * dn:4.1f}%), bbox "
+        f"centres {100 * dc:4.2f} cm apart {'OK' if ok else 'MISMATCH'}"
+    )
     return ok
 
 
@@ -193,17 +211,25 @@ def main() -> int:
                 cpu[chain].append(1000 * (time.process_time() - c))
                 wall[chain].append(1000 * (time.perf_counter() - t))
                 per_frame[chain].append(cpu[chain][-1])
-        print(f"{name:42s} ours median {np.median(per_frame['ours']):6.2f} ms   Open3D median "
-              f"{np.median(per_frame['open3d']):6.2f} ms (CPU)")
-    print(f"largest clusters agree (point count within 10%, bounding-box centre within 1 cm) on "
-          f"{sum(agree)}/{len(agree)} frames")
+        print(
+            f"{name:42s} ours median {np.median(per_frame['ours']):6.2f} ms   Open3D median "
+            f"{np.median(per_frame['open3d']):6.2f} ms (CPU)"
+        )
+    print(
+        f"largest clusters agree (point count within 10%, bounding-box centre within 1 cm) on "
+        f"{sum(agree)}/{len(agree)} frames"
+    )
     for chain, label in (("ours", "ours:  "), ("open3d", "Open3D:")):
-        print(f"{label} median {np.median(cpu[chain]):6.2f} ms, p95 {np.percentile(cpu[chain], 95):6.2f} ms "
-              f"CPU per VGA frame; wall median {np.median(wall[chain]):6.2f} ms, p95 "
-              f"{np.percentile(wall[chain], 95):6.2f} ms ({len(cpu[chain])} runs)")
+        print(
+            f"{label} median {np.median(cpu[chain]):6.2f} ms, p95 {np.percentile(cpu[chain], 95):6.2f} ms "
+            f"CPU per VGA frame; wall median {np.median(wall[chain]):6.2f} ms, p95 "
+            f"{np.percentile(wall[chain], 95):6.2f} ms ({len(cpu[chain])} runs)"
+        )
     print("target: median <= 15 ms per VGA frame, >= 3x faster than Open3D")
-    print(f"speed-up over the Open3D chain (median CPU ms): "
-          f"{np.median(cpu['open3d']) / np.median(cpu['ours']):.2f}x")
+    print(
+        f"speed-up over the Open3D chain (median CPU ms): "
+        f"{np.median(cpu['open3d']) / np.median(cpu['ours']):.2f}x"
+    )
     return 0 if all(agree) else 1
 
 

@@ -41,8 +41,26 @@ HOLD = 150  # [frames]
 def scene_bag(seed: int, folder: Path) -> tuple[Path, dict]:
     out = folder / str(seed)
     out.mkdir()
-    assert make_scene_bag(["--random", "1", "--seed", str(seed), "--noise", "independent", "--alone", "80",
-                           "--approach", "6", "--hold", str(HOLD), str(out)]) == 0
+    assert (
+        make_scene_bag(
+            [
+                "--random",
+                "1",
+                "--seed",
+                str(seed),
+                "--noise",
+                "independent",
+                "--alone",
+                "80",
+                "--approach",
+                "6",
+                "--hold",
+                str(HOLD),
+                str(out),
+            ]
+        )
+        == 0
+    )
     bag = next(p for p in out.iterdir() if p.is_dir())
     return bag, json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
 
@@ -60,13 +78,20 @@ def verdict(run: faults.FaultRun, truth: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[519, 508, 515],
-                        help="population scenes (bench_population.py seeds)")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[519, 508, 515],
+        help="population scenes (bench_population.py seeds)",
+    )
     parser.add_argument("--faults", nargs="+", default=list(faults.FAULTS), help="faults to inject")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
-                          str(Path(__file__).resolve().parents[1] / "config" / "fastdds_shm.xml"))
+    os.environ.setdefault(
+        "FASTRTPS_DEFAULT_PROFILES_FILE",
+        str(Path(__file__).resolve().parents[1] / "config" / "fastdds_shm.xml"),
+    )
     start = time.monotonic()
     rows: dict[str | None, list[tuple[int, list[str], float | None]]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:
@@ -76,8 +101,11 @@ def main(argv: list[str] | None = None) -> int:
                 run = faults.run(bag, fault, bag.parent)
                 failures = verdict(run, truth)
                 rows.setdefault(fault, []).append((seed, failures, run.back_s))
-                print(f"  seed {seed} {fault or 'no fault'}: {'passed' if not failures else failures}"
-                      + (f", back after {run.back_s:.1f} s" if run.back_s is not None else ""), flush=True)
+                print(
+                    f"  seed {seed} {fault or 'no fault'}: {'passed' if not failures else failures}"
+                    + (f", back after {run.back_s:.1f} s" if run.back_s is not None else ""),
+                    flush=True,
+                )
     print(f"\n{len(args.seeds)} scenes x {len(args.faults)} faults, {time.monotonic() - start:.0f} s")
     print(f"{'fault':26s} {'passed':>7s} {'back median':>12s} {'back worst':>11s}")
     for fault, results in rows.items():
@@ -94,8 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     base = sum(not f for _, f, _ in rows[None])
     faulty = [not f for fault, results in rows.items() if fault is not None for _, f, _ in results]
     rate = float(np.mean(faulty)) if faulty else float("nan")
-    print(f"ratio vs baseline: decided within the bounds {rate:.0%} of faulty runs, "
-          f"{base / len(rows[None]):.0%} of runs without a fault")
+    print(
+        f"ratio vs baseline: decided within the bounds {rate:.0%} of faulty runs, "
+        f"{base / len(rows[None]):.0%} of runs without a fault"
+    )
     return 0
 
 

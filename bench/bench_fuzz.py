@@ -98,9 +98,12 @@ RSS_LIMIT = 0.05  # growth
 
 
 def qos(depth: int, reliable: bool = True, latched: bool = True) -> QoSProfile:
-    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 LATCHED, PER_FRAME, PLANE = qos(1), qos(30), qos(16)
@@ -116,10 +119,12 @@ def msg_class(msgtype: str) -> type:
 
 # ---- the valid messages and what the core answers to them --------------------------------------
 
+
 def _xyz(msg) -> np.ndarray:
     fields = [Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    return xyz_view(cloud_view(fields, msg.point_step, msg.row_step, msg.height, msg.width,
-                               msg.is_bigendian, msg.data))
+    return xyz_view(
+        cloud_view(fields, msg.point_step, msg.row_step, msg.height, msg.width, msg.is_bigendian, msg.data)
+    )
 
 
 def plane_pose(target) -> tuple[np.ndarray, np.ndarray]:
@@ -185,21 +190,50 @@ class Scenario:
         ranking = rank_about(configs.postplanner, ref.cog, axes, grasp, plan.positions)
         order = ranking.order
         wrenches = ranking.wrenches[order] @ np.kron(np.eye(2), axes.T)
-        table = np.column_stack([plan.positions[order], plan.quats[order], ranking.costs[order],
-                                 ranking.robot_share[order], ranking.internal_force[order],
-                                 plan.opening[order], wrenches[:, -1], order])
+        table = np.column_stack(
+            [
+                plan.positions[order],
+                plan.quats[order],
+                ranking.costs[order],
+                ranking.robot_share[order],
+                ranking.internal_force[order],
+                plan.opening[order],
+                wrenches[:, -1],
+                order,
+            ]
+        )
         from loadshare_ros.core.arm import ArmModel, grasp_transforms, scene_of
 
         home = tuple(configs.arm.home)
         arm_plan, _ = ArmModel(configs.arm).select(
             grasp_transforms(plan.positions[order], plan.quats[order]),
-            scene_of(plane[0], axes, ref.cloud.reshape(-1, 3)), start=np.array(home))
+            scene_of(plane[0], axes, ref.cloud.reshape(-1, 3)),
+            start=np.array(home),
+        )
         if arm_plan is None:
             raise RuntimeError(f"{bag}: the arm reaches no ranked grasp")
-        return cls(truth["frame_id"], configs, params_files, [camera[k] for k in (0, 10, 20)],
-                   [len(targets[k].points) for k in (0, 10, 20)], episode, latch, first_grasp, ref.cog,
-                   grasp, ref.cloud.reshape(-1, 3), plane, plan.positions, plan.quats, plan.opening,
-                   ranking, axes, table, home, arm_plan.pose)
+        return cls(
+            truth["frame_id"],
+            configs,
+            params_files,
+            [camera[k] for k in (0, 10, 20)],
+            [len(targets[k].points) for k in (0, 10, 20)],
+            episode,
+            latch,
+            first_grasp,
+            ref.cog,
+            grasp,
+            ref.cloud.reshape(-1, 3),
+            plane,
+            plan.positions,
+            plan.quats,
+            plan.opening,
+            ranking,
+            axes,
+            table,
+            home,
+            arm_plan.pose,
+        )
 
 
 # ---- outputs: the answers and the checks every output passes -----------------------------------
@@ -217,8 +251,10 @@ def unit(quat) -> bool:
 
 
 def pose_values(p) -> tuple[np.ndarray, np.ndarray]:
-    return (np.array([p.position.x, p.position.y, p.position.z]),
-            np.array([p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]))
+    return (
+        np.array([p.position.x, p.position.y, p.position.z]),
+        np.array([p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]),
+    )
 
 
 def vec(v) -> np.ndarray:
@@ -254,6 +290,7 @@ def check_table(columns: tuple[str, ...], may_be_nan: tuple[str, ...] = ()) -> C
         rows = cloud_to_array(msg, columns).reshape(-1)
         bad = [c for c in columns if c not in may_be_nan and not finite(rows[c], FAR if c in "xyz" else None)]
         return f"columns {bad} not finite" if bad else None
+
     return check
 
 
@@ -264,25 +301,36 @@ def check_trajectory(msg: JointTrajectory) -> str | None:
 
 # (output topic, type, QoS, check) of every node
 OUTPUTS: dict[str, list[tuple[str, type, QoSProfile, Callable]]] = {
-    "cloud_filter": [("target_cloud", PointCloud2, SENSOR_RELIABLE, check_cloud),
-                     ("support_plane", PoseStamped, LATCHED, check_pose)],
-    "human_grasp_detector": [("object_cloud", PointCloud2, LATCHED, check_cloud),
-                             ("object_cog", PointStamped, LATCHED, check_point),
-                             ("human_grasp", PointStamped, LATCHED, check_point)],
-    "ega_preplanner": [("grasp_candidates", PoseArray, LATCHED, check_poses),
-                       ("candidates", PointCloud2, LATCHED, check_table(CANDIDATE_FIELDS))],
-    "qp_postplanner": [("ranking", PointCloud2, LATCHED, check_table(RANKING_FIELDS, ("opening",))),
-                       ("ranked_grasps", PoseArray, LATCHED, check_poses),
-                       ("robot_wrench", WrenchStamped, LATCHED, check_wrench),
-                       ("human_wrench", WrenchStamped, LATCHED, check_wrench)],
-    "arm_executor": [("selected_grasp", PoseStamped, LATCHED, check_pose),
-                     ("joint_trajectory", JointTrajectory, LATCHED, check_trajectory),
-                     ("hand_trajectory", JointTrajectory, LATCHED, check_trajectory),
-                     ("expected_wrench", WrenchStamped, LATCHED, check_wrench)],
+    "cloud_filter": [
+        ("target_cloud", PointCloud2, SENSOR_RELIABLE, check_cloud),
+        ("support_plane", PoseStamped, LATCHED, check_pose),
+    ],
+    "human_grasp_detector": [
+        ("object_cloud", PointCloud2, LATCHED, check_cloud),
+        ("object_cog", PointStamped, LATCHED, check_point),
+        ("human_grasp", PointStamped, LATCHED, check_point),
+    ],
+    "ega_preplanner": [
+        ("grasp_candidates", PoseArray, LATCHED, check_poses),
+        ("candidates", PointCloud2, LATCHED, check_table(CANDIDATE_FIELDS)),
+    ],
+    "qp_postplanner": [
+        ("ranking", PointCloud2, LATCHED, check_table(RANKING_FIELDS, ("opening",))),
+        ("ranked_grasps", PoseArray, LATCHED, check_poses),
+        ("robot_wrench", WrenchStamped, LATCHED, check_wrench),
+        ("human_wrench", WrenchStamped, LATCHED, check_wrench),
+    ],
+    "arm_executor": [
+        ("selected_grasp", PoseStamped, LATCHED, check_pose),
+        ("joint_trajectory", JointTrajectory, LATCHED, check_trajectory),
+        ("hand_trajectory", JointTrajectory, LATCHED, check_trajectory),
+        ("expected_wrench", WrenchStamped, LATCHED, check_wrench),
+    ],
 }
 
 
 # ---- the inputs of each node, their valid messages, and the probes -----------------------------
+
 
 @dataclasses.dataclass
 class Input:
@@ -321,8 +369,14 @@ class Target:
     def add_tf(self) -> None:
         """/tf_static (the nodes that read the base's pose from TF): the configured base pose."""
         pose = self.sc.configs.arm.base_pose
-        self.add("tf_static", fuzz.TF_MESSAGE, TF_STATIC, lambda s: fuzz.tf_message(
-            [fuzz.transform_stamped(self.header(s), "panda_link0", pose[:3], pose[3:])]))
+        self.add(
+            "tf_static",
+            fuzz.TF_MESSAGE,
+            TF_STATIC,
+            lambda s: fuzz.tf_message(
+                [fuzz.transform_stamped(self.header(s), "panda_link0", pose[:3], pose[3:])]
+            ),
+        )
 
     def probe(self, stamp: int) -> list[list[tuple[str, object]]]:
         """The phases of valid messages (published in order, the node quiet between phases)."""
@@ -461,8 +515,11 @@ class PlannerTarget(Target):
     def robot_wrench(self, s):
         row = self.sc.ranking_table[0]
         names = list(RANKING_FIELDS)
-        return fuzz.wrench_stamped(self.header(s), row[names.index("fx"):names.index("fx") + 3],
-                                   row[names.index("tx"):names.index("tx") + 3])
+        return fuzz.wrench_stamped(
+            self.header(s),
+            row[names.index("fx") : names.index("fx") + 3],
+            row[names.index("tx") : names.index("tx") + 3],
+        )
 
     def joint_state(self, s):
         from loadshare_ros.core.arm import ARM_JOINTS
@@ -480,8 +537,11 @@ class PreplannerTarget(PlannerTarget):
     def probe(self, s):
         # in the order of a lift: the plane (stamped back in time, it forgets every input), the
         # object latched, then the human's grasp
-        return [[("support_plane", self.plane_msg(s))], [("object_cloud", self.object_cloud(s))],
-                [("human_grasp", self.human(s))]]
+        return [
+            [("support_plane", self.plane_msg(s))],
+            [("object_cloud", self.object_cloud(s))],
+            [("human_grasp", self.human(s))],
+        ]
 
     def ready(self, phase, s):
         # the human's grasp comes once the latched object was planned, as in a lift: a busy node
@@ -508,9 +568,12 @@ class PostplannerTarget(PlannerTarget):
         self.add("candidates", fuzz.POINTCLOUD2, LATCHED, self.candidates_table)
 
     def probe(self, s):
-        return [[("support_plane", self.plane_msg(s))], [("object_cog", self.cog(s))],
-                [("human_grasp", self.human(s)), ("candidates", self.candidates_table(s))],
-                [("grasp_candidates", self.candidates(s))]]
+        return [
+            [("support_plane", self.plane_msg(s))],
+            [("object_cog", self.cog(s))],
+            [("human_grasp", self.human(s)), ("candidates", self.candidates_table(s))],
+            [("grasp_candidates", self.candidates(s))],
+        ]
 
     def answered(self, s):
         msg = self.answers["ranking"].get(s)
@@ -537,10 +600,16 @@ class ExecutorTarget(PlannerTarget):
 
     def probe(self, s):
         # joint states are best effort: sent three times, a phase apart (a driver streams them)
-        return [[("support_plane", self.plane_msg(s))], *[[("/joint_states", self.joint_state(s))]] * 3,
-                [("object_cloud", self.object_cloud(s)), ("robot_wrench", self.robot_wrench(s)),
-                 ("ranking", self.ranking_table(s))],
-                [("ranked_grasps", self.ranked(s))]]
+        return [
+            [("support_plane", self.plane_msg(s))],
+            *[[("/joint_states", self.joint_state(s))]] * 3,
+            [
+                ("object_cloud", self.object_cloud(s)),
+                ("robot_wrench", self.robot_wrench(s)),
+                ("ranking", self.ranking_table(s)),
+            ],
+            [("ranked_grasps", self.ranked(s))],
+        ]
 
     def record(self, topic, msg):
         if topic == "joint_trajectory":
@@ -562,17 +631,36 @@ class ExecutorTarget(PlannerTarget):
 
 
 # each node's field of offline.Configs
-CONFIGS = {"cloud_filter": "cloud_filter", "human_grasp_detector": "detector", "ega_preplanner": "preplanner",
-           "qp_postplanner": "postplanner", "arm_executor": "arm"}
-TARGETS = {"cloud_filter": CloudFilterTarget, "human_grasp_detector": DetectorTarget,
-           "ega_preplanner": PreplannerTarget, "qp_postplanner": PostplannerTarget,
-           "arm_executor": ExecutorTarget}
+CONFIGS = {
+    "cloud_filter": "cloud_filter",
+    "human_grasp_detector": "detector",
+    "ega_preplanner": "preplanner",
+    "qp_postplanner": "postplanner",
+    "arm_executor": "arm",
+}
+TARGETS = {
+    "cloud_filter": CloudFilterTarget,
+    "human_grasp_detector": DetectorTarget,
+    "ega_preplanner": PreplannerTarget,
+    "qp_postplanner": PostplannerTarget,
+    "arm_executor": ExecutorTarget,
+}
 
 
 # ---- parameters ----------------------------------------------------------------------------------
 
-PARAM_KINDS = ("valid", "out_of_range", "nan", "inf", "wrong_type", "bad_choice", "wrong_length",
-               "undeclared", "unknown_type", "not_set")
+PARAM_KINDS = (
+    "valid",
+    "out_of_range",
+    "nan",
+    "inf",
+    "wrong_type",
+    "bad_choice",
+    "wrong_length",
+    "undeclared",
+    "unknown_type",
+    "not_set",
+)
 
 
 def ros_value(value) -> ParameterValue:
@@ -584,8 +672,9 @@ def ros_value(value) -> ParameterValue:
         return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
     if isinstance(value, str):
         return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                          double_array_value=[float(v) for v in value])
+    return ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(v) for v in value]
+    )
 
 
 def declared_type(spec) -> int:
@@ -610,16 +699,18 @@ class ParamFuzz:
         spec = list(self.specs.values())[int(rng.integers(len(self.specs)))]
         default = spec.default
         if kind == "undeclared":
-            name = str(fuzz.choice(rng, ("no_such_parameter", "", "crop", spec.name + ".x",
-                                          spec.name.upper())))
+            name = str(
+                fuzz.choice(rng, ("no_such_parameter", "", "crop", spec.name + ".x", spec.name.upper()))
+            )
             return kind, name, ros_value(1.0), 1.0
         if kind == "unknown_type":
             return kind, spec.name, ParameterValue(type=int(rng.integers(10, 256))), None
         if kind == "not_set":
             return kind, spec.name, ParameterValue(type=ParameterType.PARAMETER_NOT_SET), None
         if kind == "wrong_type":
-            options = [v for v in (True, 3, 2.5, "text", (1.0, 2.0, 3.0))
-                       if declared_type(spec) != ros_value(v).type]
+            options = [
+                v for v in (True, 3, 2.5, "text", (1.0, 2.0, 3.0)) if declared_type(spec) != ros_value(v).type
+            ]
             value = options[int(rng.integers(len(options)))]
             return kind, spec.name, ros_value(value), value
         value = self.valid_value(spec, rng)
@@ -637,7 +728,7 @@ class ParamFuzz:
             value = str(fuzz.choice(rng, ("", "dance", spec.default.upper(), spec.default + " ")))
         elif kind == "wrong_length" and isinstance(default, tuple):
             n = len(default)
-            value = tuple(value[:int(rng.integers(0, n))]) if rng.random() < 0.5 else (*value, 0.5)
+            value = tuple(value[: int(rng.integers(0, n))]) if rng.random() < 0.5 else (*value, 0.5)
         else:
             kind = "valid"
         return kind, spec.name, ros_value(value), value
@@ -649,8 +740,11 @@ class ParamFuzz:
         if isinstance(default, bool):
             return bool(rng.random() < 0.5)
         if isinstance(default, str):
-            return str(fuzz.choice(rng, spec.choices)) if spec.choices else \
-                str(fuzz.choice(rng, ("", "panda_link0", "fuzz_frame")))
+            return (
+                str(fuzz.choice(rng, spec.choices))
+                if spec.choices
+                else str(fuzz.choice(rng, ("", "panda_link0", "fuzz_frame")))
+            )
         if isinstance(default, tuple):
             noise = rng.normal(scale=0.05, size=len(default)) * (np.abs(default) + 0.1)
             values = np.asarray(default, float) + noise
@@ -665,7 +759,9 @@ class ParamFuzz:
         else:
             value = float(rng.uniform(lo, min(hi, lo + 1.0)))
         if isinstance(default, int):
-            return int(np.clip(round(value), -2**31 if low is None else low, 2**31 if high is None else high))
+            return int(
+                np.clip(round(value), -(2**31) if low is None else low, 2**31 if high is None else high)
+            )
         return float(np.clip(value, lo, hi))
 
     @staticmethod
@@ -701,13 +797,16 @@ class ParamFuzz:
 
     def restore(self) -> list[ParameterMsg]:
         """The changed parameters at their original values (for one atomic call)."""
-        out = [ParameterMsg(name=n, value=ros_value(getattr(self.original, self.specs[n].field)))
-               for n in sorted(self.changed)]
+        out = [
+            ParameterMsg(name=n, value=ros_value(getattr(self.original, self.specs[n].field)))
+            for n in sorted(self.changed)
+        ]
         self.config, self.changed = self.original, set()
         return out
 
 
 # ---- the run ---------------------------------------------------------------------------------------
+
 
 @dataclasses.dataclass
 class NodeStats:
@@ -780,13 +879,26 @@ class Fuzz:
         for t in self.targets:
             entry = t.entry._replace(idle=False)  # robustness, not scheduling, is measured here
             files = [a for p in self.sc.params_files for a in ("--params-file", str(p))]
-            cmd = [*prefix(entry), sys.executable, "-m", f"loadshare_ros.nodes.{t.name}", "--ros-args",
-                   *files, *t.ros_args()]
+            cmd = [
+                *prefix(entry),
+                sys.executable,
+                "-m",
+                f"loadshare_ros.nodes.{t.name}",
+                "--ros-args",
+                *files,
+                *t.ros_args(),
+            ]
             log = Path(self._logdir.name) / f"{t.name}.log"
             self.logs[t.name] = log
             with open(log, "wb") as out:
-                self.procs[t.name] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out,
-                                                      stderr=subprocess.STDOUT, cwd=ROOT, process_group=0)
+                self.procs[t.name] = subprocess.Popen(
+                    cmd,
+                    stdin=subprocess.DEVNULL,
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    cwd=ROOT,
+                    process_group=0,
+                )
 
     def _stop(self) -> None:
         """SIGINT, as Ctrl-C or a launch file stops them: each node must exit with 0."""
@@ -816,16 +928,19 @@ class Fuzz:
         self.get_params: dict[str, object] = {}
         for t in self.targets:
             for topic, inp in t.inputs.items():
-                self.pubs[t.name, topic] = node.create_publisher(msg_class(inp.msgtype), t.resolve(topic),
-                                                                 inp.qos)
+                self.pubs[t.name, topic] = node.create_publisher(
+                    msg_class(inp.msgtype), t.resolve(topic), inp.qos
+                )
             for topic, cls, qos_, check in OUTPUTS[t.name]:
                 node.create_subscription(cls, t.resolve(topic), self._on_output(t, topic, check), qos_)
             self.set_params[t.name] = node.create_client(SetParameters, f"{t.fqn}/set_parameters")
-            self.set_atomic[t.name] = node.create_client(SetParametersAtomically,
-                                                         f"{t.fqn}/set_parameters_atomically")
+            self.set_atomic[t.name] = node.create_client(
+                SetParametersAtomically, f"{t.fqn}/set_parameters_atomically"
+            )
             self.get_params[t.name] = node.create_client(GetParameters, f"{t.fqn}/get_parameters")
-        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                 qos(1000, latched=False))
+        node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, qos(1000, latched=False)
+        )
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(node)
         self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
@@ -841,6 +956,7 @@ class Fuzz:
                 self.stats[target.name].fail(f"{topic}: {problem}")
             with self._lock:
                 target.record(topic, msg)
+
         return callback
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -860,9 +976,11 @@ class Fuzz:
             self._check_alive()
             names = set(self.node.get_node_names_and_namespaces())
             clients = (*self.set_params.values(), *self.set_atomic.values(), *self.get_params.values())
-            if all(p.get_subscription_count() > 0 for p in self.pubs.values()) and \
-                    all(c.service_is_ready() for c in clients) and \
-                    all((t.name, t.ns) in names for t in self.targets):
+            if (
+                all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                and all(c.service_is_ready() for c in clients)
+                and all((t.name, t.ns) in names for t in self.targets)
+            ):
                 break
             time.sleep(0.1)
         else:
@@ -873,7 +991,8 @@ class Fuzz:
             if (f"{t.ns}/tf_static", [fuzz.TF_MESSAGE]) in [(n, list(types)) for n, types in subs]:
                 t.add_tf()  # the nodes that read the base's pose from TF
                 self.pubs[t.name, "tf_static"] = self.node.create_publisher(
-                    msg_class(fuzz.TF_MESSAGE), t.resolve("tf_static"), TF_STATIC)
+                    msg_class(fuzz.TF_MESSAGE), t.resolve("tf_static"), TF_STATIC
+                )
             fuzzed = {t.resolve(topic) for topic in t.inputs}
             self.stats[t.name].unfuzzed = sorted(name for name, _ in subs if name not in fuzzed)
         deadline = time.monotonic() + START_TIMEOUT
@@ -886,8 +1005,9 @@ class Fuzz:
         for name, proc in self.procs.items():
             if proc.poll() is not None and not self.stats[name].crashed:
                 self.stats[name].crashed = f"exit code {proc.returncode}"
-                self.stats[name].fail(f"the process exited with code {proc.returncode}:\n"
-                                      f"{self.log_tail(name)}")
+                self.stats[name].fail(
+                    f"the process exited with code {proc.returncode}:\n{self.log_tail(name)}"
+                )
 
     # -- one node's work
 
@@ -906,8 +1026,9 @@ class Fuzz:
         kind, name, ros, value = pf.draw(rng)
         expected = pf.expect(name, ros, value)
         st.last_kinds.append(f"parameter {name} ({kind})")
-        response = self._call(self.set_params[t.name], SetParameters.Request(
-            parameters=[ParameterMsg(name=name, value=ros)]))
+        response = self._call(
+            self.set_params[t.name], SetParameters.Request(parameters=[ParameterMsg(name=name, value=ros)])
+        )
         st.params[f"{kind} sent"] += 1
         if response is None or len(response.results) != 1:
             st.fail(f"set_parameters {name} ({kind}) not answered")
@@ -916,8 +1037,10 @@ class Fuzz:
         st.params["accepted" if result.successful else "rejected"] += 1
         if result.successful != expected:
             outcome = "accepted" if result.successful else "rejected"
-            st.fail(f"parameter {name} = {value!r} ({kind}) was {outcome}, the config says "
-                    f"{'valid' if expected else 'invalid'}: {result.reason!r}")
+            st.fail(
+                f"parameter {name} = {value!r} ({kind}) was {outcome}, the config says "
+                f"{'valid' if expected else 'invalid'}: {result.reason!r}"
+            )
         elif not result.successful and not result.reason:
             st.fail(f"parameter {name} ({kind}) rejected without a reason")
         if result.successful and name in pf.specs:
@@ -931,8 +1054,10 @@ class Fuzz:
         response = self._call(self.set_atomic[t.name], SetParametersAtomically.Request(parameters=params))
         st.params["restores"] += 1
         if response is None or not response.result.successful:
-            st.fail(f"restoring {[p.name for p in params]} failed: "
-                    f"{response.result.reason if response else 'no answer'}")
+            st.fail(
+                f"restoring {[p.name for p in params]} failed: "
+                f"{response.result.reason if response else 'no answer'}"
+            )
 
     def _quiet(self, t: Target, since: float) -> bool:
         deadline = time.monotonic() + QUIET_TIMEOUT
@@ -978,9 +1103,11 @@ class Fuzz:
                 return
             time.sleep(0.01)
         if t.name not in self._dead():
-            st.fail(f"probe {st.probes} " + (f"answered wrongly: {verdict}" if verdict else
-                                              f"not answered within {ANSWER_TIMEOUT} s")
-                    + f"; the node's last diagnostics: {list(self.recent[t.name])}")
+            st.fail(
+                f"probe {st.probes} "
+                + (f"answered wrongly: {verdict}" if verdict else f"not answered within {ANSWER_TIMEOUT} s")
+                + f"; the node's last diagnostics: {list(self.recent[t.name])}"
+            )
 
     def _send(self, t: Target, topic: str, kind: str, data: bytes) -> None:
         st = self.stats[t.name]
@@ -1009,20 +1136,24 @@ class Fuzz:
     def _work(self, t: Target) -> None:
         s, st = self.settings, self.stats[t.name]
         rng = np.random.default_rng([s.seed, list(TARGETS).index(t.name)])  # one node alone draws the same
-        pairs = [(topic, k) for topic, inp in t.inputs.items() for k in fuzz.kinds_for(inp.msgtype)
-                 if not s.inputs or topic in s.inputs]
+        pairs = [
+            (topic, k)
+            for topic, inp in t.inputs.items()
+            for k in fuzz.kinds_for(inp.msgtype)
+            if not s.inputs or topic in s.inputs
+        ]
         pf = ParamFuzz(getattr(self.sc.configs, CONFIGS[t.name]))
         schedule: list = []
         while len(schedule) < s.messages:
             schedule += [pairs[i] for i in rng.permutation(len(pairs))]
-        schedule = schedule[:s.messages]
+        schedule = schedule[: s.messages]
         sent = 0
         try:
             self._probe(t)  # answered before any garbage: the node is up
             self._fill_queues(t, rng)
             warm = max(len(pairs), s.messages // 2)
             while sent < len(schedule) and t.name not in self._dead():
-                burst = schedule[sent:sent + s.burst]
+                burst = schedule[sent : sent + s.burst]
                 params_at = set(rng.choice(len(burst), min(s.params, len(burst)), replace=False).tolist())
                 due = time.perf_counter()
                 for j, (topic, kind) in enumerate(burst):
@@ -1073,7 +1204,7 @@ class Fuzz:
         for t in self.targets:  # a traceback in the log is a bug, reported or not
             log = self.logs[t.name].read_text(errors="replace")
             if "Traceback" in log and not self.stats[t.name].bugs:
-                self.stats[t.name].fail(f"a traceback in the log:\n{log[log.index('Traceback'):][:3000]}")
+                self.stats[t.name].fail(f"a traceback in the log:\n{log[log.index('Traceback') :][:3000]}")
         return self.stats
 
 
@@ -1087,50 +1218,83 @@ def rss_growth(st: NodeStats) -> float:
 def failures(stats: dict[str, NodeStats], rss_limit: float = RSS_LIMIT) -> list[str]:
     out = [f"{name}: {f}" for name, st in stats.items() for f in st.failures]
     out += [f"{name}: subscribes to {st.unfuzzed}, not fuzzed" for name, st in stats.items() if st.unfuzzed]
-    out += [f"{name}: RSS grew {100 * rss_growth(st):.1f}%" for name, st in stats.items()
-            if not rss_growth(st) < rss_limit]
+    out += [
+        f"{name}: RSS grew {100 * rss_growth(st):.1f}%"
+        for name, st in stats.items()
+        if not rss_growth(st) < rss_limit
+    ]
     return out
 
 
-def report(stats: dict[str, NodeStats], settings: Settings, seconds: float,
-           rss_limit: float = RSS_LIMIT) -> str:
+def report(
+    stats: dict[str, NodeStats], settings: Settings, seconds: float, rss_limit: float = RSS_LIMIT
+) -> str:
     """The figures of a run, as the benchmark prints them."""
     names = list(stats)
     kinds = [k for k in fuzz.KINDS if any(st.sent[k] for st in stats.values())]
     total = sum(sum(st.sent.values()) for st in stats.values())
     short = {n: SHORT.get(n, n) for n in names}
     width = max(len(k) for k in kinds) + 2
-    lines = [f"{total:,} malformed messages into {len(names)} nodes at {settings.rate:.0f} Hz each, "
-             f"{len(kinds)} kinds, seed {settings.seed}: {seconds:.0f} s",
-             "", "malformed messages per kind and node:",
-             "kind".ljust(width) + "".join(f"{short[n]:>14}" for n in names) + f"{'total':>9}"]
+    lines = [
+        f"{total:,} malformed messages into {len(names)} nodes at {settings.rate:.0f} Hz each, "
+        f"{len(kinds)} kinds, seed {settings.seed}: {seconds:.0f} s",
+        "",
+        "malformed messages per kind and node:",
+        "kind".ljust(width) + "".join(f"{short[n]:>14}" for n in names) + f"{'total':>9}",
+    ]
     for k in kinds:
         row = [stats[n].sent[k] for n in names]
         lines.append(k.ljust(width) + "".join(f"{v:>14}" for v in row) + f"{sum(row):>9}")
-    lines.append("total".ljust(width) + "".join(f"{sum(stats[n].sent.values()):>14}" for n in names)
-                 + f"{total:>9}")
-    lines += ["", "per input: " + "; ".join(f"{short[n]} {topic} {count}" for n in names
-                                            for topic, count in stats[n].by_input.items())]
-    lines.append("crashes: " + ", ".join(f"{short[n]} {1 if stats[n].crashed else 0}" for n in names)
-                 + f"; total {sum(bool(st.crashed) for st in stats.values())}")
-    lines.append("bug reports (exceptions the callback guard caught): "
-                 + ", ".join(f"{short[n]} {stats[n].bugs}" for n in names))
-    lines.append("valid probes answered / sent: " + ", ".join(
-        f"{short[n]} {stats[n].answered}/{stats[n].probes}" for n in names)
-        + f"; total {sum(st.answered for st in stats.values())}/{sum(st.probes for st in stats.values())}")
-    lines.append("answer time, max [s]: " + ", ".join(
-        f"{short[n]} {max(stats[n].answer_s):.2f}" for n in names if stats[n].answer_s))
-    lines.append("VmRSS after warm-up -> end [MB] (growth; largest after a probe): " + ", ".join(
-        f"{short[n]} {stats[n].rss_start_kb / 1024:.1f} -> {stats[n].rss_end_kb / 1024:.1f} "
-        f"({100 * rss_growth(stats[n]):+.1f}%; {stats[n].rss_max_kb / 1024:.1f})" for n in names))
-    lines.append("of it RssAnon, the process's own memory [MB]: " + ", ".join(
-        f"{short[n]} {stats[n].anon_start_kb / 1024:.1f} -> {stats[n].anon_end_kb / 1024:.1f}"
-        for n in names))
+    lines.append(
+        "total".ljust(width) + "".join(f"{sum(stats[n].sent.values()):>14}" for n in names) + f"{total:>9}"
+    )
+    lines += [
+        "",
+        "per input: "
+        + "; ".join(
+            f"{short[n]} {topic} {count}" for n in names for topic, count in stats[n].by_input.items()
+        ),
+    ]
+    lines.append(
+        "crashes: "
+        + ", ".join(f"{short[n]} {1 if stats[n].crashed else 0}" for n in names)
+        + f"; total {sum(bool(st.crashed) for st in stats.values())}"
+    )
+    lines.append(
+        "bug reports (exceptions the callback guard caught): "
+        + ", ".join(f"{short[n]} {stats[n].bugs}" for n in names)
+    )
+    lines.append(
+        "valid probes answered / sent: "
+        + ", ".join(f"{short[n]} {stats[n].answered}/{stats[n].probes}" for n in names)
+        + f"; total {sum(st.answered for st in stats.values())}/{sum(st.probes for st in stats.values())}"
+    )
+    lines.append(
+        "answer time, max [s]: "
+        + ", ".join(f"{short[n]} {max(stats[n].answer_s):.2f}" for n in names if stats[n].answer_s)
+    )
+    lines.append(
+        "VmRSS after warm-up -> end [MB] (growth; largest after a probe): "
+        + ", ".join(
+            f"{short[n]} {stats[n].rss_start_kb / 1024:.1f} -> {stats[n].rss_end_kb / 1024:.1f} "
+            f"({100 * rss_growth(stats[n]):+.1f}%; {stats[n].rss_max_kb / 1024:.1f})"
+            for n in names
+        )
+    )
+    lines.append(
+        "of it RssAnon, the process's own memory [MB]: "
+        + ", ".join(
+            f"{short[n]} {stats[n].anon_start_kb / 1024:.1f} -> {stats[n].anon_end_kb / 1024:.1f}"
+            for n in names
+        )
+    )
     for n in names:
         p = stats[n].params
         kinds_sent = ", ".join(f"{k[:-5]} {v}" for k, v in sorted(p.items()) if k.endswith(" sent"))
-        lines.append(f"parameter changes {short[n]}: {p['accepted']} accepted, {p['rejected']} rejected "
-                     f"({kinds_sent}); {p['restores']} restores")
+        lines.append(
+            f"parameter changes {short[n]}: {p['accepted']} accepted, {p['rejected']} rejected "
+            f"({kinds_sent}); {p['restores']} restores"
+        )
     bad = failures(stats, rss_limit)
     lines.append(f"failures: {len(bad)} (RSS growth limit {100 * rss_limit:.0f}%)")
     lines += [f"  {f}" for f in bad[:40]]
@@ -1146,8 +1310,11 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--nodes", nargs="+", choices=list(TARGETS), default=list(TARGETS))
     parser.add_argument("--bag", type=Path, default=BAG)
-    parser.add_argument("--quick", action="store_true",
-                        help="300 messages per node; the RSS may grow 50%% (too short a run for 5%%)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="300 messages per node; the RSS may grow 50%% (too short a run for 5%%)",
+    )
     args = parser.parse_args()
     settings = Settings(300 if args.quick else args.messages, args.rate, args.burst, args.params, args.seed)
     rss_limit = 0.5 if args.quick else RSS_LIMIT

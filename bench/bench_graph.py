@@ -97,15 +97,23 @@ def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float
     return time.monotonic() - start
 
 
-def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tuple = NODES,
-             queue: int = SENSOR_QOS.depth) -> dict:
+def run_once(
+    bag: Path,
+    frames: list[bytes],
+    touch: int,
+    rate: float,
+    nodes: tuple = NODES,
+    queue: int = SENSOR_QOS.depth,
+) -> dict:
     procs = Processes()
     params = [ROOT / "config" / "loadshare.yaml", *cell_params(bag)]
     for entry in nodes:
         # ROS 2's QoS override parameter, as a user would set it
         override = ["-p", f"qos_overrides.{CAMERA_TOPIC}.subscription.depth:={queue}"]
-        procs.start(entry.executable,
-                    node_command(entry, params, override if entry.executable == "cloud_filter" else []))
+        procs.start(
+            entry.executable,
+            node_command(entry, params, override if entry.executable == "cloud_filter" else []),
+        )
     node = rclpy.create_node("bench_graph")
     pub = node.create_publisher(PointCloud2, CAMERA_TOPIC, SENSOR_QOS)
     received: dict[int, float] = {}
@@ -113,9 +121,12 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
     # raw: only the stamp is read, this process should cost what a camera driver would; a queue
     # of a run's frames: a target this process is slow to take is not counted as dropped
     targets = node.create_subscription(
-        PointCloud2, "/loadshare/target_cloud",
+        PointCloud2,
+        "/loadshare/target_cloud",
         lambda data: received.setdefault(cdr_stamp_ns(data), time.perf_counter()),
-        QoSProfile(depth=64, reliability=SENSOR_QOS.reliability, durability=SENSOR_QOS.durability), raw=True)
+        QoSProfile(depth=64, reliability=SENSOR_QOS.reliability, durability=SENSOR_QOS.durability),
+        raw=True,
+    )
     filter_counts: dict[str, int] = {}  # cloud_filter's own counters (/diagnostics)
     filter_ms: list[tuple[float, float]] = []  # its callback per target: (whole, publishing) [ms]
 
@@ -130,14 +141,19 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
     for topic, msg_type in (("ranked_grasps", PoseArray), ("joint_trajectory", JointTrajectory)):
-        node.create_subscription(msg_type, f"/loadshare/{topic}",
-                                 lambda m, t=topic: outputs.setdefault(t, time.perf_counter()), LATCHED_QOS)
+        node.create_subscription(
+            msg_type,
+            f"/loadshare/{topic}",
+            lambda m, t=topic: outputs.setdefault(t, time.perf_counter()),
+            LATCHED_QOS,
+        )
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     try:
         wanted = {n.executable for n in nodes}
+
         # matched both ways (a frame whose target finds no subscriber here is no drop)
         def matched() -> bool:
             names = {name for name, ns in node.get_node_names_and_namespaces() if ns == NAMESPACE}
@@ -159,7 +175,7 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
             pub.publish(data)
             time.sleep(1.0 / 30.0)
             # the newest frame's target is still on its way
-            if len(warm) > WARMUP and all(s in received for s in warm[-WARMUP - 1:-1]):
+            if len(warm) > WARMUP and all(s in received for s in warm[-WARMUP - 1 : -1]):
                 break
         wait_until(lambda: warm[-1] in received, 2.0, 0.01)  # the last one's target, then its diagnostic
         if "human_grasp_detector" in wanted:
@@ -197,11 +213,19 @@ def run_once(bag: Path, frames: list[bytes], touch: int, rate: float, nodes: tup
         time.sleep(0.5)
         latency = np.array([received[s] - t for s, t in sent.items() if s in received])
         missed = [i for i, s in enumerate(sent) if s not in received]
-        return {"latency_ms": latency * 1e3, "dropped": len(missed), "missed": missed, "sent": len(sent),
-                "cpu_ms": cpu_ms, "warmup": len(warm),
-                "filter_clouds": filter_counts.get("count.clouds", 0) - clouds_before,
-                "filter_ms": filter_ms, "late_ms": late_ms, "steal_s": steal,
-                **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()}}
+        return {
+            "latency_ms": latency * 1e3,
+            "dropped": len(missed),
+            "missed": missed,
+            "sent": len(sent),
+            "cpu_ms": cpu_ms,
+            "warmup": len(warm),
+            "filter_clouds": filter_counts.get("count.clouds", 0) - clouds_before,
+            "filter_ms": filter_ms,
+            "late_ms": late_ms,
+            "steal_s": steal,
+            **{f"{k}_ms": (v - touch_time) * 1e3 for k, v in outputs.items()},
+        }
     finally:
         executor.shutdown()
         spinner.join(timeout=5)
@@ -214,10 +238,19 @@ def main() -> None:
     parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "table_pose1")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--rate", type=float, default=1.0)
-    parser.add_argument("--queue", type=int, default=SENSOR_QOS.depth,
-                        help="cloud_filter's camera queue (its QoS override parameter)")
-    parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
-                        default=[n.executable for n in NODES], help="start only these nodes")
+    parser.add_argument(
+        "--queue",
+        type=int,
+        default=SENSOR_QOS.depth,
+        help="cloud_filter's camera queue (its QoS override parameter)",
+    )
+    parser.add_argument(
+        "--nodes",
+        nargs="+",
+        choices=[n.executable for n in NODES],
+        default=[n.executable for n in NODES],
+        help="start only these nodes",
+    )
     args = parser.parse_args()
     nodes = tuple(n for n in NODES if n.executable in args.nodes)
     truth = json.loads(args.bag.with_name(args.bag.name + ".ground_truth.json").read_text())
@@ -234,41 +267,71 @@ def main() -> None:
     dropped = sum(r["dropped"] for r in runs)
     sent = sum(r["sent"] for r in runs)
     print(f"{args.bag.name}: {len(frames)} VGA frames at {30 * args.rate:.0f} Hz, {args.repeat} runs")
-    print(f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
-          f"dropped {dropped} of {sent}")
+    print(
+        f"cloud -> target_cloud: p50 {np.median(latency):.1f} ms, p95 {np.percentile(latency, 95):.1f} ms, "
+        f"dropped {dropped} of {sent}"
+    )
     print("frames dropped per run (index in the bag): " + "; ".join(str(r["missed"]) for r in runs))
-    print("warm-up frames per run: " + ", ".join(str(r["warmup"]) for r in runs)
-          + (f" (at most {WARMUP_MAX}: a run that reached it never had {WARMUP} in a row back)"
-             if any(r["warmup"] == WARMUP_MAX for r in runs) else ""))
+    print(
+        "warm-up frames per run: "
+        + ", ".join(str(r["warmup"]) for r in runs)
+        + (
+            f" (at most {WARMUP_MAX}: a run that reached it never had {WARMUP} in a row back)"
+            if any(r["warmup"] == WARMUP_MAX for r in runs)
+            else ""
+        )
+    )
     late = [[i for i, ms in enumerate(r["late_ms"]) if ms > 1000.0 / (30 * args.rate)] for r in runs]
-    print("frames this publisher sent more than a period late (a burst) per run: "
-          + "; ".join(map(str, late)) + f"; latest {max(max(r['late_ms']) for r in runs):.0f} ms")
-    print("CPU stolen by the hypervisor while streaming per run [ms]: "
-          + ", ".join(f"{1e3 * r['steal_s']:.0f}" for r in runs))
-    print(f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
-          f"replaced in its queue of {args.queue} while it was busy, or lost in transport)")
+    print(
+        "frames this publisher sent more than a period late (a burst) per run: "
+        + "; ".join(map(str, late))
+        + f"; latest {max(max(r['late_ms']) for r in runs):.0f} ms"
+    )
+    print(
+        "CPU stolen by the hypervisor while streaming per run [ms]: "
+        + ", ".join(f"{1e3 * r['steal_s']:.0f}" for r in runs)
+    )
+    print(
+        f"clouds cloud_filter received: {sum(r['filter_clouds'] for r in runs)} of {sent} (the rest "
+        f"replaced in its queue of {args.queue} while it was busy, or lost in transport)"
+    )
     callbacks = np.array([ms for r in runs for ms in r["filter_ms"]]).reshape(-1, 2)
     if len(callbacks):
-        print(f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in "
-              f"it {np.median(callbacks[:, 1]):.1f} ms)")
-    print("cloud_filter's slowest callback per run (publishing in it) [ms]: " + "; ".join(
-        "{:.0f} ({:.0f}) at target {}".format(*max(r["filter_ms"]), r["filter_ms"].index(max(r["filter_ms"])))
-        for r in runs if r["filter_ms"]))
+        print(
+            f"cloud_filter's callback: median {np.median(callbacks[:, 0]):.1f} ms (publishing in "
+            f"it {np.median(callbacks[:, 1]):.1f} ms)"
+        )
+    print(
+        "cloud_filter's slowest callback per run (publishing in it) [ms]: "
+        + "; ".join(
+            "{:.0f} ({:.0f}) at target {}".format(
+                *max(r["filter_ms"]), r["filter_ms"].index(max(r["filter_ms"]))
+            )
+            for r in runs
+            if r["filter_ms"]
+        )
+    )
     for key in ("ranked_grasps_ms", "joint_trajectory_ms"):
         values = [r[key] for r in runs if key in r]
         label = key[:-3]
-        print(f"hand on the object (frame {touch}) -> {label}: "
-              + (f"median {np.median(values):.0f} ms over {len(values)} runs" if values else "never"))
+        print(
+            f"hand on the object (frame {touch}) -> {label}: "
+            + (f"median {np.median(values):.0f} ms over {len(values)} runs" if values else "never")
+        )
     cpu = {name: np.median([r["cpu_ms"][name] for r in runs]) for name in runs[0]["cpu_ms"]}
-    print("CPU per frame while streaming (median of runs): "
-          + ", ".join(f"{name} {ms:.1f} ms" for name, ms in cpu.items()))
+    print(
+        "CPU per frame while streaming (median of runs): "
+        + ", ".join(f"{name} {ms:.1f} ms" for name, ms in cpu.items())
+    )
     period = 1000.0 / (30 * args.rate)
     # keeping up is throughput: a frame's latency may pass a period (transport, a frame waiting in
     # the queue) as long as cloud_filter's work per frame fits in one
     if "cloud_filter" in cpu:
-        print(f"ratio cloud_filter's CPU per frame / frame period: {cpu['cloud_filter'] / period:.2f} (>= 1 "
-              f"cannot keep up with {30 * args.rate:.0f} Hz; below, the other processes' share of the "
-              f"cores decides); p95 latency / frame period: {np.percentile(latency, 95) / period:.2f}")
+        print(
+            f"ratio cloud_filter's CPU per frame / frame period: {cpu['cloud_filter'] / period:.2f} (>= 1 "
+            f"cannot keep up with {30 * args.rate:.0f} Hz; below, the other processes' share of the "
+            f"cores decides); p95 latency / frame period: {np.percentile(latency, 95) / period:.2f}"
+        )
 
 
 if __name__ == "__main__":

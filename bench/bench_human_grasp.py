@@ -43,12 +43,22 @@ def clouds(bag: Path):
     for _, _, raw in messages:
         msg = decode(raw, POINTCLOUD2)
         fields = [Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-        yield xyz_view(cloud_view(fields, msg.point_step, msg.row_step, msg.height, msg.width,
-                                  msg.is_bigendian, msg.data.tobytes()))
+        yield xyz_view(
+            cloud_view(
+                fields,
+                msg.point_step,
+                msg.row_step,
+                msg.height,
+                msg.width,
+                msg.is_bigendian,
+                msg.data.tobytes(),
+            )
+        )
 
 
-def run_bag(bag: Path, truth: dict, config: HumanGraspConfig, filter_config: CloudFilterConfig,
-            repeats: int) -> dict:
+def run_bag(
+    bag: Path, truth: dict, config: HumanGraspConfig, filter_config: CloudFilterConfig, repeats: int
+) -> dict:
     cog, normal = np.array(truth["object"]["cog"]), np.array(truth["support_plane"]["normal"])
     grasp_truth = np.array(truth["human_grasp"]["point"])
     targets = [extract_target(xyz, filter_config, seed=k) for k, xyz in enumerate(clouds(bag))]
@@ -85,8 +95,11 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     config, filter_config = HumanGraspConfig(), CloudFilterConfig()
-    print(f"{'bag':12s} " + " ".join(f"{m + ' plane/vert [cm]':>26s}" for m in COG_METHODS)
-          + f" {'grasp [cm]':>11s} {'touch->rep':>10s} {'step ms med/p95':>16s}")
+    print(
+        f"{'bag':12s} "
+        + " ".join(f"{m + ' plane/vert [cm]':>26s}" for m in COG_METHODS)
+        + f" {'grasp [cm]':>11s} {'touch->rep':>10s} {'step ms med/p95':>16s}"
+    )
     failures, ratios = [], []
     scenes = sorted(p.name.removesuffix(".ground_truth.json") for p in args.bags.glob("*.ground_truth.json"))
     if not scenes:
@@ -98,13 +111,16 @@ def main() -> int:
         if config.cog_method not in r:
             failures.append(f"{name}: never latched")
             continue
-        cogs = " ".join(f"{100 * r[m][0]:12.1f} /{100 * r[m][1]:5.1f} ({r[m][2]:4.1f} ms)"
-                        for m in COG_METHODS)
+        cogs = " ".join(
+            f"{100 * r[m][0]:12.1f} /{100 * r[m][1]:5.1f} ({r[m][2]:4.1f} ms)" for m in COG_METHODS
+        )
         grasp = max(r["grasp_errors"]) if r["grasp_errors"] else float("nan")
         delay = f"{r['touch']}->{r['reported']}"
         ms = r["step_ms"]
-        print(f"{name:12s} {cogs} {100 * grasp:11.1f} {delay:>10s} "
-              f"{np.median(ms):7.2f}/{np.percentile(ms, 95):6.2f}")
+        print(
+            f"{name:12s} {cogs} {100 * grasp:11.1f} {delay:>10s} "
+            f"{np.median(ms):7.2f}/{np.percentile(ms, 95):6.2f}"
+        )
         if r[config.cog_method][0] > TOLERANCE.get(name, 0.04):
             failures.append(f"{name}: in-plane CoG error {r[config.cog_method][0]:.3f} m")
         if r["reported"] is None or not r["touch"] <= r["reported"] <= r["touch"] + MAX_DELAY:
@@ -114,8 +130,10 @@ def main() -> int:
         ratios.append(r["aabb"][0] / max(r[config.cog_method][0], 1e-4))
     for failure in failures:
         print("FAIL", failure)
-    print(f"in-plane CoG error, paper's camera-axis AABB / {config.cog_method}: "
-          f"{np.median(ratios):.1f}x (median over scenes)")
+    print(
+        f"in-plane CoG error, paper's camera-axis AABB / {config.cog_method}: "
+        f"{np.median(ratios):.1f}x (median over scenes)"
+    )
     return 1 if failures else 0
 
 

@@ -41,8 +41,14 @@ def reachable_poses(arm: ArmModel, n: int, seed: int = 2024) -> np.ndarray:
     return np.array(poses)
 
 
-def clik_baseline(arm: ArmModel, target: np.ndarray, seed: np.ndarray,
-                  iterations: int = 1000, dt: float = 0.1, damp: float = 1e-12) -> np.ndarray:
+def clik_baseline(
+    arm: ArmModel,
+    target: np.ndarray,
+    seed: np.ndarray,
+    iterations: int = 1000,
+    dt: float = 0.1,
+    damp: float = 1e-12,
+) -> np.ndarray:
     """Pinocchio's documented CLIK, clamped to the joint limits; returns the final q (7,)."""
     model, data, fid = arm.ik_model, arm.ik_model.createData(), arm.ik_model.getFrameId("grasp_frame")
     lo, hi = arm.lower[:7], arm.upper[:7]
@@ -107,18 +113,26 @@ def main() -> int:
         base_ok[i] = verify(arm, q, target)
     base_ms = base_times * 1e3
 
-    print(f"{len(targets)} reachable poses (FK of random collision-free configurations), "
-          f"success = <= 1 mm and <= 0.5 deg inside the joint limits")
-    print(f"shipped DLS ({arm.config.ik_seeds} seeds): success {ok.mean() * 100:.1f} %, "
-          f"median {np.median(shipped):.3f} ms, p95 {np.percentile(shipped, 95):.3f} ms "
-          f"(median of {args.repeats} repeats per pose)")
-    print(f"baseline CLIK (1 seed):     success {base_ok.mean() * 100:.1f} %, "
-          f"median {np.median(base_ms):.3f} ms, p95 {np.percentile(base_ms, 95):.3f} ms")
+    print(
+        f"{len(targets)} reachable poses (FK of random collision-free configurations), "
+        f"success = <= 1 mm and <= 0.5 deg inside the joint limits"
+    )
+    print(
+        f"shipped DLS ({arm.config.ik_seeds} seeds): success {ok.mean() * 100:.1f} %, "
+        f"median {np.median(shipped):.3f} ms, p95 {np.percentile(shipped, 95):.3f} ms "
+        f"(median of {args.repeats} repeats per pose)"
+    )
+    print(
+        f"baseline CLIK (1 seed):     success {base_ok.mean() * 100:.1f} %, "
+        f"median {np.median(base_ms):.3f} ms, p95 {np.percentile(base_ms, 95):.3f} ms"
+    )
     targets_met = ok.mean() >= 0.995 and np.median(shipped) <= 1.0 and np.percentile(shipped, 95) <= 5.0
     print(f"targets (>= 99.5 %, median <= 1 ms, p95 <= 5 ms): {'met' if targets_met else 'NOT met'}")
-    print(f"ratio vs baseline: median time {np.median(base_ms) / np.median(shipped):.1f}x faster, "
-          f"p95 {np.percentile(base_ms, 95) / np.percentile(shipped, 95):.1f}x faster, success "
-          f"{ok.mean() * 100:.1f} % vs {base_ok.mean() * 100:.1f} %")
+    print(
+        f"ratio vs baseline: median time {np.median(base_ms) / np.median(shipped):.1f}x faster, "
+        f"p95 {np.percentile(base_ms, 95) / np.percentile(shipped, 95):.1f}x faster, success "
+        f"{ok.mean() * 100:.1f} % vs {base_ok.mean() * 100:.1f} %"
+    )
     return 0
 
 

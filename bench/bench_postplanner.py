@@ -41,14 +41,18 @@ def main() -> None:
     parser.add_argument("--candidates", type=int, default=10_000)
     parser.add_argument("--poses", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--osqp-candidates", type=int, default=20,
-                        help="candidates timed with the per-candidate OSQP baseline")
+    parser.add_argument(
+        "--osqp-candidates",
+        type=int,
+        default=20,
+        help="candidates timed with the per-candidate OSQP baseline",
+    )
     args = parser.parse_args()
     human, cands, poses = scene(args.candidates, args.poses)
     agents = ([Agent(1.0, 5.0)], Agent(1.0, 5.0))
 
     # 1. Check: both solvers agree on the subset the baseline is timed on.
-    sub = cands[:args.osqp_candidates]
+    sub = cands[: args.osqp_candidates]
     start = time.perf_counter()
     generic = rank(human, sub, poses, *agents, solver="osqp")
     osqp_s = time.perf_counter() - start
@@ -56,8 +60,10 @@ def main() -> None:
     worst = float(np.max(np.abs(closed.costs - generic.costs) / generic.costs))
     if worst > 1e-8 or not np.array_equal(closed.order, generic.order):
         sys.exit(f"FAILED: closed form and OSQP disagree (worst relative cost difference {worst:.2e})")
-    print(f"check: closed form == OSQP on {len(sub)} candidates x {len(poses)} poses "
-          f"(worst relative cost difference {worst:.1e})")
+    print(
+        f"check: closed form == OSQP on {len(sub)} candidates x {len(poses)} poses "
+        f"(worst relative cost difference {worst:.1e})"
+    )
 
     # 2. Time the shipped ranking on the whole set, medians over repeats.
     times = []
@@ -69,10 +75,14 @@ def main() -> None:
     median, p95 = np.median(times), np.percentile(times, 95)
     closed_rate = len(cands) / median
     osqp_rate = len(sub) / osqp_s
-    print(f"closed form: {len(cands)} candidates x {len(poses)} poses ranked in {median * 1e3:.2f} ms "
-          f"median, {p95 * 1e3:.2f} ms p95 ({closed_rate:,.0f} candidates/s; target < 5 ms)")
-    print(f"per-candidate OSQP: {len(sub)} candidates x {len(poses)} poses in {osqp_s:.2f} s "
-          f"({osqp_rate:,.1f} candidates/s)")
+    print(
+        f"closed form: {len(cands)} candidates x {len(poses)} poses ranked in {median * 1e3:.2f} ms "
+        f"median, {p95 * 1e3:.2f} ms p95 ({closed_rate:,.0f} candidates/s; target < 5 ms)"
+    )
+    print(
+        f"per-candidate OSQP: {len(sub)} candidates x {len(poses)} poses in {osqp_s:.2f} s "
+        f"({osqp_rate:,.1f} candidates/s)"
+    )
     print(f"ratio closed form / OSQP: {closed_rate / osqp_rate:,.0f}x candidates per second (target >= 500x)")
 
 

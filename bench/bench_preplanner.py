@@ -99,19 +99,32 @@ def main(repeats: int = 30) -> None:
     data = clouds()
     check(data)
     print("results checked: box faces within 1.5 cm of the true sides, candidates on their faces")
-    print(f"{'cloud':12s} {'points':>6s} {'cands':>5s} {'plan ms (med/p95)':>18s} "
-          f"{'faces ms':>9s} {'open3d ms':>9s}")
+    print(
+        f"{'cloud':12s} {'points':>6s} {'cands':>5s} {'plan ms (med/p95)':>18s} "
+        f"{'faces ms':>9s} {'open3d ms':>9s}"
+    )
     ratios = []
     for name, (pts, sup, _) in data.items():
         n = len(plan_grasps(pts, sup, CONFIG))
         plan_ms = timed(lambda p=pts, s=sup: plan_grasps(p, s, CONFIG), repeats)
-        faces_ms = timed(lambda p=pts, s=sup: fit_faces(p, CONFIG.face_plane_distance, CONFIG.face_min_points,
-                                                        CONFIG.face_min_fill, CONFIG.face_max_planes,
-                                                        CONFIG.face_iterations, s), repeats)
+        faces_ms = timed(
+            lambda p=pts, s=sup: fit_faces(
+                p,
+                CONFIG.face_plane_distance,
+                CONFIG.face_min_points,
+                CONFIG.face_min_fill,
+                CONFIG.face_max_planes,
+                CONFIG.face_iterations,
+                s,
+            ),
+            repeats,
+        )
         o3d_ms = timed(lambda p=pts: open3d_planes(p, o3d), repeats)
         ratios.append(np.median(faces_ms) / np.median(o3d_ms))
-        print(f"{name:12s} {len(pts):6d} {n:5d} {np.median(plan_ms):8.1f} / {np.percentile(plan_ms, 95):6.1f}"
-              f"   {np.median(faces_ms):9.1f} {np.median(o3d_ms):9.1f}")
+        print(
+            f"{name:12s} {len(pts):6d} {n:5d} {np.median(plan_ms):8.1f} / {np.percentile(plan_ms, 95):6.1f}"
+            f"   {np.median(faces_ms):9.1f} {np.median(o3d_ms):9.1f}"
+        )
     print(f"ratio fit_faces / Open3D repeated segment_plane (median over clouds): {np.median(ratios):.2f}")
 
 

@@ -46,20 +46,43 @@ from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E40
 RATE = 30.0  # [Hz]
 RESET = ("human_grasp_detector", "ega_preplanner", "qp_postplanner", "arm_executor")
 # a lift's outputs in the graph's order: the first one missing names where an undecided lift stopped
-STAGES = {"object_cog": PointStamped, "human_grasp": PointStamped, "grasp_candidates": PoseArray,
-          "ranked_grasps": PoseArray, "selected_grasp": PoseStamped}
+STAGES = {
+    "object_cog": PointStamped,
+    "human_grasp": PointStamped,
+    "grasp_candidates": PoseArray,
+    "ranked_grasps": PoseArray,
+    "selected_grasp": PoseStamped,
+}
 
 
 def scene_frames(seed: int, folder: Path) -> tuple[Path, list[bytes], list[bytes]]:
     """A population scene's recording: (bag, serialized frames of the object alone, with the hand)."""
     import json
 
-    assert make_scene_bag(["--random", "1", "--seed", str(seed), "--noise", "independent", "--alone", "30",
-                           "--approach", "6", "--hold", "30", str(folder)]) == 0
+    assert (
+        make_scene_bag(
+            [
+                "--random",
+                "1",
+                "--seed",
+                str(seed),
+                "--noise",
+                "independent",
+                "--alone",
+                "30",
+                "--approach",
+                "6",
+                "--hold",
+                "30",
+                str(folder),
+            ]
+        )
+        == 0
+    )
     bag = next(p for p in folder.iterdir() if p.is_dir())
     truth = json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
     frames = [data for _, _, data in BagReader(bag).messages([CAMERA_TOPIC])]
-    return bag, frames[:truth["frames"]["alone"][1]], frames[truth["frames"]["touch"]:]
+    return bag, frames[: truth["frames"]["alone"][1]], frames[truth["frames"]["touch"] :]
 
 
 def stamped_now(data: bytes) -> tuple[bytes, int]:
@@ -83,12 +106,19 @@ class Streamer:
         self.outputs: dict[str, list[float]] = {t: [] for t in STAGES}
         qos = QoSProfile(depth=64, reliability=SENSOR_QOS.reliability, durability=SENSOR_QOS.durability)
         self.targets = self.node.create_subscription(
-            PointCloud2, f"{NAMESPACE}/target_cloud",
-            lambda data: self.received.setdefault(cdr_stamp_ns(data), time.perf_counter()), qos, raw=True)
+            PointCloud2,
+            f"{NAMESPACE}/target_cloud",
+            lambda data: self.received.setdefault(cdr_stamp_ns(data), time.perf_counter()),
+            qos,
+            raw=True,
+        )
         for topic, msg_type in STAGES.items():
-            self.node.create_subscription(msg_type, f"{NAMESPACE}/{topic}",
-                                          lambda _, t=topic: self.outputs[t].append(time.perf_counter()),
-                                          LATCHED_QOS)
+            self.node.create_subscription(
+                msg_type,
+                f"{NAMESPACE}/{topic}",
+                lambda _, t=topic: self.outputs[t].append(time.perf_counter()),
+                LATCHED_QOS,
+            )
         self.resets = {n: self.node.create_client(Trigger, f"{NAMESPACE}/{n}/reset") for n in RESET}
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -100,8 +130,13 @@ class Streamer:
 
         def matched() -> bool:
             up = {name for name, ns in self.node.get_node_names_and_namespaces() if ns == NAMESPACE}
-            return self.pub.get_subscription_count() > 0 and self.targets.get_publisher_count() > 0 \
-                and names <= up and all(c.service_is_ready() for c in self.resets.values())
+            return (
+                self.pub.get_subscription_count() > 0
+                and self.targets.get_publisher_count() > 0
+                and names <= up
+                and all(c.service_is_ready() for c in self.resets.values())
+            )
+
         if not wait_until(matched, 60, 0.1):
             raise SystemExit(f"the graph did not come up: {self.procs.exited()}")
         wait_idle(self.procs, timeout=60)
@@ -113,8 +148,9 @@ class Streamer:
 
     def rss_mb(self) -> dict[str, float]:
         try:
-            return {name: psutil.Process(proc.pid).memory_info().rss / 2**20
-                    for name, proc in self.procs.procs}
+            return {
+                name: psutil.Process(proc.pid).memory_info().rss / 2**20 for name, proc in self.procs.procs
+            }
         except psutil.NoSuchProcess:
             raise SystemExit(f"a node died: {self.procs.exited()}") from None
 
@@ -137,8 +173,9 @@ def soak(minutes: float, window: float, lift: float, seed: int) -> list[dict]:
             stream.close()
 
 
-def _stream_lifts(stream: Streamer, alone: list[bytes], held: list[bytes], minutes: float, window: float,
-                  lift: float) -> list[dict]:
+def _stream_lifts(
+    stream: Streamer, alone: list[bytes], held: list[bytes], minutes: float, window: float, lift: float
+) -> list[dict]:
     per_lift, period = round(lift * RATE), 1.0 / RATE
     sent: list[tuple[int, float, int]] = []  # (stamp, sent at, window)
     lifts: list[tuple[int, float, float, float]] = []  # (window, reset, held from, ended) [perf_counter]
@@ -178,16 +215,29 @@ def _windows(sent, lifts, rss, stream: Streamer) -> list[dict]:
         latency = np.array([stream.received[s] - t for s, t in mine if s in stream.received]) * 1e3
         started = [(r, a, b) for win, r, a, b in lifts if win == w]
         # from the hand's first frame to the lift's decision (None: none before the next lift)
-        delays = [next((d - a for d in stream.outputs["selected_grasp"] if a <= d <= b + 0.5), None)
-                  for _, a, b in started]
-        missing = [f"lift {lifts.index((w, r, a, b)) + 1}: {_first_missing(stream.outputs, r, b + 0.5)}"
-                   for (r, a, b), d in zip(started, delays) if d is None]
-        out.append({"window": w, "sent": len(mine), "dropped": len(mine) - len(latency),
-                    "p50_ms": float(np.median(latency)) if len(latency) else float("nan"),
-                    "p99_ms": float(np.percentile(latency, 99)) if len(latency) else float("nan"),
-                    "lifts": len(started), "decided": sum(d is not None for d in delays),
-                    "decision_s": [d for d in delays if d is not None], "missing": missing,
-                    "rss_mb": rss.get(w, {})})
+        delays = [
+            next((d - a for d in stream.outputs["selected_grasp"] if a <= d <= b + 0.5), None)
+            for _, a, b in started
+        ]
+        missing = [
+            f"lift {lifts.index((w, r, a, b)) + 1}: {_first_missing(stream.outputs, r, b + 0.5)}"
+            for (r, a, b), d in zip(started, delays)
+            if d is None
+        ]
+        out.append(
+            {
+                "window": w,
+                "sent": len(mine),
+                "dropped": len(mine) - len(latency),
+                "p50_ms": float(np.median(latency)) if len(latency) else float("nan"),
+                "p99_ms": float(np.percentile(latency, 99)) if len(latency) else float("nan"),
+                "lifts": len(started),
+                "decided": sum(d is not None for d in delays),
+                "decision_s": [d for d in delays if d is not None],
+                "missing": missing,
+                "rss_mb": rss.get(w, {}),
+            }
+        )
     return out
 
 
@@ -220,23 +270,32 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
     names = list(windows[0]["rss_mb"])
     print(f"{args.minutes:g} min at {RATE:.0f} Hz, a lift every {args.lift:g} s, seed {args.seed}")
-    print(f"{'window':>6s} {'sent':>6s} {'dropped':>7s} {'p50 ms':>7s} {'p99 ms':>7s} {'decided':>8s}  "
-          + " ".join(f"{n[:12]:>12s}" for n in names) + "  (RSS MB)")
+    print(
+        f"{'window':>6s} {'sent':>6s} {'dropped':>7s} {'p50 ms':>7s} {'p99 ms':>7s} {'decided':>8s}  "
+        + " ".join(f"{n[:12]:>12s}" for n in names)
+        + "  (RSS MB)"
+    )
     for w in windows:
-        print(f"{w['window']:>6d} {w['sent']:>6d} {w['dropped']:>7d} {w['p50_ms']:>7.1f} {w['p99_ms']:>7.1f} "
-              f"{w['decided']:>3d}/{w['lifts']:<4d}  " + " ".join(f"{w['rss_mb'].get(n, float('nan')):>12.0f}"
-                                                             for n in names))
+        print(
+            f"{w['window']:>6d} {w['sent']:>6d} {w['dropped']:>7d} {w['p50_ms']:>7.1f} {w['p99_ms']:>7.1f} "
+            f"{w['decided']:>3d}/{w['lifts']:<4d}  "
+            + " ".join(f"{w['rss_mb'].get(n, float('nan')):>12.0f}" for n in names)
+        )
     delays = [d for w in windows for d in w["decision_s"]]
     if delays:
-        print(f"hand on the object -> selected_grasp: median {np.median(delays):.2f} s, "
-              f"worst {max(delays):.2f} s")
+        print(
+            f"hand on the object -> selected_grasp: median {np.median(delays):.2f} s, "
+            f"worst {max(delays):.2f} s"
+        )
     missing = [m for w in windows for m in w["missing"]]
     if missing:
         print("undecided lifts, the first output missing: " + "; ".join(missing))
     lifts, decided = sum(w["lifts"] for w in windows), sum(w["decided"] for w in windows)
     sent, dropped = sum(w["sent"] for w in windows), sum(w["dropped"] for w in windows)
-    print(f"lifts decided {decided} of {lifts}; RSS growth after the first window {rss_growth(windows):+.1%} "
-          f"(target <= 5%); frames dropped {dropped} of {sent} ({dropped / max(sent, 1):.2%}, target 0)")
+    print(
+        f"lifts decided {decided} of {lifts}; RSS growth after the first window {rss_growth(windows):+.1%} "
+        f"(target <= 5%); frames dropped {dropped} of {sent} ({dropped / max(sent, 1):.2%}, target 0)"
+    )
     return 0
 
 

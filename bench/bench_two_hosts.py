@@ -58,8 +58,9 @@ def percentiles(ms: list[float]) -> str:
 def udp_counters() -> dict[str, int]:
     """This network namespace's UDP counters (/proc/net/snmp): datagrams in, and those dropped
     for a full socket receive buffer."""
-    lines = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()
-             if line.startswith("Udp:")]
+    lines = [
+        line.split() for line in Path("/proc/net/snmp").read_text().splitlines() if line.startswith("Udp:")
+    ]
     return {k: int(v) for k, v in zip(lines[0][1:], lines[1][1:])}
 
 
@@ -76,8 +77,13 @@ def probe(out: Path) -> int:
     rclpy.init()
     node = rclpy.create_node("bench_two_hosts_probe")
     got: dict[int, int] = {}
-    node.create_subscription(PointCloud2, TARGET, lambda d: got.setdefault(cdr_stamp_ns(d), time.time_ns()),
-                             QoSProfile(depth=64, reliability=SENSOR_QOS.reliability), raw=True)
+    node.create_subscription(
+        PointCloud2,
+        TARGET,
+        lambda d: got.setdefault(cdr_stamp_ns(d), time.time_ns()),
+        QoSProfile(depth=64, reliability=SENSOR_QOS.reliability),
+        raw=True,
+    )
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -106,12 +112,16 @@ class Recorder:
         self.counts: dict[str, dict[str, int]] = {}  # node -> its latest diagnostic counters
         self.filter_ms: list[float] = []
         deep = QoSProfile(depth=64, reliability=SENSOR_QOS.reliability)  # no loss in this process's queue
-        reliable = QoSProfile(depth=100, reliability=LATCHED_QOS.reliability,
-                              durability=LATCHED_QOS.durability)
-        topics = {TARGET: (PointCloud2, deep), PLANE: (PoseStamped, reliable),
-                  f"{NAMESPACE}/human_grasp": (PointStamped, reliable),
-                  f"{NAMESPACE}/selected_grasp": (PoseStamped, reliable),
-                  f"{NAMESPACE}/joint_trajectory": (JointTrajectory, reliable)}
+        reliable = QoSProfile(
+            depth=100, reliability=LATCHED_QOS.reliability, durability=LATCHED_QOS.durability
+        )
+        topics = {
+            TARGET: (PointCloud2, deep),
+            PLANE: (PoseStamped, reliable),
+            f"{NAMESPACE}/human_grasp": (PointStamped, reliable),
+            f"{NAMESPACE}/selected_grasp": (PoseStamped, reliable),
+            f"{NAMESPACE}/joint_trajectory": (JointTrajectory, reliable),
+        }
         if raw:
             topics[CAMERA_TOPIC] = (PointCloud2, deep)
         for topic, (cls, qos) in topics.items():
@@ -129,17 +139,20 @@ class Recorder:
                         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                         self.got.setdefault("/diagnostics", []).append((stamp, now, len(data)))
                     if name == "cloud_filter" and "ms.publish" in values:
-                        self.filter_ms.append(sum(float(values[k]) for k in ("ms.convert", "ms.total",
-                                                                             "ms.publish")))
+                        self.filter_ms.append(
+                            sum(float(values[k]) for k in ("ms.convert", "ms.total", "ms.publish"))
+                        )
 
-        node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=100),
-                                 raw=True)
+        node.create_subscription(
+            DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=100), raw=True
+        )
 
     def _keeper(self, topic: str):
         def keep(data: bytes) -> None:
             now = time.time_ns()
             with self.lock:
                 self.got.setdefault(topic, []).append((cdr_stamp_ns(data), now, len(data)))
+
         return keep
 
     def since(self, topic: str, t_ns: int) -> list[tuple[int, int, int]]:
@@ -150,8 +163,16 @@ class Recorder:
         """The latest receipt of a decision output (human grasp, selected grasp, trajectory) since
         ``t_ns``, or ``t_ns``."""
         with self.lock:
-            return max([r for topic, got in self.got.items() if "grasp" in topic or "trajectory" in topic
-                        for _, r, _ in got if r >= t_ns], default=t_ns)
+            return max(
+                [
+                    r
+                    for topic, got in self.got.items()
+                    if "grasp" in topic or "trajectory" in topic
+                    for _, r, _ in got
+                    if r >= t_ns
+                ],
+                default=t_ns,
+            )
 
     def count(self, node: str, key: str) -> int:
         with self.lock:
@@ -222,8 +243,11 @@ def measure(args: argparse.Namespace, cell) -> dict:
         if not wait_until(up, 60, 0.1):
             raise SystemExit(f"the graph did not come up: {procs.exited()}")
         wait_idle(procs, timeout=60)
-        here = next(host_id(i.endpoint_gid) for i in node.get_subscriptions_info_by_topic(TARGET)
-                    if i.node_name == node.get_name())
+        here = next(
+            host_id(i.endpoint_gid)
+            for i in node.get_subscriptions_info_by_topic(TARGET)
+            if i.node_name == node.get_name()
+        )
         resets = {n: node.create_client(Trigger, f"{NAMESPACE}/{n}/reset") for n in names}
         udp_before = udp_counters()
         idle_from = time.time_ns()
@@ -241,8 +265,11 @@ def measure(args: argparse.Namespace, cell) -> dict:
             sent_before = rec.count("cloud_filter", "targets")
             took_before = rec.count("human_grasp_detector", "clouds")
             t0 = time.time_ns()
-            player = procs.start(f"bag_player {k}", cell.camera.command(
-                player_command(args.bag, 1.0, lossless=False, restamp=True)), quiet=not args.verbose)
+            player = procs.start(
+                f"bag_player {k}",
+                cell.camera.command(player_command(args.bag, 1.0, lossless=False, restamp=True)),
+                quiet=not args.verbose,
+            )
             while player.poll() is None:
                 if not ends:
                     ends = endpoints(node, CAMERA_TOPIC, here)
@@ -254,13 +281,27 @@ def measure(args: argparse.Namespace, cell) -> dict:
             targets = rec.since(TARGET, t0)
             stamps = [m[0] for m in targets]
             first, last = (min(stamps), max(stamps)) if stamps else (t0, played)
-            passes.append({"t0": t0, "sent_targets": rec.count("cloud_filter", "targets") - sent_before,
-                           "detector_took": rec.count("human_grasp_detector", "clouds") - took_before,
-                           "stream": (first, last), "wire": wire.rate(first, last) if wire else None})
+            passes.append(
+                {
+                    "t0": t0,
+                    "sent_targets": rec.count("cloud_filter", "targets") - sent_before,
+                    "detector_took": rec.count("human_grasp_detector", "clouds") - took_before,
+                    "stream": (first, last),
+                    "wire": wire.rate(first, last) if wire else None,
+                }
+            )
         time.sleep(0.5)
         udp = {k: v - udp_before[k] for k, v in udp_counters().items()}
-        return {"rec": rec, "udp": udp, "passes": passes, "idle": idle, "ends": ends,
-                "probe_file": probe_file, "target_ends": endpoints(node, TARGET, here), "load": load}
+        return {
+            "rec": rec,
+            "udp": udp,
+            "passes": passes,
+            "idle": idle,
+            "ends": ends,
+            "probe_file": probe_file,
+            "target_ends": endpoints(node, TARGET, here),
+            "load": load,
+        }
     finally:
         if wire:
             wire.stop()
@@ -273,20 +314,35 @@ def measure(args: argparse.Namespace, cell) -> dict:
 
 def report(args: argparse.Namespace, out: dict) -> None:
     rec, passes = out["rec"], out["passes"]
-    probe = {int(k): v for k, v in json.loads(out["probe_file"].read_text()).items()} \
-        if out["probe_file"].is_file() else {}
+    probe = (
+        {int(k): v for k, v in json.loads(out["probe_file"].read_text()).items()}
+        if out["probe_file"].is_file()
+        else {}
+    )
     out["probe_file"].unlink(missing_ok=True)
     frames = sum(t.count for t in BagReader(args.bag).info.topics if t.name == CAMERA_TOPIC)
     where = "one host (shared memory)" if args.one_host else "two hosts (UDP over a veth pair)"
-    print(f"{args.bag.name}: {frames} VGA frames at 30 Hz, live QoS, fresh stamps, {len(passes)} passes, "
-          f"{where}; load average before {out['load']:.2f} (other work on the machine skews every figure)")
+    print(
+        f"{args.bag.name}: {frames} VGA frames at 30 Hz, live QoS, fresh stamps, {len(passes)} passes, "
+        f"{where}; load average before {out['load']:.2f} (other work on the machine skews every figure)"
+    )
     t0 = passes[0]["t0"]
-    sent = {TARGET: sum(p["sent_targets"] for p in passes), PLANE: sum(p["sent_targets"] for p in passes),
-            CAMERA_TOPIC: frames * len(passes), "/diagnostics": None}
-    qos = {TARGET: "best effort, keep last 2", PLANE: "reliable, transient local, 1",
-           "/diagnostics": "reliable, volatile, 10", CAMERA_TOPIC: "best effort, keep last 2"}
-    print(f"{'topic (camera -> planner)':28s} {'QoS':30s} {'sent':>5s} {'recv':>5s} {'lost':>5s} "
-          f"{'bytes':>8s} {'latency p50 p99 [ms]':>21s} {'after camera host':>18s}")
+    sent = {
+        TARGET: sum(p["sent_targets"] for p in passes),
+        PLANE: sum(p["sent_targets"] for p in passes),
+        CAMERA_TOPIC: frames * len(passes),
+        "/diagnostics": None,
+    }
+    qos = {
+        TARGET: "best effort, keep last 2",
+        PLANE: "reliable, transient local, 1",
+        "/diagnostics": "reliable, volatile, 10",
+        CAMERA_TOPIC: "best effort, keep last 2",
+    }
+    print(
+        f"{'topic (camera -> planner)':28s} {'QoS':30s} {'sent':>5s} {'recv':>5s} {'lost':>5s} "
+        f"{'bytes':>8s} {'latency p50 p99 [ms]':>21s} {'after camera host':>18s}"
+    )
     for topic in (TARGET, PLANE, "/diagnostics", *([CAMERA_TOPIC] if args.raw else [])):
         got = rec.since(topic, t0)
         latency = [(r - s) / 1e6 for s, r, _ in got]
@@ -294,26 +350,36 @@ def report(args: argparse.Namespace, out: dict) -> None:
         wire = [(r - probe[s]) / 1e6 for s, r, _ in got if topic == TARGET and s in probe]
         n = sent[topic]
         lost = "-" if n is None else f"{n - len(got)}"
-        print(f"{topic:28s} {qos[topic]:30s} {'-' if n is None else n:>5} {len(got):5d} {lost:>5s} {size:8d} "
-              f"{percentiles(latency):>21s} {percentiles(wire) if wire else '':>18s}")
+        print(
+            f"{topic:28s} {qos[topic]:30s} {'-' if n is None else n:>5} {len(got):5d} {lost:>5s} {size:8d} "
+            f"{percentiles(latency):>21s} {percentiles(wire) if wire else '':>18s}"
+        )
     took = sum(p["detector_took"] for p in passes)
-    print(f"targets human_grasp_detector processed: {took} of {sent[TARGET]} (its own queue of 2 drops the "
-          f"rest while it is busy); cloud_filter made {sent[TARGET]} of {frames * len(passes)} frames")
+    print(
+        f"targets human_grasp_detector processed: {took} of {sent[TARGET]} (its own queue of 2 drops the "
+        f"rest while it is busy); cloud_filter made {sent[TARGET]} of {frames * len(passes)} frames"
+    )
     if rec.filter_ms:
         print(f"cloud_filter's callback: median {np.median(rec.filter_ms):.1f} ms (in the latency above)")
     if not args.one_host:
         rates = np.array([p["wire"] for p in passes])
         copies = sum(e["host"] == "planner" and e["kind"] == "subscription" for e in out["target_ends"])
-        print(f"veth while streaming: camera -> planner {np.median(rates[:, 0]) / 1e6:.2f} MB/s, planner -> "
-              f"camera {np.median(rates[:, 1]) / 1e3:.0f} kB/s (median of passes; {copies} planner-host "
-              f"subscriptions of target_cloud, each sent its own copy); idle (discovery alone): "
-              f"{out['idle'][0] / 1e3:.1f} and {out['idle'][1] / 1e3:.1f} kB/s")
+        print(
+            f"veth while streaming: camera -> planner {np.median(rates[:, 0]) / 1e6:.2f} MB/s, planner -> "
+            f"camera {np.median(rates[:, 1]) / 1e3:.0f} kB/s (median of passes; {copies} planner-host "
+            f"subscriptions of target_cloud, each sent its own copy); idle (discovery alone): "
+            f"{out['idle'][0] / 1e3:.1f} and {out['idle'][1] / 1e3:.1f} kB/s"
+        )
         udp = out["udp"]
-        print(f"UDP on the planner host: {udp['InDatagrams']} datagrams received, {udp['RcvbufErrors']} "
-              f"dropped for a full socket receive buffer (a process that was not scheduled in time)")
+        print(
+            f"UDP on the planner host: {udp['InDatagrams']} datagrams received, {udp['RcvbufErrors']} "
+            f"dropped for a full socket receive buffer (a process that was not scheduled in time)"
+        )
         planner = [e for e in out["ends"] if e["host"] == "planner"]
-        print(f"{CAMERA_TOPIC} endpoints on the planner host: "
-              + (", ".join(f"{e['node']} {e['kind']}" for e in planner) or "none"))
+        print(
+            f"{CAMERA_TOPIC} endpoints on the planner host: "
+            + (", ".join(f"{e['node']} {e['kind']}" for e in planner) or "none")
+        )
     decision = {"selected_grasp": [], "joint_trajectory": []}
     for k, p in enumerate(passes):
         end = passes[k + 1]["t0"] if k + 1 < len(passes) else time.time_ns()
@@ -325,18 +391,30 @@ def report(args: argparse.Namespace, out: dict) -> None:
             outs = [m for m in rec.since(f"{NAMESPACE}/{topic}", p["t0"]) if m[1] < end]
             if outs:
                 decision[topic].append((outs[0][1] - grasped) / 1e6)
-    line = "; ".join(f"{t} median {np.median(v):.0f} ms, max {max(v):.0f} ({len(v)} of {len(passes)} passes)"
-                     if v else f"{t} never" for t, v in decision.items())
+    line = "; ".join(
+        f"{t} median {np.median(v):.0f} ms, max {max(v):.0f} ({len(v)} of {len(passes)} passes)"
+        if v
+        else f"{t} never"
+        for t, v in decision.items()
+    )
     print(f"human grasp's frame -> {line}")
     target = rec.since(TARGET, t0)
     lat = [(r - s) / 1e6 for s, r, _ in target]
     lost = sent[TARGET] - len(target)
-    print(f"summary: {where}: target_cloud {lost} of {sent[TARGET]} lost, "
-          f"p50 {np.percentile(lat, 50):.1f} ms, p99 {np.percentile(lat, 99):.1f} ms"
-          + (f", veth {np.median(np.array([p['wire'] for p in passes])[:, 0]) / 1e6:.2f} MB/s"
-             if not args.one_host else "")
-          + (f", decision (joint_trajectory) {np.median(decision['joint_trajectory']):.0f} ms"
-             if decision["joint_trajectory"] else ""))
+    print(
+        f"summary: {where}: target_cloud {lost} of {sent[TARGET]} lost, "
+        f"p50 {np.percentile(lat, 50):.1f} ms, p99 {np.percentile(lat, 99):.1f} ms"
+        + (
+            f", veth {np.median(np.array([p['wire'] for p in passes])[:, 0]) / 1e6:.2f} MB/s"
+            if not args.one_host
+            else ""
+        )
+        + (
+            f", decision (joint_trajectory) {np.median(decision['joint_trajectory']):.0f} ms"
+            if decision["joint_trajectory"]
+            else ""
+        )
+    )
 
 
 def interrupt(signum, frame) -> None:
@@ -349,8 +427,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag", type=Path, default=ROOT / "bags" / "box")
     parser.add_argument("--passes", type=int, default=5)
-    parser.add_argument("--raw", action="store_true",
-                        help="also subscribe the raw camera cloud from the planner host")
+    parser.add_argument(
+        "--raw", action="store_true", help="also subscribe the raw camera cloud from the planner host"
+    )
     parser.add_argument("--one-host", action="store_true", help="everything on this host, for comparison")
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
     parser.add_argument("--inside", type=int, help=argparse.SUPPRESS)  # the cell's slot, on its planner host

@@ -16,8 +16,9 @@ import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, PointField
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def rows(msg: PointCloud2) -> np.ndarray:
@@ -25,8 +26,14 @@ def rows(msg: PointCloud2) -> np.ndarray:
     if any(f.datatype != PointField.FLOAT64 or f.count != 1 for f in msg.fields):
         raise ValueError("every ranking field is one FLOAT64")
     order = ">" if msg.is_bigendian else "<"
-    dtype = np.dtype({"names": [f.name for f in msg.fields], "formats": [order + "f8"] * len(msg.fields),
-                      "offsets": [f.offset for f in msg.fields], "itemsize": msg.point_step})
+    dtype = np.dtype(
+        {
+            "names": [f.name for f in msg.fields],
+            "formats": [order + "f8"] * len(msg.fields),
+            "offsets": [f.offset for f in msg.fields],
+            "itemsize": msg.point_step,
+        }
+    )
     return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
 
 
@@ -49,10 +56,13 @@ def main() -> None:
                     print("no grasp can be ranked", flush=True)
                     continue
                 best = grasps[0]  # index 0 = best (ascending cost)
-                print(f"{len(grasps)} grasps in {msg.header.frame_id}; best at ({best['x']:.3f}, "
-                      f"{best['y']:.3f}, {best['z']:.3f}), quaternion ({best['qx']:.3f}, {best['qy']:.3f}, "
-                      f"{best['qz']:.3f}, {best['qw']:.3f}), cost {best['cost']:.3f}, robot share "
-                      f"{best['robot_share']:.2f}", flush=True)
+                print(
+                    f"{len(grasps)} grasps in {msg.header.frame_id}; best at ({best['x']:.3f}, "
+                    f"{best['y']:.3f}, {best['z']:.3f}), quaternion ({best['qx']:.3f}, {best['qy']:.3f}, "
+                    f"{best['qz']:.3f}, {best['qw']:.3f}), cost {best['cost']:.3f}, robot share "
+                    f"{best['robot_share']:.2f}",
+                    flush=True,
+                )
     except KeyboardInterrupt:
         pass
     finally:

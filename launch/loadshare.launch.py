@@ -24,8 +24,10 @@ ARGUMENTS = {
     "namespace": (NAMESPACE.lstrip("/"), "the nodes' namespace, relative to any pushed namespace"),
     "use_sim_time": ("false", "take time from /clock (a bag played with --clock)"),
     "respawn": ("true", "start a node that died again"),
-    "state_dir": (os.path.join(os.environ.get("ROS_HOME", os.path.expanduser("~/.ros")), "loadshare_ros"),
-                  "folder of the detector's state file (its latched object survives a respawn)"),
+    "state_dir": (
+        os.path.join(os.environ.get("ROS_HOME", os.path.expanduser("~/.ros")), "loadshare_ros"),
+        "folder of the detector's state file (its latched object survives a respawn)",
+    ),
 }
 
 
@@ -39,18 +41,30 @@ def generate_launch_description():
     from launch_ros.substitutions import FindPackageShare
 
     defaults = {"params_file": [FindPackageShare("loadshare_ros"), "/config/loadshare.yaml"]}
-    actions = [DeclareLaunchArgument(name, default_value=defaults.get(name, default), description=text)
-               for name, (default, text) in ARGUMENTS.items()]
+    actions = [
+        DeclareLaunchArgument(name, default_value=defaults.get(name, default), description=text)
+        for name, (default, text) in ARGUMENTS.items()
+    ]
     arg = {name: LaunchConfiguration(name) for name in ARGUMENTS}
     sim_time = {"use_sim_time": ParameterValue(arg["use_sim_time"], value_type=bool)}
     for spec in launch_nodes():
         remappings = [(spec["camera_remap"], arg["camera_topic"])] if spec["camera_remap"] else []
         parameters = [arg["params_file"], sim_time]
         if spec["keeps_state"]:
-            parameters.append({"state_file": [arg["state_dir"], "/", arg["namespace"],
-                                              f"_{spec['executable']}.npz"]})
-        actions.append(Node(package="loadshare_ros", executable=spec["executable"],
-                            namespace=arg["namespace"], parameters=parameters, remappings=remappings,
-                            prefix=spec["prefix"], output="screen", respawn=arg["respawn"],
-                            respawn_delay=RESPAWN_DELAY))
+            parameters.append(
+                {"state_file": [arg["state_dir"], "/", arg["namespace"], f"_{spec['executable']}.npz"]}
+            )
+        actions.append(
+            Node(
+                package="loadshare_ros",
+                executable=spec["executable"],
+                namespace=arg["namespace"],
+                parameters=parameters,
+                remappings=remappings,
+                prefix=spec["prefix"],
+                output="screen",
+                respawn=arg["respawn"],
+                respawn_delay=RESPAWN_DELAY,
+            )
+        )
     return LaunchDescription(actions)

@@ -32,21 +32,31 @@ def publish_scene(node, scene: dict) -> list:
     header = PoseStamped().header
     header.frame_id = scene["frame_id"]
     header.stamp = node.get_clock().now().to_msg()
-    pubs = {t: node.create_publisher(m, f"/loadshare/{t}", LATCHED_QOS) for t, m in (
-        ("support_plane", PoseStamped), ("object_cog", PointStamped), ("human_grasp", PointStamped),
-        ("grasp_candidates", PoseArray))}
+    pubs = {
+        t: node.create_publisher(m, f"/loadshare/{t}", LATCHED_QOS)
+        for t, m in (
+            ("support_plane", PoseStamped),
+            ("object_cog", PointStamped),
+            ("human_grasp", PointStamped),
+            ("grasp_candidates", PoseArray),
+        )
+    }
     while pubs["grasp_candidates"].get_subscription_count() == 0:
         rclpy.spin_once(node, timeout_sec=0.1)
     plane = scene["support_plane"]
-    pubs["support_plane"].publish(PoseStamped(header=header, pose=pose_from_arrays(
-        plane["position"], plane["orientation"])))
+    pubs["support_plane"].publish(
+        PoseStamped(header=header, pose=pose_from_arrays(plane["position"], plane["orientation"]))
+    )
     for topic in ("object_cog", "human_grasp"):
         msg = PointStamped(header=header)
         msg.point.x, msg.point.y, msg.point.z = (float(v) for v in scene[topic])
         pubs[topic].publish(msg)
     cands = scene["grasp_candidates"]
-    pubs["grasp_candidates"].publish(pose_array_from_arrays(
-        header, np.array([c["position"] for c in cands]), np.array([c["orientation"] for c in cands])))
+    pubs["grasp_candidates"].publish(
+        pose_array_from_arrays(
+            header, np.array([c["position"] for c in cands]), np.array([c["orientation"] for c in cands])
+        )
+    )
     return list(pubs.values())
 
 
@@ -58,11 +68,14 @@ def print_ranking(details: Float64MultiArray, robot: WrenchStamped, scene: dict)
     for r, (cost, share, squeeze, idx) in enumerate(rows):
         p = cands[int(idx)]["position"]
         squeeze += 0.0  # no "-0.000"
-        print(f" {r:4d}  {int(idx):4d}  ({p[0]:6.3f}, {p[1]:6.3f}, {p[2]:6.3f})  {cost:8.3f}  "
-              f"{share:10.1%}  {squeeze:10.3f}")
+        print(
+            f" {r:4d}  {int(idx):4d}  ({p[0]:6.3f}, {p[1]:6.3f}, {p[2]:6.3f})  {cost:8.3f}  "
+            f"{share:10.1%}  {squeeze:10.3f}"
+        )
     f = robot.wrench.force
-    print(f"robot wrench at the best grasp ({robot.header.frame_id}): force "
-          f"({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) N")
+    print(
+        f"robot wrench at the best grasp ({robot.header.frame_id}): force ({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) N"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,16 +87,26 @@ def main(argv: list[str] | None = None) -> int:
     scene = yaml.safe_load(args.scene.read_text())
     print(scene["description"])
 
-    node_proc = subprocess.Popen([sys.executable, "-m", "loadshare_ros.nodes.qp_postplanner",
-                                  "--ros-args", "--params-file", str(SHARE / "loadshare.yaml"),
-                                  *args.ros_args])
+    node_proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "loadshare_ros.nodes.qp_postplanner",
+            "--ros-args",
+            "--params-file",
+            str(SHARE / "loadshare.yaml"),
+            *args.ros_args,
+        ]
+    )
     rclpy.init()
     node = rclpy.create_node("loadshare_demo")
     got: dict[str, object] = {}
-    node.create_subscription(Float64MultiArray, "/loadshare/ranked_details",
-                             lambda m: got.__setitem__("details", m), LATCHED_QOS)
-    node.create_subscription(WrenchStamped, "/loadshare/robot_wrench",
-                             lambda m: got.__setitem__("robot", m), LATCHED_QOS)
+    node.create_subscription(
+        Float64MultiArray, "/loadshare/ranked_details", lambda m: got.__setitem__("details", m), LATCHED_QOS
+    )
+    node.create_subscription(
+        WrenchStamped, "/loadshare/robot_wrench", lambda m: got.__setitem__("robot", m), LATCHED_QOS
+    )
     try:
         publish_scene(node, scene)
         deadline = time.monotonic() + args.timeout

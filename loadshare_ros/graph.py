@@ -45,8 +45,15 @@ def node_command(entry: NodeEntry, params_files: list[Path], ros_args: list[str]
     """The command line of one node, as ``ros2 run loadshare_ros <executable>`` would run it
     (later parameter files override earlier ones), under the launch file's prefix."""
     files = [arg for path in params_files for arg in ("--params-file", str(path))]
-    return [*prefix(entry), sys.executable, "-m", f"loadshare_ros.nodes.{entry.executable}",
-            "--ros-args", *files, *ros_args]
+    return [
+        *prefix(entry),
+        sys.executable,
+        "-m",
+        f"loadshare_ros.nodes.{entry.executable}",
+        "--ros-args",
+        *files,
+        *ros_args,
+    ]
 
 
 def state_file(entry: NodeEntry, folder: str) -> list[str]:
@@ -88,8 +95,10 @@ def replay_loss(cloud_filter: tuple | None, bag: Path) -> str | None:
     seen = int((cloud_filter or (0, "", {}))[2].get("count.clouds", 0))
     if seen >= clouds:
         return None
-    return (f"warning: cloud_filter processed {seen} of the recording's {clouds} clouds: a node fell "
-            f"more than {REPLAY_DEPTH} frames behind, so this replay may not repeat; lower --rate")
+    return (
+        f"warning: cloud_filter processed {seen} of the recording's {clouds} clouds: a node fell "
+        f"more than {REPLAY_DEPTH} frames behind, so this replay may not repeat; lower --rate"
+    )
 
 
 def to_json(value):
@@ -122,9 +131,11 @@ def composed_nodes(entries: tuple[NodeEntry, ...]) -> list:
     nodes = []
     for entry in entries:
         module = importlib.import_module(f"loadshare_ros.nodes.{entry.executable}")
-        cls = next(c for _, c in inspect.getmembers(module, inspect.isclass)
-                   if issubclass(c, LoadshareNode) and c is not LoadshareNode
-                   and c.__module__ == module.__name__)
+        cls = next(
+            c
+            for _, c in inspect.getmembers(module, inspect.isclass)
+            if issubclass(c, LoadshareNode) and c is not LoadshareNode and c.__module__ == module.__name__
+        )
         nodes.append(cls())
     return nodes
 
@@ -137,36 +148,64 @@ def parser() -> argparse.ArgumentParser:
     parser.add_argument("--report", type=Path, help="write the decision's PNG report here")
     parser.add_argument("--json", type=Path, help="write the decision's outputs here as JSON")
     parser.add_argument("--timeout", type=float, default=120.0, help="give up after this many s")
-    parser.add_argument("--composed", action="store_true",
-                        help="run every node in this process on a multi-threaded executor")
+    parser.add_argument(
+        "--composed", action="store_true", help="run every node in this process on a multi-threaded executor"
+    )
     parser.add_argument("--camera-topic", default=None, help="remap /camera/depth/points")
-    parser.add_argument("--restamp", action="store_true",
-                        help="the player stamps every header with the time it is published, as a live "
-                        "driver does")
-    parser.add_argument("--live-qos", action="store_true",
-                        help="play the bag with the live camera's QoS (best effort, the newest two "
-                        "frames: a node that falls behind drops frames) instead of a lossless replay")
-    parser.add_argument("--nodes", nargs="+", choices=[n.executable for n in NODES],
-                        default=[n.executable for n in NODES],
-                        help="run only these nodes of the graph (the others' inputs come from elsewhere)")
-    parser.add_argument("--respawn", action="store_true",
-                        help="start a node that dies again (a launch file's respawn)")
+    parser.add_argument(
+        "--restamp",
+        action="store_true",
+        help="the player stamps every header with the time it is published, as a live driver does",
+    )
+    parser.add_argument(
+        "--live-qos",
+        action="store_true",
+        help="play the bag with the live camera's QoS (best effort, the newest two "
+        "frames: a node that falls behind drops frames) instead of a lossless replay",
+    )
+    parser.add_argument(
+        "--nodes",
+        nargs="+",
+        choices=[n.executable for n in NODES],
+        default=[n.executable for n in NODES],
+        help="run only these nodes of the graph (the others' inputs come from elsewhere)",
+    )
+    parser.add_argument(
+        "--respawn", action="store_true", help="start a node that dies again (a launch file's respawn)"
+    )
     parser.add_argument("--verbose", action="store_true", help="show the nodes' logs")
     return parser
 
 
-def player_command(bag: Path, rate: float, lossless: bool, restamp: bool,
-                   remaps: tuple[str, ...] | list[str] = ()) -> list[str]:
+def player_command(
+    bag: Path, rate: float, lossless: bool, restamp: bool, remaps: tuple[str, ...] | list[str] = ()
+) -> list[str]:
     """bag_player's command line: ``bag`` at ``rate``, reliable for a lossless replay, stamped
     afresh with ``restamp``."""
-    return [sys.executable, "-m", "loadshare_ros.nodes.bag_player", "--ros-args",
-            "-p", f"bag:={bag}", "-p", f"rate:={rate}", "-p", "wait_subscribers:=1",
-            "-p", "progress:=false", "-p", f"reliable:={str(lossless).lower()}",
-            "-p", f"restamp:={str(restamp).lower()}", *remaps]
+    return [
+        sys.executable,
+        "-m",
+        "loadshare_ros.nodes.bag_player",
+        "--ros-args",
+        "-p",
+        f"bag:={bag}",
+        "-p",
+        f"rate:={rate}",
+        "-p",
+        "wait_subscribers:=1",
+        "-p",
+        "progress:=false",
+        "-p",
+        f"reliable:={str(lossless).lower()}",
+        "-p",
+        f"restamp:={str(restamp).lower()}",
+        *remaps,
+    ]
 
 
-def wait_for_decision(observer, procs: Processes, player: subprocess.Popen | None, timeout: float,
-                      stop) -> bool:
+def wait_for_decision(
+    observer, procs: Processes, player: subprocess.Popen | None, timeout: float, stop
+) -> bool:
     """Wait for the decision; with a recording, until all of it has been seen and the graph has
     settled: the human grasp is refined frame by frame and every planner replans."""
     start = time.monotonic()
@@ -192,8 +231,11 @@ def write_outputs(observer, procs: Processes, args: argparse.Namespace) -> None:
     if args.report is not None and observer.has_ranking():
         from loadshare_ros.report import write_report
 
-        write_report(observer.snapshot(), args.report,
-                     epsilon=node_parameter(args.params_file, "qp_postplanner", "epsilon", 1.0))
+        write_report(
+            observer.snapshot(),
+            args.report,
+            epsilon=node_parameter(args.params_file, "qp_postplanner", "epsilon", 1.0),
+        )
         print(f"report written to {args.report}")
     if args.json is not None:
         args.json.write_text(json.dumps(to_json(observer.snapshot()), indent=1))
@@ -268,8 +310,11 @@ def main(argv: list[str] | None = None) -> int:
     lossless = args.bag is not None and not args.live_qos
     qos = replay_overrides(args.camera_topic or CAMERA_TOPIC) if lossless else []
     # composed: the parameter files, the remapping and the QoS apply to every node of this process
-    rclpy.init(args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))], *remaps, *qos]
-               if args.composed else None)
+    rclpy.init(
+        args=["--ros-args", *[a for p in params for a in ("--params-file", str(p))], *remaps, *qos]
+        if args.composed
+        else None
+    )
     observer = Observer(expect=wants(nodes))
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(observer)

@@ -42,8 +42,7 @@ IDLE_ENV = "LOADSHARE_SCHED_IDLE"
 
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("cloud_filter", "loadshare_ros.core.target:CloudFilterConfig", reads_camera=True),
-    NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig",
-              keeps_state=True),
+    NodeEntry("human_grasp_detector", "loadshare_ros.core.human_grasp:HumanGraspConfig", keeps_state=True),
     NodeEntry("ega_preplanner", "loadshare_ros.core.grasps:PrePlannerConfig", idle=True),
     NodeEntry("qp_postplanner", "loadshare_ros.core.loadshare:PostPlannerConfig", idle=True),
     NodeEntry("arm_executor", "loadshare_ros.core.arm:ArmConfig", idle=True),
@@ -59,8 +58,26 @@ CANDIDATE_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "opening")
 # candidate, best first, the candidates' header): the pose, the QP's figures, the opening (NaN
 # without a matching ``candidates`` table) and the robot's optimal wrench (force, torque about the
 # grasp point, header frame axes) at the first task pose.
-RANKING_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw", "cost", "robot_share", "internal_force",
-                  "opening", "fx", "fy", "fz", "tx", "ty", "tz", "candidate_index")
+RANKING_FIELDS = (
+    "x",
+    "y",
+    "z",
+    "qx",
+    "qy",
+    "qz",
+    "qw",
+    "cost",
+    "robot_share",
+    "internal_force",
+    "opening",
+    "fx",
+    "fy",
+    "fz",
+    "tx",
+    "ty",
+    "tz",
+    "candidate_index",
+)
 
 NAMESPACE = "/loadshare"  # docs/interface.md: every node starts here unless -r __ns:= says otherwise
 
@@ -75,9 +92,15 @@ def prefix(entry: NodeEntry) -> list[str]:
 def launch_nodes() -> list[dict]:
     """What the launch file starts: one dict per node (executable, the camera topic to remap or
     None, the prefix command)."""
-    return [{"executable": n.executable,
-             "camera_remap": CAMERA_TOPIC if n.reads_camera else None,
-             "prefix": " ".join(prefix(n)), "keeps_state": n.keeps_state} for n in NODES]
+    return [
+        {
+            "executable": n.executable,
+            "camera_remap": CAMERA_TOPIC if n.reads_camera else None,
+            "prefix": " ".join(prefix(n)),
+            "keeps_state": n.keeps_state,
+        }
+        for n in NODES
+    ]
 
 
 def config_class(entry: NodeEntry) -> type:

@@ -61,6 +61,7 @@ class Observer(Node):
             with self._lock:
                 self._latest[topic] = msg
                 self._received_at[topic] = time.monotonic()
+
         return keep
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -69,12 +70,15 @@ class Observer(Node):
                 if status.name.startswith(NAMESPACE + "/"):
                     name = status.name.rsplit("/", 1)[-1]
                     self._reported_at[name] = time.monotonic()
-                    self.diagnostics[name] = (status.level[0] if isinstance(status.level, bytes)
-                                              else int(status.level), status.message,
-                                              {kv.key: kv.value for kv in status.values})
+                    self.diagnostics[name] = (
+                        status.level[0] if isinstance(status.level, bytes) else int(status.level),
+                        status.message,
+                        {kv.key: kv.value for kv in status.values},
+                    )
 
-    def wait_for_graph(self, nodes: tuple[NodeEntry, ...], timeout: float,
-                       stop: Callable[[], bool]) -> set[str]:
+    def wait_for_graph(
+        self, nodes: tuple[NodeEntry, ...], timeout: float, stop: Callable[[], bool]
+    ) -> set[str]:
         """Wait until every one of ``nodes`` is on the graph (or ``stop()``); returns the ones
         still missing."""
         missing = {n.executable for n in nodes}
@@ -100,9 +104,11 @@ class Observer(Node):
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not stop():
             with self._lock:
-                if all(self._reported_at.get(name, 0.0) > t
-                       and not self.diagnostics[name][1].startswith("waiting for")
-                       for name, t in since.items()):
+                if all(
+                    self._reported_at.get(name, 0.0) > t
+                    and not self.diagnostics[name][1].startswith("waiting for")
+                    for name, t in since.items()
+                ):
                     return True
             time.sleep(0.05)
         return False
@@ -143,10 +149,11 @@ class Observer(Node):
             snap["selected_grasp"] = pose_to_arrays(latest["selected_grasp"].pose)
         if "joint_trajectory" in latest:
             traj = latest["joint_trajectory"]
-            snap["joint_trajectory"] = (list(traj.joint_names),
-                                        np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
-                                                  for p in traj.points]),
-                                        np.array([p.positions for p in traj.points]))
+            snap["joint_trajectory"] = (
+                list(traj.joint_names),
+                np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points]),
+                np.array([p.positions for p in traj.points]),
+            )
         if "object_cloud" in latest:
             from loadshare_ros.nodes.conversions import cloud_to_xyz
 

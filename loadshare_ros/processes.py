@@ -33,8 +33,13 @@ class Processes:
         if quiet and name not in self._errors:
             self._errors[name] = tempfile.TemporaryFile()
         # stdin: in a background group of the terminal's session, a read would stop the node
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL if quiet else None,
-                                stderr=self._errors.get(name), process_group=0)
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL if quiet else None,
+            stderr=self._errors.get(name),
+            process_group=0,
+        )
         self.procs = [(n, p) for n, p in self.procs if n != name] + [(name, proc)]
         self._commands[name] = (cmd, quiet)
         return proc

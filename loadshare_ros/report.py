@@ -47,18 +47,31 @@ def write_report(snap: dict, path: Path, epsilon: float = 1.0) -> None:
 def _camera_view(fig, ax, snap: dict, ranked_pos: np.ndarray, details: np.ndarray, cmap) -> None:
     """What the camera saw: the object, the human grasp, the CoG, the candidates coloured by cost
     and the chosen grasp's axes, in pixels."""
-    ax.set_title("camera view: object, human grasp (pink), CoG (yellow),\n"
-                 "candidates by cost (green = cheap), chosen grasp (axes)")
+    ax.set_title(
+        "camera view: object, human grasp (pink), CoG (yellow),\n"
+        "candidates by cost (green = cheap), chosen grasp (axes)"
+    )
     if "object_cloud" in snap and len(snap["object_cloud"]):
         uv = project(snap["object_cloud"])
         ax.scatter(uv[:, 0], uv[:, 1], s=1, c="0.6", label="object (before the hand)")
     if len(ranked_pos):
         uv = project(ranked_pos)
-        sc = ax.scatter(uv[:, 0], uv[:, 1], s=40, marker="s", c=details[:, 0], cmap=cmap,
-                        edgecolors="k", linewidths=0.3, label="candidates")
+        sc = ax.scatter(
+            uv[:, 0],
+            uv[:, 1],
+            s=40,
+            marker="s",
+            c=details[:, 0],
+            cmap=cmap,
+            edgecolors="k",
+            linewidths=0.3,
+            label="candidates",
+        )
         fig.colorbar(sc, ax=ax, label="cost (lower is better)")
-    for key, colour, label in (("human_grasp", "hotpink", "human grasp"),
-                               ("object_cog", "gold", "centre of gravity")):
+    for key, colour, label in (
+        ("human_grasp", "hotpink", "human grasp"),
+        ("object_cog", "gold", "centre of gravity"),
+    ):
         if key in snap:
             uv = project(snap[key])
             ax.scatter(uv[:, 0], uv[:, 1], s=180, c=colour, edgecolors="k", zorder=5, label=label)
@@ -86,10 +99,15 @@ def _costs(ax, details: np.ndarray, sel_rank: int | None, cmap) -> None:
             bars[sel_rank].set_hatch("//")
             bars[sel_rank].set_edgecolor("b")
             left = sel_rank < len(details) / 2  # the label grows away from the nearer edge
-            ax.annotate("chosen (best reachable)", (sel_rank, details[sel_rank, 0]),
-                        xytext=(-6 if left else 6, 18), textcoords="offset points",
-                        ha="left" if left else "right", color="b",
-                        arrowprops=dict(arrowstyle="->", color="b"))
+            ax.annotate(
+                "chosen (best reachable)",
+                (sel_rank, details[sel_rank, 0]),
+                xytext=(-6 if left else 6, 18),
+                textcoords="offset points",
+                ha="left" if left else "right",
+                color="b",
+                arrowprops=dict(arrowstyle="->", color="b"),
+            )
         ax.set_xlabel("rank")
     ax.set_ylabel("total cost  |f1|² + ω1²|τ1|² + ε²|f2|² + ε²ω2²|τ2|²")
 
@@ -121,8 +139,14 @@ def _trajectory(ax, snap: dict) -> None:
         ax.set_ylabel("joint position [rad]")
         ax.legend(fontsize=7, ncol=2)
     else:
-        ax.text(0.5, 0.5, "no trajectory (arm_executor not running\nor nothing reachable)",
-                ha="center", va="center", transform=ax.transAxes)
+        ax.text(
+            0.5,
+            0.5,
+            "no trajectory (arm_executor not running\nor nothing reachable)",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+        )
 
 
 def _normalise(values: np.ndarray) -> np.ndarray:

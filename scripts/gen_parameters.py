@@ -78,11 +78,19 @@ def generated() -> str:
     lines = [MARKER]
     for executable, target in DOCUMENTED:
         cls = config_cls(target)
-        lines += ["", f"## `{executable}`", "", f"From `{target}`.", "",
-                  "| parameter | default | range | description |", "|---|---|---|---|"]
+        lines += [
+            "",
+            f"## `{executable}`",
+            "",
+            f"From `{target}`.",
+            "",
+            "| parameter | default | range | description |",
+            "|---|---|---|---|",
+        ]
         for spec in param_specs(cls):
-            lines.append(f"| `{spec.name}` | {value_text(spec.default)} | {range_text(spec)} "
-                         f"| {cell(spec.doc)} |")
+            lines.append(
+                f"| `{spec.name}` | {value_text(spec.default)} | {range_text(spec)} | {cell(spec.doc)} |"
+            )
     return "\n".join(lines) + "\n"
 
 

@@ -58,8 +58,12 @@ def ros_node(rclpy_context, request):
     """A plain rclpy node for the test to publish and subscribe with."""
     import rclpy
 
-    node = rclpy.create_node(f"test_{request.node.name[:40]}".replace("[", "_").replace("]", "_")
-                             .replace("-", "_").replace(".", "_"))
+    node = rclpy.create_node(
+        f"test_{request.node.name[:40]}".replace("[", "_")
+        .replace("]", "_")
+        .replace("-", "_")
+        .replace(".", "_")
+    )
     yield node
     node.destroy_node()
 
@@ -72,8 +76,9 @@ class NodeProcess:
         if params_file is not None:
             args += ["--params-file", str(params_file)]
         args += list(ros_args)
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, cwd=ROOT)
+        self.proc = subprocess.Popen(
+            args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT
+        )
         self.output = ""
 
     def stop(self, timeout: float = 10.0) -> int:

@@ -75,5 +75,3 @@ def equivalent_wrenches(second_moment: np.ndarray) -> np.ndarray:
     values, vectors = np.linalg.eigh(second_moment)
     keep = values > 1e-12 * max(values.max(), 1e-300)
     return (vectors[:, keep] * np.sqrt(values[keep])).T
-
-

@@ -28,9 +28,17 @@ def _rosbags_qos(spec: QosSpec):
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     infinite = QosTime(9223372036, 854775807)  # what Jazzy records for an unset duration
-    return Qos(QosHistory[spec.history.upper()], spec.depth, QosReliability[spec.reliability.upper()],
-               QosDurability[spec.durability.upper()], infinite, infinite, QosLiveliness.AUTOMATIC,
-               infinite, False)
+    return Qos(
+        QosHistory[spec.history.upper()],
+        spec.depth,
+        QosReliability[spec.reliability.upper()],
+        QosDurability[spec.durability.upper()],
+        infinite,
+        infinite,
+        QosLiveliness.AUTOMATIC,
+        infinite,
+        False,
+    )
 
 
 def _mcap_writer_class():
@@ -40,8 +48,11 @@ def _mcap_writer_class():
     from rosbags.rosbag2.storage_mcap import McapWriter
 
     # The checksum lets a reader tell a corrupt chunk (rosbags writes no chunk CRC).
-    options = {CompressionParameter.compression_level: ZSTD_LEVEL,
-               CompressionParameter.window_log: ZSTD_WINDOW_LOG, CompressionParameter.checksum_flag: 1}
+    options = {
+        CompressionParameter.compression_level: ZSTD_LEVEL,
+        CompressionParameter.window_log: ZSTD_WINDOW_LOG,
+        CompressionParameter.checksum_flag: 1,
+    }
 
     class ChunkedMcapWriter(McapWriter):
         """rosbags' mcap writer with CHUNK_BYTES chunks (not 1 MiB) and a long zstd window."""
@@ -112,8 +123,9 @@ class BagWriter:
 
     def add_topic(self, topic: str, msgtype: str, qos: QosSpec = SENSOR_DATA_QOS) -> None:
         """Register a topic with its type (definition and hash from the Jazzy store) and QoS."""
-        self._topics[topic] = self._writer.add_connection(topic, msgtype, typestore=typestore(),
-                                                          offered_qos_profiles=[_rosbags_qos(qos)])
+        self._topics[topic] = self._writer.add_connection(
+            topic, msgtype, typestore=typestore(), offered_qos_profiles=[_rosbags_qos(qos)]
+        )
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Append CDR bytes received at ``stamp_ns`` [ns]."""

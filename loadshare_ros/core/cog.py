@@ -150,8 +150,9 @@ def support_box(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.nd
     return SupportBox(centre=centre, axes=np.column_stack([x_axis, y_axis, z_axis]), size=size)
 
 
-def mirrored_centroid(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray,
-                      voxel: float = 0.01) -> np.ndarray:
+def mirrored_centroid(
+    points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray, voxel: float = 0.01
+) -> np.ndarray:
     """Centroid of the visible surface completed by the footprint's mirror symmetry where hidden.
 
     Args:
@@ -169,8 +170,9 @@ def mirrored_centroid(points: np.ndarray, plane_point: np.ndarray, plane_normal:
     return completed[first].mean(axis=0)
 
 
-def mirror_completed(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray,
-                     voxel: float = 0.01) -> np.ndarray:
+def mirror_completed(
+    points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray, voxel: float = 0.01
+) -> np.ndarray:
     """The finite points, then their mirror images about the footprint box's two vertical planes
     that the view says are hidden (see the module docstring; arguments as ``mirrored_centroid``).
 
@@ -218,8 +220,12 @@ class _RayMap:
         return out
 
 
-def estimate_cog(points: np.ndarray, method: str, plane_point: np.ndarray | None = None,
-                 plane_normal: np.ndarray | None = None) -> np.ndarray:
+def estimate_cog(
+    points: np.ndarray,
+    method: str,
+    plane_point: np.ndarray | None = None,
+    plane_normal: np.ndarray | None = None,
+) -> np.ndarray:
     """The object's centre of gravity by one of ``COG_METHODS``.
 
     Args:

@@ -20,12 +20,15 @@ if TYPE_CHECKING:  # grasps imports this module
 
 def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
     """Two faces facing the same way (within ``angle`` degrees) with centres within their thickness."""
-    return (np.dot(f.normal, g.normal) > np.cos(np.radians(angle))
-            and np.linalg.norm(f.centre - g.centre) < max(f.lengths[1], g.lengths[1]) / 2 + 2 * distance)
+    return (
+        np.dot(f.normal, g.normal) > np.cos(np.radians(angle))
+        and np.linalg.norm(f.centre - g.centre) < max(f.lengths[1], g.lengths[1]) / 2 + 2 * distance
+    )
 
 
-def edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
-                config: PrePlannerConfig) -> list[Face]:
+def edge_faces(
+    face: Face, loc: np.ndarray, known: list[Face], thin: float, config: PrePlannerConfig
+) -> list[Face]:
     """Thin faces along the sides of a face, from the points just behind its borders.
 
     A table top's 2-3 cm edge holds only two or three rows of voxels: too few for a plane of its
@@ -67,8 +70,15 @@ def edge_faces(face: Face, loc: np.ndarray, known: list[Face], thin: float,
             if lengths[1] > lengths[0]:
                 axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
             region = band[depth[band] <= thickness + d]  # deeper points (a flush leg) stay obstacles
-            edge = Face(face.centre + normal * face.lengths[b] / 2 - face.normal * thickness / 2,
-                        normal, axes, lengths, fill, 0.0, region)
+            edge = Face(
+                face.centre + normal * face.lengths[b] / 2 - face.normal * thickness / 2,
+                normal,
+                axes,
+                lengths,
+                fill,
+                0.0,
+                region,
+            )
             if not any(same_place(edge, f, d) for f in known + found):
                 found.append(edge)
     return found

@@ -35,7 +35,7 @@ FACE_REJECTIONS = ("too_few_points", "curved", "degenerate", "poorly_filled", "s
 Support = tuple[np.ndarray, np.ndarray]  # the support plane: point (3,), unit normal (3,) up
 
 _SUPPORT_ANGLE_COS = np.cos(np.radians(15.0))  # a patch this parallel to the support and...
-_SUPPORT_OFFSET = 2.0                          # ...within this many plane_distance of it is the support
+_SUPPORT_OFFSET = 2.0  # ...within this many plane_distance of it is the support
 _NEIGHBOURS = 16  # neighbours of an anchor point for its local normal
 _SCORE_POINTS = 512  # hypotheses are scored on a random subset of this many remaining points
 _ANCHORS = 384  # points whose local planes are RANSAC hypotheses
@@ -97,8 +97,9 @@ class Face:
     def corners(self) -> np.ndarray:
         """(4, 3) rectangle corners, counter-clockwise seen from outside [m]."""
         half = self.axes * (self.lengths[:, None] / 2)
-        return self.centre + np.array([-half[0] - half[1], half[0] - half[1], half[0] + half[1],
-                                       -half[0] + half[1]])
+        return self.centre + np.array(
+            [-half[0] - half[1], half[0] - half[1], half[0] + half[1], -half[0] + half[1]]
+        )
 
 
 def as_rows(points: np.ndarray) -> np.ndarray:
@@ -123,10 +124,17 @@ class FaceFit:
     spacing: float
 
 
-def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int = 50,
-              min_fill: float = 0.6, max_planes: int = 16, iterations: int = 128,
-              support: Support | None = None,
-              viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0), seed: int = 0) -> FaceFit:
+def fit_faces(
+    points: np.ndarray,
+    plane_distance: float = 0.01,
+    min_points: int = 50,
+    min_fill: float = 0.6,
+    max_planes: int = 16,
+    iterations: int = 128,
+    support: Support | None = None,
+    viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    seed: int = 0,
+) -> FaceFit:
     """The rectangular faces of an object's partial cloud.
 
     Args:
@@ -180,8 +188,9 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
                 if len(patch) >= min_points // 4:  # slivers of noise are not worth a count
                     rejected["too_few_points"] += 1
                 continue
-            face, reason = _face(pts, inliers[patch], near, plane_distance, cell, min_fill, support,
-                                 viewpoint)
+            face, reason = _face(
+                pts, inliers[patch], near, plane_distance, cell, min_fill, support, viewpoint
+            )
             if face is not None:
                 faces.append(dataclasses.replace(face, indices=index[face.indices]))
             elif reason in ("poorly_filled", "curved") and not opened:
@@ -196,8 +205,9 @@ def fit_faces(points: np.ndarray, plane_distance: float = 0.01, min_points: int 
     return FaceFit(tuple(faces), rejected, planes, spacing)
 
 
-def _fitted_points(points: np.ndarray, support: Support | None,
-                   plane_distance: float) -> tuple[np.ndarray, np.ndarray, Support | None]:
+def _fitted_points(
+    points: np.ndarray, support: Support | None, plane_distance: float
+) -> tuple[np.ndarray, np.ndarray, Support | None]:
     """The points faces are fitted to: the indices (M,) of the finite ones not more than
     ``plane_distance`` below the support, those points as rows (3, M), and the support with a
     unit normal."""
@@ -218,15 +228,23 @@ def _anchor_normals(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarr
     n_pts = pts.shape[1]
     anchors = rng.choice(n_pts, min(n_pts, _ANCHORS), replace=False)
     dist, nbrs = cKDTree(pts.T, balanced_tree=False, compact_nodes=False).query(
-        pts.T[anchors], k=min(_NEIGHBOURS, n_pts))
+        pts.T[anchors], k=min(_NEIGHBOURS, n_pts)
+    )
     local = pts.take(nbrs, axis=1)  # (3, anchors, neighbours)
     local -= local.mean(axis=2, keepdims=True)
     normals = np.linalg.eigh(np.einsum("ink,jnk->nij", local, local))[1][:, :, 0].T
     return anchors, normals, float(np.median(dist[:, 1]))
 
 
-def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, anchor_normals: np.ndarray,
-                  distance: float, iterations: int, rng: np.random.Generator):
+def _ransac_plane(
+    pts: np.ndarray,
+    remaining: np.ndarray,
+    anchors: np.ndarray,
+    anchor_normals: np.ndarray,
+    distance: float,
+    iterations: int,
+    rng: np.random.Generator,
+):
     """The best of ``iterations`` plane hypotheses on the remaining points of the (3, N) pts:
     (point, normal) or None.
 
@@ -241,7 +259,7 @@ def _ransac_plane(pts: np.ndarray, remaining: np.ndarray, anchors: np.ndarray, a
     ok = norm > 1e-9
     p0, normals = p0[:, ok], normals[:, ok] / norm[ok]
     live = np.flatnonzero(remaining[anchors])
-    live = live[rng.permutation(len(live))[:iterations - iterations // 2]]
+    live = live[rng.permutation(len(live))[: iterations - iterations // 2]]
     p0 = np.hstack([p0, pts.take(anchors[live], axis=1)])
     normals = np.hstack([normals, anchor_normals.take(live, axis=1)])
     if not p0.shape[1]:
@@ -269,8 +287,9 @@ def _plane_basis(normal: np.ndarray) -> np.ndarray:
     return np.array([u, cross(normal, u)])
 
 
-def _patches(pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float,
-             opening: bool = False) -> list[np.ndarray]:
+def _patches(
+    pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float, opening: bool = False
+) -> list[np.ndarray]:
     """Indices (into the (3, N) pts) of each 8-connected patch of the points on a grid in the plane.
 
     With ``opening`` the grid is first opened by a 3 x 3 square: structures thinner than three
@@ -279,8 +298,11 @@ def _patches(pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float,
     uv = _plane_basis(plane[1]) @ (pts - plane[0][:, None])
     span = np.ptp(uv, axis=1)
     if np.prod(span / cell + 3.0) > MAX_GRID_CELLS:
-        raise FaceError(f"points of one plane spread over {span[0]:.3g} x {span[1]:.3g} m: a grid of "
-                        f"{cell:.3g} m cells would exceed MAX_GRID_CELLS", pts.shape[1])
+        raise FaceError(
+            f"points of one plane spread over {span[0]:.3g} x {span[1]:.3g} m: a grid of "
+            f"{cell:.3g} m cells would exceed MAX_GRID_CELLS",
+            pts.shape[1],
+        )
     ij = np.floor((uv - uv.min(axis=1, keepdims=True)) / cell).astype(np.int64) + 1
     grid = np.zeros(ij.max(axis=1) + 2, dtype=bool)  # an empty border: see _dilate
     grid[ij[0], ij[1]] = True
@@ -290,7 +312,7 @@ def _patches(pts: np.ndarray, plane: tuple[np.ndarray, np.ndarray], cell: float,
     point_label = labels[ij[0], ij[1]]  # 0: dropped by the opening
     order = np.argsort(point_label, kind="stable")
     bounds = np.searchsorted(point_label[order], np.arange(1, n + 2))
-    return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
+    return [order[bounds[k] : bounds[k + 1]] for k in range(n)]
 
 
 def _dilate(grid: np.ndarray) -> np.ndarray:
@@ -306,13 +328,21 @@ def _dilate(grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def _face(pts: np.ndarray, patch: np.ndarray, near: tuple[np.ndarray, np.ndarray], distance: float,
-          cell: float, min_fill: float, support, viewpoint) -> tuple[Face | None, str]:
+def _face(
+    pts: np.ndarray,
+    patch: np.ndarray,
+    near: tuple[np.ndarray, np.ndarray],
+    distance: float,
+    cell: float,
+    min_fill: float,
+    support,
+    viewpoint,
+) -> tuple[Face | None, str]:
     """The face of one patch (indices into the (3, N) pts), or (None, rejection reason); ``near``:
     (indices, (3, M) points) of the points within twice ``distance`` of the patch's RANSAC plane."""
     # The plane and its bending from at most _FIT_POINTS evenly strided points: as exact for
     # a face, and the cost no longer grows with its size.
-    sub = pts.take(patch[::max(1, len(patch) // _FIT_POINTS)], axis=1)
+    sub = pts.take(patch[:: max(1, len(patch) // _FIT_POINTS)], axis=1)
     centre, normal = pca_plane(sub)
     basis = _plane_basis(normal)
     c = centre[:, None]
@@ -337,7 +367,7 @@ def _face(pts: np.ndarray, patch: np.ndarray, near: tuple[np.ndarray, np.ndarray
     inside[inside] = grid[bij[0, inside], bij[1, inside]]
     region, ruv = band[inside], buv.compress(inside, axis=1)
     try:
-        hull = ruv[:, ::max(1, ruv.shape[1] // _FIT_POINTS)].T
+        hull = ruv[:, :: max(1, ruv.shape[1] // _FIT_POINTS)].T
         hull = hull[ConvexHull(hull).vertices]  # orientation only: the extent comes from all points
     except QhullError:
         return None, "degenerate"
@@ -358,8 +388,10 @@ def _face(pts: np.ndarray, patch: np.ndarray, near: tuple[np.ndarray, np.ndarray
         normal = -normal
     if support is not None:
         s_point, s_normal = support
-        if (abs(np.dot(normal, s_normal)) > _SUPPORT_ANGLE_COS
-                and abs(np.dot(face_centre - s_point, s_normal)) < _SUPPORT_OFFSET * distance):
+        if (
+            abs(np.dot(normal, s_normal)) > _SUPPORT_ANGLE_COS
+            and abs(np.dot(face_centre - s_point, s_normal)) < _SUPPORT_OFFSET * distance
+        ):
             return None, "support_plane"
     axes = axes2 @ basis
     if np.dot(cross(axes[0], axes[1]), normal) < 0:

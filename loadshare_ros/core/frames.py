@@ -24,15 +24,23 @@ DEFAULT_BASE_POSE = (0.5, 0.4687, 1.383, 0.82059, -0.317246, 0.171421, 0.443398)
 
 def base_pose_param():
     """The ``base_pose`` field of the configs that place the arm base (one calibration)."""
-    return param(DEFAULT_BASE_POSE, "base_pose", "pose of the arm base (panda_link0) in the cloud "
-                 "frame: x y z [m] qx qy qz qw; used while base_frame is empty")
+    return param(
+        DEFAULT_BASE_POSE,
+        "base_pose",
+        "pose of the arm base (panda_link0) in the cloud "
+        "frame: x y z [m] qx qy qz qw; used while base_frame is empty",
+    )
 
 
 def base_frame_param():
     """The ``base_frame`` field: the arm base's pose read from /tf_static instead."""
-    return param("", "base_frame", "the arm base's frame in /tf_static (e.g. panda_link0): when "
-                 "set, its pose in the cloud frame is looked up there and base_pose is not used; "
-                 "empty: base_pose")
+    return param(
+        "",
+        "base_frame",
+        "the arm base's frame in /tf_static (e.g. panda_link0): when "
+        "set, its pose in the cloud frame is looked up there and base_pose is not used; "
+        "empty: base_pose",
+    )
 
 
 def transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -109,20 +117,48 @@ def matrix_to_quat(r: np.ndarray) -> np.ndarray:
         a = m[sel]
         if case == 0:
             s = 2 * np.sqrt(1 + trace[sel])
-            q[sel] = np.stack([(a[:, 2, 1] - a[:, 1, 2]) / s, (a[:, 0, 2] - a[:, 2, 0]) / s,
-                               (a[:, 1, 0] - a[:, 0, 1]) / s, s / 4], axis=1)
+            q[sel] = np.stack(
+                [
+                    (a[:, 2, 1] - a[:, 1, 2]) / s,
+                    (a[:, 0, 2] - a[:, 2, 0]) / s,
+                    (a[:, 1, 0] - a[:, 0, 1]) / s,
+                    s / 4,
+                ],
+                axis=1,
+            )
         elif case == 1:
             s = 2 * np.sqrt(1 + a[:, 0, 0] - a[:, 1, 1] - a[:, 2, 2])
-            q[sel] = np.stack([s / 4, (a[:, 0, 1] + a[:, 1, 0]) / s, (a[:, 0, 2] + a[:, 2, 0]) / s,
-                               (a[:, 2, 1] - a[:, 1, 2]) / s], axis=1)
+            q[sel] = np.stack(
+                [
+                    s / 4,
+                    (a[:, 0, 1] + a[:, 1, 0]) / s,
+                    (a[:, 0, 2] + a[:, 2, 0]) / s,
+                    (a[:, 2, 1] - a[:, 1, 2]) / s,
+                ],
+                axis=1,
+            )
         elif case == 2:
             s = 2 * np.sqrt(1 + a[:, 1, 1] - a[:, 0, 0] - a[:, 2, 2])
-            q[sel] = np.stack([(a[:, 0, 1] + a[:, 1, 0]) / s, s / 4, (a[:, 1, 2] + a[:, 2, 1]) / s,
-                               (a[:, 0, 2] - a[:, 2, 0]) / s], axis=1)
+            q[sel] = np.stack(
+                [
+                    (a[:, 0, 1] + a[:, 1, 0]) / s,
+                    s / 4,
+                    (a[:, 1, 2] + a[:, 2, 1]) / s,
+                    (a[:, 0, 2] - a[:, 2, 0]) / s,
+                ],
+                axis=1,
+            )
         else:
             s = 2 * np.sqrt(1 + a[:, 2, 2] - a[:, 0, 0] - a[:, 1, 1])
-            q[sel] = np.stack([(a[:, 0, 2] + a[:, 2, 0]) / s, (a[:, 1, 2] + a[:, 2, 1]) / s, s / 4,
-                               (a[:, 1, 0] - a[:, 0, 1]) / s], axis=1)
+            q[sel] = np.stack(
+                [
+                    (a[:, 0, 2] + a[:, 2, 0]) / s,
+                    (a[:, 1, 2] + a[:, 2, 1]) / s,
+                    s / 4,
+                    (a[:, 1, 0] - a[:, 0, 1]) / s,
+                ],
+                axis=1,
+            )
     q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return q.reshape(r.shape[:-2] + (4,))
@@ -165,8 +201,9 @@ def pose_matrix(pose, name: str = "a pose") -> np.ndarray:
     """
     values = np.asarray(pose, dtype=float)
     if values.shape != (7,) or not np.all(np.isfinite(values)) or np.linalg.norm(values[3:]) < 1e-9:
-        raise FrameError(f"{name} must be 7 finite numbers x y z qx qy qz qw with a non-zero "
-                         f"quaternion, got {list(pose)}")
+        raise FrameError(
+            f"{name} must be 7 finite numbers x y z qx qy qz qw with a non-zero quaternion, got {list(pose)}"
+        )
     return transform(quat_to_matrix(values[3:]), values[:3])
 
 

@@ -46,6 +46,7 @@ from loadshare_ros.core.pointcloud import measured_mask
 # Rejection reasons of a (face, closing side) pair (those of single candidates: hand_sweep).
 SIDE_REJECTIONS = ("too_wide", "too_narrow", "no_depth")
 
+
 class GraspError(LoadshareError):
     """Inputs the pre-planner cannot plan on (no usable cloud, a bad support plane).
 
@@ -72,48 +73,96 @@ class PrePlannerConfig:
     0.20 m height is never closed across because the lower finger would go under the box.
     """
 
-    gripper_max_opening: float = param(0.36, "gripper.max_opening", "largest distance between the "
-                                       "opposed fingers' inner faces [m]", 0.01, 2.0)
-    gripper_finger_width: float = param(0.025, "gripper.finger_width", "finger width along the "
-                                        "face [m]; also the least object depth behind a face", 0.001, 0.2)
-    gripper_clearance: float = param(0.015, "gripper.clearance", "gap between each open finger and "
-                                     "the face's edge [m]", 0.0, 0.1)
-    gripper_max_clearance: float = param(0.06, "gripper.max_clearance", "where the clearance "
-                                         "collides, it is doubled up to this [m]", 0.0, 0.5)
-    gripper_finger_depth: float = param(0.04, "gripper.finger_depth", "how far the fingertips reach "
-                                        "behind the face when closing [m]", 0.005, 0.3)
-    gripper_finger_thickness: float = param(0.02, "gripper.finger_thickness", "finger thickness "
-                                            "along the closing direction [m]", 0.001, 0.1)
-    gripper_finger_spread: float = param(0.05, "gripper.finger_spread", "distance between the two "
-                                         "fingers on one side, centre to centre [m]", 0.0, 0.3)
+    gripper_max_opening: float = param(
+        0.36,
+        "gripper.max_opening",
+        "largest distance between the opposed fingers' inner faces [m]",
+        0.01,
+        2.0,
+    )
+    gripper_finger_width: float = param(
+        0.025,
+        "gripper.finger_width",
+        "finger width along the face [m]; also the least object depth behind a face",
+        0.001,
+        0.2,
+    )
+    gripper_clearance: float = param(
+        0.015, "gripper.clearance", "gap between each open finger and the face's edge [m]", 0.0, 0.1
+    )
+    gripper_max_clearance: float = param(
+        0.06, "gripper.max_clearance", "where the clearance collides, it is doubled up to this [m]", 0.0, 0.5
+    )
+    gripper_finger_depth: float = param(
+        0.04,
+        "gripper.finger_depth",
+        "how far the fingertips reach behind the face when closing [m]",
+        0.005,
+        0.3,
+    )
+    gripper_finger_thickness: float = param(
+        0.02, "gripper.finger_thickness", "finger thickness along the closing direction [m]", 0.001, 0.1
+    )
+    gripper_finger_spread: float = param(
+        0.05,
+        "gripper.finger_spread",
+        "distance between the two fingers on one side, centre to centre [m]",
+        0.0,
+        0.3,
+    )
     gripper_palm_width: float = param(0.09, "gripper.palm_width", "palm side (square) [m]", 0.01, 0.5)
-    gripper_palm_depth: float = param(0.08, "gripper.palm_depth", "palm (with wrist) length along "
-                                      "the approach behind the contact [m]", 0.01, 0.5)
-    face_plane_distance: float = param(0.01, "face.plane_distance", "RANSAC inlier distance of "
-                                       "face planes [m]", 0.001, 0.1)
+    gripper_palm_depth: float = param(
+        0.08,
+        "gripper.palm_depth",
+        "palm (with wrist) length along the approach behind the contact [m]",
+        0.01,
+        0.5,
+    )
+    face_plane_distance: float = param(
+        0.01, "face.plane_distance", "RANSAC inlier distance of face planes [m]", 0.001, 0.1
+    )
     face_min_points: int = param(50, "face.min_points", "fewest points of a face", 3, 1000000)
-    face_min_fill: float = param(0.6, "face.min_fill", "smallest fraction of a face's rectangle "
-                                 "covered by points", 0.0, 1.0)
+    face_min_fill: float = param(
+        0.6, "face.min_fill", "smallest fraction of a face's rectangle covered by points", 0.0, 1.0
+    )
     face_max_planes: int = param(16, "face.max_planes", "RANSAC planes extracted at most", 1, 100)
     face_iterations: int = param(128, "face.iterations", "plane hypotheses per RANSAC round", 8, 100000)
-    face_mirror_hidden: bool = param(True, "face.mirror_hidden", "complete the object's hidden side "
-                                     "by its footprint's mirror symmetry (as cog.method mirrored): a "
-                                     "hidden top edge gets candidates, hidden legs are obstacles")
-    candidate_spacing: float = param(0.03, "candidate_spacing", "distance between candidates "
-                                     "along a face [m]", 0.001, 1.0)
-    approach_clearance: float = param(0.10, "approach_clearance", "the hand is swept from this "
-                                      "far before the grasp pose along the approach [m]", 0.0, 1.0)
-    support_margin: float = param(0.005, "support_margin", "least height of the hand above the "
-                                  "support plane [m]", 0.0, 0.1)
-    human_radius: float = param(0.10, "human_radius", "radius of the sphere around the human "
-                                "grasp the hand must stay out of [m]", 0.0, 1.0)
+    face_mirror_hidden: bool = param(
+        True,
+        "face.mirror_hidden",
+        "complete the object's hidden side "
+        "by its footprint's mirror symmetry (as cog.method mirrored): a "
+        "hidden top edge gets candidates, hidden legs are obstacles",
+    )
+    candidate_spacing: float = param(
+        0.03, "candidate_spacing", "distance between candidates along a face [m]", 0.001, 1.0
+    )
+    approach_clearance: float = param(
+        0.10,
+        "approach_clearance",
+        "the hand is swept from this far before the grasp pose along the approach [m]",
+        0.0,
+        1.0,
+    )
+    support_margin: float = param(
+        0.005, "support_margin", "least height of the hand above the support plane [m]", 0.0, 0.1
+    )
+    human_radius: float = param(
+        0.10,
+        "human_radius",
+        "radius of the sphere around the human grasp the hand must stay out of [m]",
+        0.0,
+        1.0,
+    )
 
     def __post_init__(self) -> None:
         check_ranges(self)
         if self.gripper_finger_spread + self.gripper_finger_width > self.gripper_palm_width:
-            raise ConfigError("gripper.finger_spread + gripper.finger_width must fit the palm "
-                             f"({self.gripper_finger_spread} + {self.gripper_finger_width} > "
-                             f"{self.gripper_palm_width})")
+            raise ConfigError(
+                "gripper.finger_spread + gripper.finger_width must fit the palm "
+                f"({self.gripper_finger_spread} + {self.gripper_finger_width} > "
+                f"{self.gripper_palm_width})"
+            )
         if 2 * self.gripper_clearance >= self.gripper_max_opening:
             raise ConfigError("gripper.max_opening must exceed twice gripper.clearance")
 
@@ -151,9 +200,13 @@ class GraspPlan:
         return len(self.positions)
 
 
-def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | None,
-                config: PrePlannerConfig, human: np.ndarray | None = None,
-                viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> GraspPlan:
+def plan_grasps(
+    points: np.ndarray,
+    support: tuple[np.ndarray, np.ndarray] | None,
+    config: PrePlannerConfig,
+    human: np.ndarray | None = None,
+    viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> GraspPlan:
     """EGA5 surface grasps on the faces of an object's partial cloud.
 
     Args:
@@ -193,8 +246,9 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
             if side is not None:
                 rejected_sides[side] += 1
                 continue
-            rot, positions, opening, first = side_candidates(face, j, obstacles, s_point, s_normal,
-                                                              human, c, margin)
+            rot, positions, opening, first = side_candidates(
+                face, j, obstacles, s_point, s_normal, human, c, margin
+            )
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
                 rejected_cands[name] += int(np.count_nonzero((first == k) & (opening == 0)))
             ok = opening > 0
@@ -205,22 +259,41 @@ def plan_grasps(points: np.ndarray, support: tuple[np.ndarray, np.ndarray] | Non
     positions = np.vstack(out_pos) if out_pos else np.zeros((0, 3))
     rotations = np.concatenate(out_rot) if out_rot else np.zeros((0, 3, 3))
     quats = matrix_to_quat(rotations) if len(rotations) else np.zeros((0, 4))
-    return GraspPlan(positions, rotations, quats,
-                     np.concatenate(out_face) if out_face else np.zeros(0, dtype=int),
-                     np.concatenate(out_open) if out_open else np.zeros(0),
-                     tuple(faces), {k: fit.rejected[k] for k in FACE_REJECTIONS}, rejected_sides,
-                     rejected_cands)
+    return GraspPlan(
+        positions,
+        rotations,
+        quats,
+        np.concatenate(out_face) if out_face else np.zeros(0, dtype=int),
+        np.concatenate(out_open) if out_open else np.zeros(0),
+        tuple(faces),
+        {k: fit.rejected[k] for k in FACE_REJECTIONS},
+        rejected_sides,
+        rejected_cands,
+    )
 
 
-def _fit(points: np.ndarray, config: PrePlannerConfig, s_point: np.ndarray, s_normal: np.ndarray,
-         viewpoint: tuple[float, float, float]) -> tuple[FaceFit, np.ndarray]:
+def _fit(
+    points: np.ndarray,
+    config: PrePlannerConfig,
+    s_point: np.ndarray,
+    s_normal: np.ndarray,
+    viewpoint: tuple[float, float, float],
+) -> tuple[FaceFit, np.ndarray]:
     """The faces fitted to ``points`` (N, 3), and the points as rows (3, N'), followed by the
     hidden side's mirror images when ``face.mirror_hidden`` (after them, so that the faces'
     indices still hold)."""
     c = config
     try:
-        fit = fit_faces(points, c.face_plane_distance, c.face_min_points, c.face_min_fill,
-                        c.face_max_planes, c.face_iterations, (s_point, s_normal), viewpoint)
+        fit = fit_faces(
+            points,
+            c.face_plane_distance,
+            c.face_min_points,
+            c.face_min_fill,
+            c.face_max_planes,
+            c.face_iterations,
+            (s_point, s_normal),
+            viewpoint,
+        )
     except FaceError as exc:
         raise GraspError(str(exc), exc.n_points) from exc
     pts = as_rows(points)
@@ -234,11 +307,21 @@ def _obstacles(face: Face, loc: np.ndarray, config: PrePlannerConfig, margin: fl
     frame; ``loc`` (3, N) all of them (``Face.local_rows``), the hand grown by ``margin`` [m]."""
     c = config
     reach_z = (-c.gripper_finger_depth - margin, c.gripper_palm_depth + c.approach_clearance + margin)
-    reach_xy = max(c.gripper_palm_width / 2, c.gripper_finger_spread / 2 + c.gripper_finger_width / 2,
-                   max(c.gripper_clearance, c.gripper_max_clearance) + c.gripper_finger_thickness) + margin
+    reach_xy = (
+        max(
+            c.gripper_palm_width / 2,
+            c.gripper_finger_spread / 2 + c.gripper_finger_width / 2,
+            max(c.gripper_clearance, c.gripper_max_clearance) + c.gripper_finger_thickness,
+        )
+        + margin
+    )
     half = face.lengths / 2 + reach_xy
-    reach = ((loc[2] > reach_z[0]) & (loc[2] < reach_z[1])
-             & (np.abs(loc[0]) < half[0]) & (np.abs(loc[1]) < half[1]))
+    reach = (
+        (loc[2] > reach_z[0])
+        & (loc[2] < reach_z[1])
+        & (np.abs(loc[0]) < half[0])
+        & (np.abs(loc[1]) < half[1])
+    )
     reach[face.indices] = False
     return loc.compress(reach, axis=1)
 
@@ -258,8 +341,9 @@ def _support_plane(support: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.nd
     return s_point, s_normal / norm
 
 
-def _hidden_points(points: np.ndarray, pts: np.ndarray, s_point: np.ndarray,
-                   s_normal: np.ndarray) -> np.ndarray:
+def _hidden_points(
+    points: np.ndarray, pts: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray
+) -> np.ndarray:
     """(M, 3) images of the object's hidden side by its footprint's mirror symmetry
     (``cog.mirror_completed``), none when there is nothing to mirror.
 
@@ -289,8 +373,15 @@ def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig) -> l
             edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c)
     # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
     # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
-    return list(big) + [f for f in fit.faces if f.lengths[1] <= thin and not any(
-        same_place(f, e, c.face_plane_distance, 45.0) for e in edges)] + edges
+    return (
+        list(big)
+        + [
+            f
+            for f in fit.faces
+            if f.lengths[1] <= thin and not any(same_place(f, e, c.face_plane_distance, 45.0) for e in edges)
+        ]
+        + edges
+    )
 
 
 def _side_rejection(width: float, length: float, depth: float, config: PrePlannerConfig) -> str | None:
@@ -307,8 +398,9 @@ def _side_rejection(width: float, length: float, depth: float, config: PrePlanne
     return None
 
 
-def _depth_behind(face: Face, loc: np.ndarray, distance: float, s_point: np.ndarray,
-                  s_normal: np.ndarray) -> float:
+def _depth_behind(
+    face: Face, loc: np.ndarray, distance: float, s_point: np.ndarray, s_normal: np.ndarray
+) -> float:
     """How far the object reaches behind a face [m]: the deepest point over its footprint, and
     for a face looking up, its height above the support (the object stands on it).
 

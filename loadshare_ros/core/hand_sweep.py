@@ -36,17 +36,26 @@ def hand_boxes(config: PrePlannerConfig, opening: float, swept: float = 0.0) -> 
     hw, sx = c.gripper_finger_width / 2, c.gripper_finger_spread / 2
     z0 = -c.gripper_palm_depth - swept
     zf = c.gripper_finger_depth
-    return np.array([
-        [[-half_palm, -half_palm, z0], [half_palm, half_palm, 0.0]],
-        [[-sx - hw, inner, z0], [-sx + hw, outer, zf]],
-        [[sx - hw, inner, z0], [sx + hw, outer, zf]],
-        [[-hw, -outer, z0], [hw, -inner, zf]],
-    ])
+    return np.array(
+        [
+            [[-half_palm, -half_palm, z0], [half_palm, half_palm, 0.0]],
+            [[-sx - hw, inner, z0], [-sx + hw, outer, zf]],
+            [[sx - hw, inner, z0], [sx + hw, outer, zf]],
+            [[-hw, -outer, z0], [hw, -inner, zf]],
+        ]
+    )
 
 
-def side_candidates(face: Face, j: int, obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
-                     human: np.ndarray | None, config: PrePlannerConfig,
-                     margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def side_candidates(
+    face: Face,
+    j: int,
+    obstacles: np.ndarray,
+    s_point: np.ndarray,
+    s_normal: np.ndarray,
+    human: np.ndarray | None,
+    config: PrePlannerConfig,
+    margin: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The candidates closing across ``face.axes[j]``, spread along the other side.
 
     Args:
@@ -72,8 +81,18 @@ def side_candidates(face: Face, j: int, obstacles: np.ndarray, s_point: np.ndarr
     # are noisier than the clearance (a crate's wall seen from 2 m).
     opening, pending, first = np.zeros(n), np.arange(n), None
     for clearance in clearances(c, width):  # each wider one for the candidates still hit
-        reason = collisions(rot, face.centre, offsets[pending], width + 2 * clearance,
-                             local_obstacles, s_point, s_normal, human, c, margin)
+        reason = collisions(
+            rot,
+            face.centre,
+            offsets[pending],
+            width + 2 * clearance,
+            local_obstacles,
+            s_point,
+            s_normal,
+            human,
+            c,
+            margin,
+        )
         first = reason if first is None else first  # the rejections counted are the first's
         opening[pending[reason == 0]] = width + 2 * clearance
         pending = pending[reason != 0]
@@ -93,9 +112,18 @@ def clearances(config: PrePlannerConfig, width: float) -> list[float]:
     return out
 
 
-def collisions(rot: np.ndarray, centre: np.ndarray, offsets: np.ndarray, opening: float,
-                obstacles: np.ndarray, s_point: np.ndarray, s_normal: np.ndarray,
-                human: np.ndarray | None, config: PrePlannerConfig, margin: float) -> np.ndarray:
+def collisions(
+    rot: np.ndarray,
+    centre: np.ndarray,
+    offsets: np.ndarray,
+    opening: float,
+    obstacles: np.ndarray,
+    s_point: np.ndarray,
+    s_normal: np.ndarray,
+    human: np.ndarray | None,
+    config: PrePlannerConfig,
+    margin: float,
+) -> np.ndarray:
     """First failing check of each candidate of one face and closing side (0 = none).
 
     The candidates differ only by their offset along x, so the obstacles are expressed once in

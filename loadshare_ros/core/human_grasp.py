@@ -61,27 +61,60 @@ class GraspInputError(LoadshareError):
 class HumanGraspConfig:
     """Parameters of the ``human_grasp_detector`` node (``config/loadshare.yaml``)."""
 
-    reference_frames: int = param(10, "reference_frames", "frames of the object alone, its centroid "
-                                  "still, before its reference is latched", 1, 1000)
-    stable_distance: float = param(0.01, "stable_distance", "the target is still when its centroids "
-                                   "over reference_frames lie within this of each other [m]",
-                                   1e-4, 1.0)
-    change_distance: float = param(0.02, "change_distance", "a target point farther than this from "
-                                   "the reference is new (the hand) [m]", 1e-3, 1.0)
-    k_nearest: int = param(100, "k_nearest", "new points closest to the reference whose mean is the "
-                           "grasp location", 1, 100000)
+    reference_frames: int = param(
+        10,
+        "reference_frames",
+        "frames of the object alone, its centroid still, before its reference is latched",
+        1,
+        1000,
+    )
+    stable_distance: float = param(
+        0.01,
+        "stable_distance",
+        "the target is still when its centroids over reference_frames lie within this of each other [m]",
+        1e-4,
+        1.0,
+    )
+    change_distance: float = param(
+        0.02,
+        "change_distance",
+        "a target point farther than this from the reference is new (the hand) [m]",
+        1e-3,
+        1.0,
+    )
+    k_nearest: int = param(
+        100, "k_nearest", "new points closest to the reference whose mean is the grasp location", 1, 100000
+    )
     min_new_points: int = param(30, "min_new_points", "fewest new points that make a hand", 1, 100000)
-    grasp_frames: int = param(3, "grasp_frames", "consecutive frames with a hand before the grasp is "
-                              "reported; the grasp is the mean of the last ones", 1, 100)
-    on_surface: bool = param(True, "grasp.on_surface", "move each grasp estimate to the nearest "
-                             "reference point: the paper's mean of new points lies a few cm "
-                             "outside the object, the grasp point is on its surface")
-    cog_method: str = param("mirrored", "cog.method", "CoG estimator: 'mirrored' (visible surface "
-                            "completed by symmetry), 'support_box' (centre of the box on the support "
-                            "plane) or 'aabb' (the paper's camera-axis box)", choices=COG_METHODS)
-    state_file: str = param("", "state_file", "file the latched object and the reported grasp are "
-                            "saved to, so that a restarted node resumes mid-lift (a launch file's "
-                            "respawn); empty: nothing saved")
+    grasp_frames: int = param(
+        3,
+        "grasp_frames",
+        "consecutive frames with a hand before the grasp is reported; the grasp is the mean of the last ones",
+        1,
+        100,
+    )
+    on_surface: bool = param(
+        True,
+        "grasp.on_surface",
+        "move each grasp estimate to the nearest "
+        "reference point: the paper's mean of new points lies a few cm "
+        "outside the object, the grasp point is on its surface",
+    )
+    cog_method: str = param(
+        "mirrored",
+        "cog.method",
+        "CoG estimator: 'mirrored' (visible surface "
+        "completed by symmetry), 'support_box' (centre of the box on the support "
+        "plane) or 'aabb' (the paper's camera-axis box)",
+        choices=COG_METHODS,
+    )
+    state_file: str = param(
+        "",
+        "state_file",
+        "file the latched object and the reported grasp are "
+        "saved to, so that a restarted node resumes mid-lift (a launch file's "
+        "respawn); empty: nothing saved",
+    )
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -204,8 +237,9 @@ def finite_points(points: np.ndarray) -> np.ndarray:
         raise GraspInputError(f"target points must be (N, 3), got shape {points.shape}")
     valid = measured_mask(points)
     if not np.any(valid):
-        raise GraspInputError(f"target cloud has no finite point within {MAX_COORDINATE:g} m "
-                              f"(of {len(points)})")
+        raise GraspInputError(
+            f"target cloud has no finite point within {MAX_COORDINATE:g} m (of {len(points)})"
+        )
     return points[valid].astype(float)
 
 
@@ -248,8 +282,12 @@ def grasp_estimate(points: np.ndarray, distance: np.ndarray, k: int) -> np.ndarr
     return points.mean(axis=0)
 
 
-def step(state: DetectorState, points: np.ndarray, plane: tuple[np.ndarray, np.ndarray] | None,
-         config: HumanGraspConfig) -> tuple[DetectorState, Update]:
+def step(
+    state: DetectorState,
+    points: np.ndarray,
+    plane: tuple[np.ndarray, np.ndarray] | None,
+    config: HumanGraspConfig,
+) -> tuple[DetectorState, Update]:
     """Advance the detector by one target cloud.
 
     Args:
@@ -275,35 +313,41 @@ def step(state: DetectorState, points: np.ndarray, plane: tuple[np.ndarray, np.n
     estimate = grasp_estimate(new, distance, config.k_nearest)
     if config.on_surface:
         estimate = ref.points[ref.index.tree.query(estimate)[1]]
-    estimates = (*state.estimates, estimate)[-config.grasp_frames:]
+    estimates = (*state.estimates, estimate)[-config.grasp_frames :]
     if len(estimates) < config.grasp_frames:
         return dataclasses.replace(state, estimates=estimates), Update(new_points=len(new))
     grasp = np.mean(estimates, axis=0)
-    return (dataclasses.replace(state, estimates=estimates, grasp=grasp),
-            Update(grasp=grasp, new_points=len(new)))
+    return (
+        dataclasses.replace(state, estimates=estimates, grasp=grasp),
+        Update(grasp=grasp, new_points=len(new)),
+    )
 
 
 def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     overlap = 1.0
     if state.window:
         overlap = float(np.mean(NearIndex.of(state.window[-1], config.change_distance).near(p)))
-    window = (*state.window, p)[-config.reference_frames:]
-    overlaps = (*state.overlaps, overlap)[-config.reference_frames:]
+    window = (*state.window, p)[-config.reference_frames :]
+    overlaps = (*state.overlaps, overlap)[-config.reference_frames :]
     spread = centroid_spread(np.array([w.mean(axis=0) for w in window]))
     least = min(overlaps[1:], default=1.0)
-    stable = (len(window) == config.reference_frames and spread < config.stable_distance
-              and least >= STABLE_OVERLAP)
+    stable = (
+        len(window) == config.reference_frames and spread < config.stable_distance and least >= STABLE_OVERLAP
+    )
     if not stable or (plane is None and config.cog_method != "aabb"):
-        return (dataclasses.replace(state, window=window, overlaps=overlaps),
-                Update(spread=spread, overlap=least))
+        return (
+            dataclasses.replace(state, window=window, overlaps=overlaps),
+            Update(spread=spread, overlap=least),
+        )
     union = np.concatenate(window)
     # One point per cell of a quarter of change_distance: the frames repeat the same surface, and
     # a point moves by at most the cell's diagonal (0.43 change_distance) for a query 3-4x faster.
     union = union[first_per_cell(union, config.change_distance / 4)]
     plane_point, plane_normal = plane if plane is not None else (None, None)
     cog = estimate_cog(p, config.cog_method, plane_point, plane_normal)
-    reference = Reference(points=union, cloud=p.astype(np.float32), cog=cog,
-                          index=NearIndex.of(union, config.change_distance))
+    reference = Reference(
+        points=union, cloud=p.astype(np.float32), cog=cog, index=NearIndex.of(union, config.change_distance)
+    )
     return DetectorState(reference=reference), Update(latched=True, spread=spread, overlap=least)
 
 
@@ -337,9 +381,15 @@ def save_state(path: Path, saved: SavedState) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
     with open(partial, "wb") as f:
-        np.savez(f, points=ref.points, cloud=ref.cloud, cog=ref.cog,
-                 grasp=np.empty(0) if grasp is None else grasp, frame_id=np.array(saved.frame_id),
-                 stamps=np.array([saved.latched_ns, saved.grasp_ns], dtype=np.int64))
+        np.savez(
+            f,
+            points=ref.points,
+            cloud=ref.cloud,
+            cog=ref.cog,
+            grasp=np.empty(0) if grasp is None else grasp,
+            frame_id=np.array(saved.frame_id),
+            stamps=np.array([saved.latched_ns, saved.grasp_ns], dtype=np.int64),
+        )
     os.replace(partial, path)
 
 
@@ -355,13 +405,24 @@ def load_state(path: Path, config: HumanGraspConfig) -> SavedState:
     except (OSError, KeyError, ValueError) as exc:
         raise StateFileError(f"{path} is not a state file: {exc}") from None
     points, cloud, cog, grasp = (arrays[k] for k in ("points", "cloud", "cog", "grasp"))
-    shapes_ok = (points.ndim == 2 and points.shape[1:] == (3,) and len(points) and cloud.ndim == 2
-                 and cloud.shape[1:] == (3,) and cog.shape == (3,) and grasp.shape in ((0,), (3,))
-                 and arrays["stamps"].shape == (2,))
+    shapes_ok = (
+        points.ndim == 2
+        and points.shape[1:] == (3,)
+        and len(points)
+        and cloud.ndim == 2
+        and cloud.shape[1:] == (3,)
+        and cog.shape == (3,)
+        and grasp.shape in ((0,), (3,))
+        and arrays["stamps"].shape == (2,)
+    )
     if not shapes_ok or not all(np.all(np.isfinite(a)) for a in (points, cloud, cog, grasp)):
         raise StateFileError(f"{path} holds arrays of the wrong shapes or non-finite values")
-    reference = Reference(points=points, cloud=cloud.astype(np.float32), cog=cog,
-                          index=NearIndex.of(points, config.change_distance))
+    reference = Reference(
+        points=points,
+        cloud=cloud.astype(np.float32),
+        cog=cog,
+        index=NearIndex.of(points, config.change_distance),
+    )
     state = DetectorState(reference=reference, grasp=grasp if len(grasp) else None)
     latched_ns, grasp_ns = (int(v) for v in arrays["stamps"])
     return SavedState(state, str(arrays["frame_id"]), latched_ns, grasp_ns)

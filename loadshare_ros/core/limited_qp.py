@@ -20,9 +20,9 @@ def equality_matrix(positions: np.ndarray) -> np.ndarray:
     n = len(positions)
     e = np.zeros((6, 6 * n))
     for i, p in enumerate(positions):
-        e[:3, 6 * i:6 * i + 3] = np.eye(3)
-        e[3:, 6 * i:6 * i + 3] = skew(p)
-        e[3:, 6 * i + 3:6 * i + 6] = np.eye(3)
+        e[:3, 6 * i : 6 * i + 3] = np.eye(3)
+        e[3:, 6 * i : 6 * i + 3] = skew(p)
+        e[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
     return e
 
 
@@ -32,25 +32,41 @@ def cost_matrix(agents: Sequence[Agent]) -> np.ndarray:
     return np.diag(diag)
 
 
-def _osqp(q: np.ndarray, a: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-          x0: np.ndarray | None) -> np.ndarray | None:
+def _osqp(
+    q: np.ndarray, a: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray | None
+) -> np.ndarray | None:
     """argmin x.q.x subject to lower <= a x <= upper, by OSQP (warm-started at ``x0``); None
     when the constraints cannot be met."""
     import osqp  # imported here: only candidates with active limits need it
     from scipy import sparse
 
     solver = osqp.OSQP()
-    solver.setup(P=sparse.csc_matrix(2 * q), q=np.zeros(len(q)), A=sparse.csc_matrix(a), l=lower, u=upper,
-                 eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, polishing=True, verbose=False)
+    solver.setup(
+        P=sparse.csc_matrix(2 * q),
+        q=np.zeros(len(q)),
+        A=sparse.csc_matrix(a),
+        l=lower,
+        u=upper,
+        eps_abs=1e-10,
+        eps_rel=1e-10,
+        max_iter=20000,
+        polishing=True,
+        verbose=False,
+    )
     if x0 is not None:
         solver.warm_start(x=x0)
     result = solver.solve(raise_error=False)
     return None if "infeasible" in result.info.status else result.x
 
 
-def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.ndarray,
-                  x0: np.ndarray | None = None, tolerance: float = 1e-4,
-                  max_cuts: int = 100) -> tuple[float, np.ndarray] | None:
+def solve_limited(
+    positions: np.ndarray,
+    agents: Sequence[Agent],
+    wrench: np.ndarray,
+    x0: np.ndarray | None = None,
+    tolerance: float = 1e-4,
+    max_cuts: int = 100,
+) -> tuple[float, np.ndarray] | None:
     """The QP for one configuration and task wrench with the agents' norm limits, by OSQP.
 
     OSQP takes linear constraints only, so each norm ball |v| <= L starts as its bounding box and
@@ -70,13 +86,17 @@ def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.nda
     q = cost_matrix(agents)
     eq = equality_matrix(np.asarray(positions, dtype=float))
     w = np.asarray(wrench, dtype=float)
-    limits = [(6 * i + 3 * k, lim) for i, ag in enumerate(agents)
-              for k, lim in enumerate((ag.max_force, ag.max_torque)) if lim > 0]
+    limits = [
+        (6 * i + 3 * k, lim)
+        for i, ag in enumerate(agents)
+        for k, lim in enumerate((ag.max_force, ag.max_torque))
+        if lim > 0
+    ]
     rows = [eq]
     lower, upper = [w], [w]
     for col, lim in limits:
         box = np.zeros((3, 6 * n))
-        box[:, col:col + 3] = np.eye(3)
+        box[:, col : col + 3] = np.eye(3)
         rows.append(box)
         lower.append(np.full(3, -lim))
         upper.append(np.full(3, lim))
@@ -86,11 +106,11 @@ def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.nda
             return None
         cuts, bounds = [], []
         for col, lim in limits:
-            v = x[col:col + 3]
+            v = x[col : col + 3]
             norm = np.linalg.norm(v)
             if norm > lim * (1 + tolerance):
                 cut = np.zeros(6 * n)
-                cut[col:col + 3] = v / norm
+                cut[col : col + 3] = v / norm
                 cuts.append(cut)
                 bounds.append(lim)
         if not cuts:
@@ -102,8 +122,15 @@ def solve_limited(positions: np.ndarray, agents: Sequence[Agent], wrench: np.nda
     return None
 
 
-def apply_limits(system: NormalSystem, w: np.ndarray, costs: np.ndarray, wrench0: np.ndarray,
-                 infeasible: np.ndarray, limited: np.ndarray, candidates: np.ndarray) -> None:
+def apply_limits(
+    system: NormalSystem,
+    w: np.ndarray,
+    costs: np.ndarray,
+    wrench0: np.ndarray,
+    infeasible: np.ndarray,
+    limited: np.ndarray,
+    candidates: np.ndarray,
+) -> None:
     """Replace the closed form by the limited QP on each (candidate, pose) that breaks a limit.
 
     Args:
@@ -119,8 +146,9 @@ def apply_limits(system: NormalSystem, w: np.ndarray, costs: np.ndarray, wrench0
     max_t = np.array([a.max_torque or np.inf for a in agents])
     for k, wk in enumerate(w):  # a loop over the task's poses; every candidate at once
         x = agent_wrenches(system, wk)
-        bad = (np.linalg.norm(x[:, :, :3], axis=2) > max_f * (1 + 1e-9)) | \
-              (np.linalg.norm(x[:, :, 3:], axis=2) > max_t * (1 + 1e-9))
+        bad = (np.linalg.norm(x[:, :, :3], axis=2) > max_f * (1 + 1e-9)) | (
+            np.linalg.norm(x[:, :, 3:], axis=2) > max_t * (1 + 1e-9)
+        )
         bad = np.any(bad, axis=1) & candidates & ~infeasible
         if not np.any(bad):
             continue

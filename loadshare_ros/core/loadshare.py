@@ -40,40 +40,72 @@ class RankingError(LoadshareError):
 class PostPlannerConfig:
     """Parameters of the post-planner (``qp_postplanner`` node, ``config/loadshare.yaml``)."""
 
-    epsilon: float = param(1.0, "epsilon", "desired effort ratio robot/human (1 = equal shares; "
-                           "< 1 gives the robot more load)", 1e-3, 1e3)
-    omega_human: float = param(5.0, "omega_human", "torque-vs-force weight of the human hand "
-                               "[1/m], about 1 / hand size", 1e-3, 1e3)
-    omega_robot: float = param(5.0, "omega_robot", "torque-vs-force weight of the robot hand "
-                               "[1/m], about 1 / gripper size", 1e-3, 1e3)
-    mass: float = param(1.0, "mass", "object mass [kg] for the lift task (the ranking does not "
-                        "depend on it without force limits)", 1e-6, 1e4)
-    task: str = param("lift", "task", "task wrenches: 'lift' (weight up the support normal) or "
-                      "'custom' (task_wrenches)", choices=("lift", "custom"))
-    task_wrenches: tuple = param((0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0), "task_wrenches",
-                                 "custom task: flat list of 6-vectors [fx fy fz tx ty tz] in the "
-                                 "object frame [N, N m], one per pose")
-    human_clearance: float = param(0.10, "human_clearance", "candidates closer than this to the "
-                                   "human grasp are dropped for safety [m]", 0.0, 10.0)
-    robot_max_force: float = param(0.0, "robot.max_force", "largest robot force [N], 0 = "
-                                   "unlimited", 0.0, 1e5)
-    robot_max_torque: float = param(0.0, "robot.max_torque", "largest robot torque [N m], 0 = "
-                                    "unlimited", 0.0, 1e5)
-    human_max_force: float = param(0.0, "human.max_force", "largest human force [N], 0 = "
-                                   "unlimited", 0.0, 1e5)
-    cog_sigma: float = param(0.0, "cog_sigma", "isotropic std. dev. of the CoG estimate [m]; "
-                             "> 0 ranks by expected cost", 0.0, 1.0)
-    solver: str = param("closed_form", "solver", "'closed_form' (batched, OSQP only where a limit "
-                        "is active) or 'osqp' (one QP per candidate and pose)",
-                        choices=("closed_form", "osqp"))
+    epsilon: float = param(
+        1.0,
+        "epsilon",
+        "desired effort ratio robot/human (1 = equal shares; < 1 gives the robot more load)",
+        1e-3,
+        1e3,
+    )
+    omega_human: float = param(
+        5.0, "omega_human", "torque-vs-force weight of the human hand [1/m], about 1 / hand size", 1e-3, 1e3
+    )
+    omega_robot: float = param(
+        5.0,
+        "omega_robot",
+        "torque-vs-force weight of the robot hand [1/m], about 1 / gripper size",
+        1e-3,
+        1e3,
+    )
+    mass: float = param(
+        1.0,
+        "mass",
+        "object mass [kg] for the lift task (the ranking does not depend on it without force limits)",
+        1e-6,
+        1e4,
+    )
+    task: str = param(
+        "lift",
+        "task",
+        "task wrenches: 'lift' (weight up the support normal) or 'custom' (task_wrenches)",
+        choices=("lift", "custom"),
+    )
+    task_wrenches: tuple = param(
+        (0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0),
+        "task_wrenches",
+        "custom task: flat list of 6-vectors [fx fy fz tx ty tz] in the object frame [N, N m], one per pose",
+    )
+    human_clearance: float = param(
+        0.10,
+        "human_clearance",
+        "candidates closer than this to the human grasp are dropped for safety [m]",
+        0.0,
+        10.0,
+    )
+    robot_max_force: float = param(0.0, "robot.max_force", "largest robot force [N], 0 = unlimited", 0.0, 1e5)
+    robot_max_torque: float = param(
+        0.0, "robot.max_torque", "largest robot torque [N m], 0 = unlimited", 0.0, 1e5
+    )
+    human_max_force: float = param(0.0, "human.max_force", "largest human force [N], 0 = unlimited", 0.0, 1e5)
+    cog_sigma: float = param(
+        0.0, "cog_sigma", "isotropic std. dev. of the CoG estimate [m]; > 0 ranks by expected cost", 0.0, 1.0
+    )
+    solver: str = param(
+        "closed_form",
+        "solver",
+        "'closed_form' (batched, OSQP only where a limit "
+        "is active) or 'osqp' (one QP per candidate and pose)",
+        choices=("closed_form", "osqp"),
+    )
 
     def __post_init__(self) -> None:
         check_ranges(self)
         if self.task == "custom":
             w = np.asarray(self.task_wrenches, dtype=float)
             if w.size == 0 or w.size % 6:
-                raise ConfigError("task_wrenches must hold a multiple of 6 values (one 6-vector "
-                                 f"per pose), got {w.size}")
+                raise ConfigError(
+                    f"task_wrenches must hold a multiple of 6 values (one 6-vector per pose), got {w.size}"
+                )
             if not np.all(np.isfinite(w)):
                 raise ConfigError("task_wrenches must be finite")
 
@@ -125,15 +157,21 @@ def solve_qp(positions: np.ndarray, agents: Sequence[Agent], wrench: np.ndarray)
     Returns:
         (cost, x) with x (6n,).
     """
-    result = solve_limited(positions, [dataclasses.replace(a, max_force=0.0, max_torque=0.0)
-                                       for a in agents], wrench)
+    result = solve_limited(
+        positions, [dataclasses.replace(a, max_force=0.0, max_torque=0.0) for a in agents], wrench
+    )
     if result is None:  # cannot happen without limits: E has full row rank
         raise RankingError("OSQP failed on an equality-only problem")
     return result
 
 
-def _checked(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarray,
-             fixed_agents: Sequence[Agent], solver: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _checked(
+    fixed_positions: np.ndarray,
+    candidates: np.ndarray,
+    wrenches: np.ndarray,
+    fixed_agents: Sequence[Agent],
+    solver: str,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``rank``'s positions (M, 3), candidates (N, 3) and wrenches (K, 6) as float arrays.
 
     Raises:
@@ -153,9 +191,16 @@ def _checked(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.n
     return fixed, cand, w
 
 
-def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarray,
-         fixed_agents: Sequence[Agent], new_agent: Agent, cog_sigma: float = 0.0,
-         clearance: float = 0.0, solver: str = "closed_form") -> Ranking:
+def rank(
+    fixed_positions: np.ndarray,
+    candidates: np.ndarray,
+    wrenches: np.ndarray,
+    fixed_agents: Sequence[Agent],
+    new_agent: Agent,
+    cog_sigma: float = 0.0,
+    clearance: float = 0.0,
+    solver: str = "closed_form",
+) -> Ranking:
     """Rank candidate grasps of a new agent, the placed agents fixed (sequential protocol).
 
     Args:
@@ -214,13 +259,15 @@ def rank(fixed_positions: np.ndarray, candidates: np.ndarray, wrenches: np.ndarr
     with np.errstate(invalid="ignore", divide="ignore"):
         share = f_task @ wc[-1, :3] / (f_task @ f_task)
         line = system.candidates - fixed[0][:, None]
-        internal = 0.5 * np.sum((wc[0, :3] - wc[-1, :3]) * line, axis=0) \
-            / np.sqrt(np.sum(line * line, axis=0))
+        internal = (
+            0.5 * np.sum((wc[0, :3] - wc[-1, :3]) * line, axis=0) / np.sqrt(np.sum(line * line, axis=0))
+        )
     return Ranking(order, costs, wrench0, share, internal, too_close, infeasible, limited)
 
 
-def rank_about(config: PostPlannerConfig, origin: np.ndarray, axes: np.ndarray, human: np.ndarray,
-               candidates: np.ndarray) -> Ranking:
+def rank_about(
+    config: PostPlannerConfig, origin: np.ndarray, axes: np.ndarray, human: np.ndarray, candidates: np.ndarray
+) -> Ranking:
     """The post-planner's ranking of candidate grasp points for the human's grasp (``rank`` with
     the config's task, agents, CoG sigma, clearance and solver).
 
@@ -232,12 +279,21 @@ def rank_about(config: PostPlannerConfig, origin: np.ndarray, axes: np.ndarray, 
         RankingError: as ``rank``, or the origin or a grasp point beyond ``MAX_COORDINATE``.
     """
     origin, axes = np.asarray(origin, dtype=float), np.asarray(axes, dtype=float)
-    for name, p in (("the object frame's origin", origin), ("the human grasp", human),
-                    ("a candidate", candidates)):
+    for name, p in (
+        ("the object frame's origin", origin),
+        ("the human grasp", human),
+        ("a candidate", candidates),
+    ):
         if not np.all(measured_mask(np.asarray(p, dtype=float))):
             raise RankingError(f"{name} is non-finite or beyond MAX_COORDINATE = {MAX_COORDINATE:g} m")
     p_human = (np.asarray(human, dtype=float) - origin) @ axes
-    return rank(p_human[None], (np.asarray(candidates, dtype=float) - origin) @ axes, config.wrenches(),
-                [config.human()], config.robot(), config.cog_sigma, config.human_clearance, config.solver)
-
-
+    return rank(
+        p_human[None],
+        (np.asarray(candidates, dtype=float) - origin) @ axes,
+        config.wrenches(),
+        [config.human()],
+        config.robot(),
+        config.cog_sigma,
+        config.human_clearance,
+        config.solver,
+    )

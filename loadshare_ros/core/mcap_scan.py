@@ -27,8 +27,9 @@ def scan_mcap(path: Path, skipped: list[str]) -> Iterator[tuple[str, tuple]]:
     yield from _scan_records(memoryview(raw), 8, schemas, skipped, path.name, top=True)
 
 
-def _scan_records(buf: memoryview, pos: int, schemas: dict, skipped: list[str], name: str,
-                  top: bool) -> Iterator[tuple[str, tuple]]:
+def _scan_records(
+    buf: memoryview, pos: int, schemas: dict, skipped: list[str], name: str, top: bool
+) -> Iterator[tuple[str, tuple]]:
     end = len(buf)
     while pos < end:
         if pos + 9 > end:
@@ -39,12 +40,13 @@ def _scan_records(buf: memoryview, pos: int, schemas: dict, skipped: list[str], 
         body_at, pos = pos + 9, pos + 9 + length
         if pos > end:
             what = "chunk" if op == 0x06 else f"record 0x{op:02x}"
-            skipped.append(f"{name}: truncated at byte {end}: last {what} cut ({end - body_at} of "
-                           f"{length} bytes)")
+            skipped.append(
+                f"{name}: truncated at byte {end}: last {what} cut ({end - body_at} of {length} bytes)"
+            )
             return
         body = buf[body_at:pos]
         if op == 0x03:
-            sid, = struct.unpack_from("<H", body)
+            (sid,) = struct.unpack_from("<H", body)
             schemas[sid], _ = _string(body, 2)
         elif op == 0x04:
             cid, sid = struct.unpack_from("<HH", body)
@@ -52,8 +54,8 @@ def _scan_records(buf: memoryview, pos: int, schemas: dict, skipped: list[str], 
             _, at = _string(body, at)
             yield "channel", (cid, topic, schemas.get(sid, ""), _channel_qos(body, at))
         elif op == 0x05:
-            cid, = struct.unpack_from("<H", body)
-            stamp, = struct.unpack_from("<Q", body, 6)
+            (cid,) = struct.unpack_from("<H", body)
+            (stamp,) = struct.unpack_from("<Q", body, 6)
             yield "message", (cid, stamp, bytes(body[22:]))
         elif op == 0x06 and top:
             inner = _decompress_chunk(body, name, skipped)
@@ -65,7 +67,7 @@ def _scan_records(buf: memoryview, pos: int, schemas: dict, skipped: list[str], 
 
 def _string(buf, at: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", buf, at)
-    return bytes(buf[at + 4:at + 4 + n]).decode(), at + 4 + n
+    return bytes(buf[at + 4 : at + 4 + n]).decode(), at + 4 + n
 
 
 def _channel_qos(body, at: int) -> tuple[QosSpec, ...]:
@@ -79,8 +81,10 @@ def _channel_qos(body, at: int) -> tuple[QosSpec, ...]:
         if key == "offered_qos_profiles":
             try:
                 profiles = yaml.safe_load(value) or []
-                return tuple(QosSpec(p["reliability"], p["durability"], p["history"], int(p["depth"]))
-                             for p in profiles)
+                return tuple(
+                    QosSpec(p["reliability"], p["durability"], p["history"], int(p["depth"]))
+                    for p in profiles
+                )
             except (yaml.YAMLError, KeyError, TypeError, ValueError):
                 return ()
     return ()
@@ -92,7 +96,7 @@ def _decompress_chunk(body, name: str, skipped: list[str]) -> bytes | None:
     start, _, size, crc = struct.unpack_from("<QQQI", body)
     compression, at = _string(body, 28)
     (n,) = struct.unpack_from("<Q", body, at)
-    data = bytes(body[at + 8:at + 8 + n])
+    data = bytes(body[at + 8 : at + 8 + n])
     try:
         if compression == "zstd":
             from backports import zstd

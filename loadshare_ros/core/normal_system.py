@@ -61,8 +61,13 @@ class NormalSystem:
         f, t = np.asarray(wrench[:3], dtype=float), np.asarray(wrench[3:], dtype=float)
         r = t[:, None] - cross(self.c, f[:, None]) / self.beta
         s00, s01, s02, s11, s12, s22 = self.s_inv
-        y_t = np.stack([s00 * r[0] + s01 * r[1] + s02 * r[2], s01 * r[0] + s11 * r[1] + s12 * r[2],
-                        s02 * r[0] + s12 * r[1] + s22 * r[2]])
+        y_t = np.stack(
+            [
+                s00 * r[0] + s01 * r[1] + s02 * r[2],
+                s01 * r[0] + s11 * r[1] + s12 * r[2],
+                s02 * r[0] + s12 * r[1] + s22 * r[2],
+            ]
+        )
         y_f = (f[:, None] + cross(self.c, y_t)) / self.beta
         return y_f, y_t
 
@@ -72,12 +77,17 @@ class NormalSystem:
         r = t[:, None] - cross(self.c, f[:, None]) / self.beta
         s00, s01, s02, s11, s12, s22 = self.s_inv
         r0, r1, r2 = r
-        return f @ f / self.beta + r0 * (s00 * r0 + 2 * (s01 * r1 + s02 * r2)) \
-            + r1 * (s11 * r1 + 2 * s12 * r2) + s22 * r2 * r2
+        return (
+            f @ f / self.beta
+            + r0 * (s00 * r0 + 2 * (s01 * r1 + s02 * r2))
+            + r1 * (s11 * r1 + 2 * s12 * r2)
+            + s22 * r2 * r2
+        )
 
 
-def normal_system(fixed_positions: np.ndarray, fixed_agents: Sequence[Agent],
-                  candidates: np.ndarray, new_agent: Agent) -> NormalSystem:
+def normal_system(
+    fixed_positions: np.ndarray, fixed_agents: Sequence[Agent], candidates: np.ndarray, new_agent: Agent
+) -> NormalSystem:
     """The blocks of M for placed agents at fixed positions and N candidates of a new agent.
 
     Args:
@@ -95,12 +105,12 @@ def normal_system(fixed_positions: np.ndarray, fixed_agents: Sequence[Agent],
     bn, an = b[-1], a[-1]
     # The placed agents' share of c and D is the same for every candidate: computed once.
     c_fixed = b[:-1] @ fixed
-    d_fixed = np.einsum("i,i,jk->jk", b[:-1], a[:-1] + np.sum(fixed**2, axis=1), np.eye(3)) \
-        - np.einsum("i,ij,ik->jk", b[:-1], fixed, fixed)
+    d_fixed = np.einsum("i,i,jk->jk", b[:-1], a[:-1] + np.sum(fixed**2, axis=1), np.eye(3)) - np.einsum(
+        "i,ij,ik->jk", b[:-1], fixed, fixed
+    )
     c = c_fixed[:, None] + bn * p
     diag = bn * (an + np.sum(p * p, axis=0)) - np.sum(c * c, axis=0) / beta
-    s = [d_fixed[i, j] - bn * p[i] * p[j] + c[i] * c[j] / beta + (diag if i == j else 0.0)
-         for i, j in _SYM]
+    s = [d_fixed[i, j] - bn * p[i] * p[j] + c[i] * c[j] / beta + (diag if i == j else 0.0) for i, j in _SYM]
     return NormalSystem(tuple(agents), fixed, p, beta, c, _inv3_sym(*s))
 
 
@@ -109,8 +119,14 @@ def _inv3_sym(a, b, c, d, e, f) -> tuple[np.ndarray, ...]:
     by their adjugates; returns the six distinct entries like the input."""
     i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
     inv_det = 1.0 / (a * i00 + b * i01 + c * i02)
-    return (i00 * inv_det, i01 * inv_det, i02 * inv_det, (a * f - c * c) * inv_det,
-            (b * c - a * e) * inv_det, (a * d - b * b) * inv_det)
+    return (
+        i00 * inv_det,
+        i01 * inv_det,
+        i02 * inv_det,
+        (a * f - c * c) * inv_det,
+        (b * c - a * e) * inv_det,
+        (a * d - b * b) * inv_det,
+    )
 
 
 def agent_wrenches(system: NormalSystem, wrench: np.ndarray) -> np.ndarray:
@@ -161,5 +177,3 @@ def total_cost(system: NormalSystem, second_moment: np.ndarray) -> np.ndarray:
     for e, s_e in enumerate(system.s_inv):
         costs += s_e * moments[e]
     return costs
-
-

@@ -13,8 +13,14 @@ from typing import Any
 from loadshare_ros.core.errors import ConfigError
 
 
-def param(default: Any, name: str, doc: str, low: float | None = None, high: float | None = None,
-          choices: tuple[str, ...] = ()) -> Any:
+def param(
+    default: Any,
+    name: str,
+    doc: str,
+    low: float | None = None,
+    high: float | None = None,
+    choices: tuple[str, ...] = (),
+) -> Any:
     """A dataclass field with its ROS parameter name, description and range.
 
     Args:
@@ -81,5 +87,6 @@ def from_params(config_cls: type, values: dict[str, Any]) -> Any:
     unknown = sorted(set(values) - set(specs))
     if unknown:
         raise ConfigError(f"unknown {config_cls.__name__} parameters: {', '.join(unknown)}")
-    return config_cls(**{specs[name].field: tuple(v) if isinstance(v, list) else v
-                         for name, v in values.items()})
+    return config_cls(
+        **{specs[name].field: tuple(v) if isinstance(v, list) else v for name, v in values.items()}
+    )

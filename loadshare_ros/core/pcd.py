@@ -20,9 +20,18 @@ import numpy as np
 
 from loadshare_ros.core.errors import LoadshareError
 
-_TYPES = {("F", 4): "<f4", ("F", 8): "<f8",
-          ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("U", 8): "<u8",
-          ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
+_TYPES = {
+    ("F", 4): "<f4",
+    ("F", 8): "<f8",
+    ("U", 1): "u1",
+    ("U", 2): "<u2",
+    ("U", 4): "<u4",
+    ("U", 8): "<u8",
+    ("I", 1): "i1",
+    ("I", 2): "<i2",
+    ("I", 4): "<i4",
+    ("I", 8): "<i8",
+}
 _REQUIRED = ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "DATA")
 
 
@@ -93,16 +102,23 @@ def parse_pcd(raw: bytes, name: str = "<bytes>") -> PcdCloud:
     names, formats, counts, encoding, height, width, viewpoint = _parse_header(header, name)
     n = height * width
     keep = [i for i, f in enumerate(names) if f != "_"]
-    out_dtype = np.dtype([(names[i], formats[i].lstrip("<"), (counts[i],)) if counts[i] > 1
-                          else (names[i], formats[i].lstrip("<")) for i in keep])
+    out_dtype = np.dtype(
+        [
+            (names[i], formats[i].lstrip("<"), (counts[i],))
+            if counts[i] > 1
+            else (names[i], formats[i].lstrip("<"))
+            for i in keep
+        ]
+    )
     out = np.empty(n, dtype=out_dtype)
     if encoding == "ascii":
         _decode_ascii(body, names, formats, counts, keep, n, out, name)
     elif encoding == "binary":
         packed = np.dtype([(f"f{i}", formats[i], (counts[i],)) for i in range(len(names))])
         if len(body) < n * packed.itemsize:
-            raise PcdError(name, f"binary data holds {len(body)} bytes, {n} points need "
-                                 f"{n * packed.itemsize}")
+            raise PcdError(
+                name, f"binary data holds {len(body)} bytes, {n} points need {n * packed.itemsize}"
+            )
         rows = np.frombuffer(body, dtype=packed, count=n)
         for i in keep:
             out[names[i]] = rows[f"f{i}"].reshape(out[names[i]].shape)
@@ -145,8 +161,10 @@ def _parse_header(lines: list[str], name: str):
     sizes, types = entries["SIZE"], entries["TYPE"]
     counts = entries.get("COUNT", ["1"] * len(names))
     if not (len(names) == len(sizes) == len(types) == len(counts)):
-        raise PcdError(name, f"FIELDS/SIZE/TYPE/COUNT lengths differ: {len(names)}, {len(sizes)}, "
-                             f"{len(types)}, {len(counts)}")
+        raise PcdError(
+            name,
+            f"FIELDS/SIZE/TYPE/COUNT lengths differ: {len(names)}, {len(sizes)}, {len(types)}, {len(counts)}",
+        )
     try:
         sizes_i = [int(s) for s in sizes]
         counts_i = [int(c) for c in counts]
@@ -179,10 +197,10 @@ def _decode_ascii(body: bytes, names, formats, counts, keep, n, out, name) -> No
     per_point = sum(counts)
     if values.size < n * per_point:
         raise PcdError(name, f"ascii data holds {values.size} values, {n} points need {n * per_point}")
-    table = values[:n * per_point].reshape(n, per_point)
+    table = values[: n * per_point].reshape(n, per_point)
     starts = np.cumsum([0] + list(counts))
     for i in keep:
-        col = table[:, starts[i]:starts[i + 1]]
+        col = table[:, starts[i] : starts[i + 1]]
         out[names[i]] = (col if counts[i] > 1 else col[:, 0]).astype(formats[i])
 
 
@@ -196,7 +214,7 @@ def _decompress_body(body: bytes, n: int, formats, counts, name: str) -> bytes:
     if len(body) < 8 + compressed:
         raise PcdError(name, f"compressed data truncated: {len(body) - 8} of {compressed} bytes")
     try:
-        data = lzf_decompress(body[8:8 + compressed], size)
+        data = lzf_decompress(body[8 : 8 + compressed], size)
     except ValueError as exc:
         raise PcdError(name, f"corrupt LZF data: {exc}") from None
     return data
@@ -238,7 +256,7 @@ def lzf_decompress(data: bytes, size: int) -> bytes:
             if start < 0:
                 raise ValueError(f"back reference {back} bytes before the start at byte {ip}")
             if length <= back:
-                out += out[start:start + length]
+                out += out[start : start + length]
             else:  # the copy overlaps its own output: the last `back` bytes repeat
                 out += (out[start:] * (length // back + 1))[:length]
     except IndexError:

@@ -20,8 +20,9 @@ class PlaneError(LoadshareError):
     """No support plane among the points (``fit_plane``)."""
 
 
-def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
-                   rng: np.random.Generator) -> np.ndarray:
+def surface_sample(
+    cols: list[np.ndarray], inside: np.ndarray, size: int, rng: np.random.Generator
+) -> np.ndarray:
     """(M, 3) float32 points inside, M <= size (all of them when there are fewer), drawn with
     probability growing as their squared range from the origin, the camera of a cloud in its
     optical frame (as ``crop.*`` and ``plane.up`` assume): a depth camera's points thin out as
@@ -41,9 +42,16 @@ def surface_sample(cols: list[np.ndarray], inside: np.ndarray, size: int,
     return np.stack([col.take(index) for col in cols], axis=1)
 
 
-def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator,
-              up=(0.0, -1.0, 0.0), max_angle: float = 90.0,
-              sample: int = 512, refine: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+def fit_plane(
+    points: np.ndarray,
+    distance: float,
+    iterations: int,
+    rng: np.random.Generator,
+    up=(0.0, -1.0, 0.0),
+    max_angle: float = 90.0,
+    sample: int = 512,
+    refine: int = 4096,
+) -> tuple[np.ndarray, np.ndarray]:
     """RANSAC support plane, refined by least squares, oriented towards the camera side.
 
     Args:
@@ -72,8 +80,9 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
         normals /= norms[:, None]
         ok = (norms > 1e-12) & (np.abs(normals @ up) >= np.cos(np.radians(max_angle)) - 1e-9)
     if not ok.any():
-        raise PlaneError(f"no plane within {max_angle} deg of up {up.round(3).tolist()} among "
-                         f"{iterations} hypotheses")
+        raise PlaneError(
+            f"no plane within {max_angle} deg of up {up.round(3).tolist()} among {iterations} hypotheses"
+        )
     normals = normals[ok]
     offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
     sub = (points if n <= sample else points.take(rng.integers(0, n, sample), axis=0)).astype(np.float32)
@@ -88,15 +97,17 @@ def fit_plane(points: np.ndarray, distance: float, iterations: int, rng: np.rand
     inliers = np.abs(p @ normal + offset) < distance
     for _ in range(2):  # least squares on (a few thousand of) the inliers, then re-select them
         index = np.flatnonzero(inliers)
-        q = p.take(index[::max(1, len(index) // refine)], axis=0)
+        q = p.take(index[:: max(1, len(index) // refine)], axis=0)
         centre = q.mean(axis=0)
         q -= centre
         normal = np.linalg.eigh(np.einsum("ij,ik->jk", q, q))[1][:, 0]
         offset = -normal @ centre
         if abs(normal @ up) < np.cos(np.radians(max_angle)) - 1e-9:
-            raise PlaneError(f"the best plane within {max_angle} deg of up is tilted "
-                             f"{np.degrees(np.arccos(abs(normal @ up))):.0f} deg once fitted to its "
-                             f"{int(inliers.sum())} inliers")
+            raise PlaneError(
+                f"the best plane within {max_angle} deg of up is tilted "
+                f"{np.degrees(np.arccos(abs(normal @ up))):.0f} deg once fitted to its "
+                f"{int(inliers.sum())} inliers"
+            )
         inliers = np.abs(p @ normal + offset) < distance
     if offset < 0 or (offset == 0 and normal @ up < 0):
         normal, offset = -normal, -offset

@@ -22,8 +22,16 @@ from loadshare_ros.core.errors import LoadshareError
 
 # sensor_msgs/PointField datatype constants
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
-DATATYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4",
-             FLOAT32: "f4", FLOAT64: "f8"}
+DATATYPES = {
+    INT8: "i1",
+    UINT8: "u1",
+    INT16: "i2",
+    UINT16: "u2",
+    INT32: "i4",
+    UINT32: "u4",
+    FLOAT32: "f4",
+    FLOAT64: "f8",
+}
 COORDINATE_TYPES = (FLOAT32, FLOAT64)
 # Coordinates beyond this [m] are no measurement (drivers mark invalid pixels with 1e30 or Inf).
 MAX_COORDINATE = 1e3
@@ -49,22 +57,25 @@ class CloudLayoutError(LoadshareError):
 class DataLengthError(CloudLayoutError):
     def __init__(self, length: int, row_step: int, height: int) -> None:
         self.length, self.row_step, self.height = length, row_step, height
-        super().__init__(f"data holds {length} bytes but row_step x height = {row_step} x {height} "
-                         f"= {row_step * height}")
+        super().__init__(
+            f"data holds {length} bytes but row_step x height = {row_step} x {height} = {row_step * height}"
+        )
 
 
 class RowStepError(CloudLayoutError):
     def __init__(self, row_step: int, width: int, point_step: int) -> None:
         self.row_step, self.width, self.point_step = row_step, width, point_step
-        super().__init__(f"row_step {row_step} < width x point_step = {width} x {point_step} "
-                         f"= {width * point_step}")
+        super().__init__(
+            f"row_step {row_step} < width x point_step = {width} x {point_step} = {width * point_step}"
+        )
 
 
 class PointStepError(CloudLayoutError):
     def __init__(self, point_step: int, field: Field, end: int) -> None:
         self.point_step, self.field, self.end = point_step, field, end
-        super().__init__(f"point_step {point_step} is smaller than the fields: {field.name!r} "
-                         f"ends at byte {end}")
+        super().__init__(
+            f"point_step {point_step} is smaller than the fields: {field.name!r} ends at byte {end}"
+        )
 
 
 class MissingFieldError(CloudLayoutError):
@@ -98,8 +109,12 @@ class CloudBuffer:
     is_dense: bool = True
 
 
-def cloud_dtype(fields: Sequence[Field], point_step: int, is_bigendian: bool = False,
-                require: Sequence[str] = ("x", "y", "z")) -> np.dtype:
+def cloud_dtype(
+    fields: Sequence[Field],
+    point_step: int,
+    is_bigendian: bool = False,
+    require: Sequence[str] = ("x", "y", "z"),
+) -> np.dtype:
     """The structured dtype of one point (itemsize ``point_step``), after checking the layout.
 
     Args:
@@ -137,8 +152,16 @@ def cloud_dtype(fields: Sequence[Field], point_step: int, is_bigendian: bool = F
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
 
 
-def cloud_view(fields: Sequence[Field], point_step: int, row_step: int, height: int, width: int,
-               is_bigendian: bool, data, require: Sequence[str] = ("x", "y", "z")) -> np.ndarray:
+def cloud_view(
+    fields: Sequence[Field],
+    point_step: int,
+    row_step: int,
+    height: int,
+    width: int,
+    is_bigendian: bool,
+    data,
+    require: Sequence[str] = ("x", "y", "z"),
+) -> np.ndarray:
     """Zero-copy structured view of a PointCloud2 buffer.
 
     Args:
@@ -224,8 +247,9 @@ def table_buffer(columns: Sequence[str], values: np.ndarray) -> CloudBuffer:
     fields = tuple(Field(name, 8 * k, FLOAT64) for k, name in enumerate(columns))
     step = 8 * len(columns)
     data = np.ascontiguousarray(values).tobytes()
-    return CloudBuffer(fields, step, step * len(values), 1, len(values), data,
-                       is_dense=bool(np.isfinite(values).all()))
+    return CloudBuffer(
+        fields, step, step * len(values), 1, len(values), data, is_dense=bool(np.isfinite(values).all())
+    )
 
 
 def _pack(points: np.ndarray, stride: int, fields: tuple[Field, ...]) -> CloudBuffer:
@@ -236,5 +260,6 @@ def _pack(points: np.ndarray, stride: int, fields: tuple[Field, ...]) -> CloudBu
     packed = np.zeros((height, width, stride), dtype="<f4")
     packed[..., :3] = points.reshape(height, width, 3)
     dense = bool(np.isfinite(packed[..., :3]).all())
-    return CloudBuffer(fields, 4 * stride, 4 * stride * width, height, width, packed.tobytes(),
-                       is_dense=dense)
+    return CloudBuffer(
+        fields, 4 * stride, 4 * stride * width, height, width, packed.tobytes(), is_dense=dense
+    )

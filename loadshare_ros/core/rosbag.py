@@ -90,12 +90,18 @@ def cloud_message(cloud: CloudBuffer, stamp_ns: int, frame_id: str = CLOUD_FRAME
     pf, hdr = ts.types["sensor_msgs/msg/PointField"], ts.types["std_msgs/msg/Header"]
     time = ts.types["builtin_interfaces/msg/Time"]
     msg = ts.types[POINTCLOUD2](
-        header=hdr(stamp=time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000),
-                   frame_id=frame_id),
-        height=cloud.height, width=cloud.width,
+        header=hdr(
+            stamp=time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), frame_id=frame_id
+        ),
+        height=cloud.height,
+        width=cloud.width,
         fields=[pf(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in cloud.fields],
-        is_bigendian=cloud.is_bigendian, point_step=cloud.point_step, row_step=cloud.row_step,
-        data=np.frombuffer(cloud.data, dtype=np.uint8), is_dense=cloud.is_dense)
+        is_bigendian=cloud.is_bigendian,
+        point_step=cloud.point_step,
+        row_step=cloud.row_step,
+        data=np.frombuffer(cloud.data, dtype=np.uint8),
+        is_dense=cloud.is_dense,
+    )
     return bytes(ts.serialize_cdr(msg, POINTCLOUD2))
 
 
@@ -105,8 +111,9 @@ def decode(data: bytes, msgtype: str):
 
 
 def _qos_spec(qos) -> QosSpec:
-    return QosSpec(qos.reliability.name.lower(), qos.durability.name.lower(), qos.history.name.lower(),
-                   int(qos.depth))
+    return QosSpec(
+        qos.reliability.name.lower(), qos.durability.name.lower(), qos.history.name.lower(), int(qos.depth)
+    )
 
 
 class BagReader:
@@ -183,9 +190,17 @@ class BagReader:
         bare = "sqlite3" if self.path.suffix == ".db3" else "mcap"
         storage_id = self._meta.get("storage_identifier") or bare
         version = int(self._meta.get("version", 9))
-        return BagInfo(str(self.path), storage_id, version, reader.compression_format or "",
-                       reader.message_count, reader.start_time, reader.duration, tuple(topics),
-                       dict(reader.storage.metadata.custom or {}))
+        return BagInfo(
+            str(self.path),
+            storage_id,
+            version,
+            reader.compression_format or "",
+            reader.message_count,
+            reader.start_time,
+            reader.duration,
+            tuple(topics),
+            dict(reader.storage.metadata.custom or {}),
+        )
 
     def _storage_file(self) -> Path | None:
         if self.path.is_file():
@@ -206,17 +221,22 @@ class BagReader:
                 counts[cid] = counts.get(cid, 0) + 1
                 first = stamp if first is None else min(first, stamp)
                 last = stamp if last is None else max(last, stamp)
-        expected = {t["topic_metadata"]["name"]: t["message_count"]
-                    for t in self._meta.get("topics_with_message_count", [])}
-        topics = tuple(TopicInfo(topic, msgtype, counts.get(cid, 0), qos, "")
-                       for cid, (topic, msgtype, qos) in channels.items())
+        expected = {
+            t["topic_metadata"]["name"]: t["message_count"]
+            for t in self._meta.get("topics_with_message_count", [])
+        }
+        topics = tuple(
+            TopicInfo(topic, msgtype, counts.get(cid, 0), qos, "")
+            for cid, (topic, msgtype, qos) in channels.items()
+        )
         self._expected = expected
         n = sum(counts.values())
         span = 0 if first is None or last is None else last - first  # None: no message
         return BagInfo(str(self.path), "mcap", 9, "", n, first or 0, span, topics, {})
 
-    def messages(self, topics: Sequence[str] | None = None, start_ns: int | None = None
-                 ) -> Iterator[tuple[str, int, bytes]]:
+    def messages(
+        self, topics: Sequence[str] | None = None, start_ns: int | None = None
+    ) -> Iterator[tuple[str, int, bytes]]:
         """(topic, receive stamp [ns], CDR bytes) in time order from ``start_ns`` on.
 
         A read error in the middle of an indexed mcap file switches to scanning the file from
@@ -238,13 +258,16 @@ class BagReader:
                 storage = self._storage_file()
                 if storage is None or storage.suffix != ".mcap":
                     raise BagDamagedError(self.path, f"read error: {exc}") from exc
-                self.skipped.append(f"read error after {sum(done.values())} messages ({exc}); "
-                                    "scanned the file record by record")
+                self.skipped.append(
+                    f"read error after {sum(done.values())} messages ({exc}); "
+                    "scanned the file record by record"
+                )
                 self._scan = storage
         yield from self._scan_messages(self._scan, wanted, start_ns, done)
 
-    def _scan_messages(self, storage: Path, wanted: set[str] | None, start_ns: int | None,
-                       done: dict[str, int]) -> Iterator[tuple[str, int, bytes]]:
+    def _scan_messages(
+        self, storage: Path, wanted: set[str] | None, start_ns: int | None, done: dict[str, int]
+    ) -> Iterator[tuple[str, int, bytes]]:
         channels: dict[int, str] = {}
         counts: dict[str, int] = {}
         for kind, value in scan_mcap(storage, self.skipped):
@@ -305,16 +328,30 @@ class BagPlayerConfig:
     loop: bool = param(False, "loop", "play again from the start when the end is reached")
     start_offset: float = param(0.0, "start_offset", "skip this much of the recording [s]", 0.0, 1e6)
     clock: bool = param(False, "clock", "publish the recording's time on /clock (rosgraph_msgs/Clock)")
-    clock_rate: float = param(100.0, "clock_rate", "/clock messages per second of playback [Hz]",
-                              1.0, 10000.0)
-    wait_subscribers: int = param(0, "wait_subscribers", "before playing, wait until every cloud "
-                                  "topic has this many subscribers", 0, 1000)
+    clock_rate: float = param(
+        100.0, "clock_rate", "/clock messages per second of playback [Hz]", 1.0, 10000.0
+    )
+    wait_subscribers: int = param(
+        0,
+        "wait_subscribers",
+        "before playing, wait until every cloud topic has this many subscribers",
+        0,
+        1000,
+    )
     wait_timeout: float = param(10.0, "wait_timeout", "longest wait for subscribers [s]", 0.0, 3600.0)
     progress: bool = param(True, "progress", "print a progress line when stdout is a terminal")
-    reliable: bool = param(False, "reliable", "publish reliable, keep all, whatever was recorded: no "
-                           "message lost to a slow reliable subscriber (playback may then lag)")
-    restamp: bool = param(False, "restamp", "stamp each message's header with the time it is "
-                          "published, as a live driver does (the recorded stamps otherwise)")
+    reliable: bool = param(
+        False,
+        "reliable",
+        "publish reliable, keep all, whatever was recorded: no "
+        "message lost to a slow reliable subscriber (playback may then lag)",
+    )
+    restamp: bool = param(
+        False,
+        "restamp",
+        "stamp each message's header with the time it is "
+        "published, as a live driver does (the recorded stamps otherwise)",
+    )
 
     def __post_init__(self) -> None:
         check_ranges(self)

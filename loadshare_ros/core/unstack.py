@@ -33,8 +33,12 @@ def level_points(graph: RadiusGraph, up: np.ndarray, max_tilt: float) -> np.ndar
     p -= p.mean(axis=0)  # small coordinates: the variances below are differences of squares
     h = p @ up
     values = np.column_stack([np.ones(len(p)), h, h * h, p, np.einsum("ij,ij->i", p, p)])
-    sums = np.frombuffer(_target.neighbour_sums(graph.pairs[0], graph.pairs[1], values, 7),
-                         np.float64).reshape(-1, 7) + values  # the neighbourhood holds the point
+    sums = (
+        np.frombuffer(_target.neighbour_sums(graph.pairs[0], graph.pairs[1], values, 7), np.float64).reshape(
+            -1, 7
+        )
+        + values
+    )  # the neighbourhood holds the point
     count = sums[:, 0]
     mean = sums[:, 1:] / count[:, None]
     var_up = mean[:, 1] - mean[:, 0] ** 2

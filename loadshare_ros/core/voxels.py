@@ -65,11 +65,13 @@ class VoxelGrid:
     @classmethod
     def over(cls, cols: list[np.ndarray], inside: np.ndarray, hi, voxel_size: float) -> VoxelGrid:
         """The grid of the points ``inside`` (at least one) of a box whose upper corner is hi."""
-        origins = tuple(np.float32(col.min(where=inside, initial=np.inf) - 0.5 * voxel_size)
-                        for col in cols)
+        origins = tuple(np.float32(col.min(where=inside, initial=np.inf) - 0.5 * voxel_size) for col in cols)
         scale = np.float32(1.0 / voxel_size)
-        return cls(origins, tuple(int((np.float32(high) - o) * scale) + 2 for o, high in zip(origins, hi)),
-                   voxel_size)
+        return cls(
+            origins,
+            tuple(int((np.float32(high) - o) * scale) + 2 for o, high in zip(origins, hi)),
+            voxel_size,
+        )
 
     def keys(self, cols: list[np.ndarray]) -> np.ndarray:
         """(N,) int32 (int64 for grids of 2^31 cells or more) voxel keys of points in the box;
@@ -154,8 +156,14 @@ def voxel_grid(points: np.ndarray, voxel_size: float, lo=None, hi=None) -> np.nd
     return voxel_centroids(cols, crop_cells(cols, lo, hi, voxel_size)[0])
 
 
-def voxels_above(cols: list[np.ndarray], inside: np.ndarray, height: np.ndarray, plane: np.ndarray,
-                 grid: VoxelGrid, distance: float) -> tuple[np.ndarray, int, int]:
+def voxels_above(
+    cols: list[np.ndarray],
+    inside: np.ndarray,
+    height: np.ndarray,
+    plane: np.ndarray,
+    grid: VoxelGrid,
+    distance: float,
+) -> tuple[np.ndarray, int, int]:
     """The voxels of the points inside whose centroid lies at least ``distance`` above the plane:
     the same as voxelizing every point inside and keeping those, at a fraction of the cost.
 
@@ -179,5 +187,8 @@ def voxels_above(cols: list[np.ndarray], inside: np.ndarray, height: np.ndarray,
     # a centroid at least distance high needs a point at least that high (0.1 mm: float32
     # heights of points 100 m away round by 10 um); the exact test is the centroids' below
     voxels = voxel_centroids(band_cols, grid.keys(band_cols), height.take(band) >= distance - 1e-4)
-    return (voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= distance],
-            len(band), len(voxels))
+    return (
+        voxels[voxels @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= distance],
+        len(band),
+        len(voxels),
+    )

@@ -76,8 +76,13 @@ from loadshare_ros.nodes.conversions import (
 from loadshare_ros.nodes.latched import NEW_RECORDING, LatchedInputs, Offer, planner_qos
 from loadshare_ros.nodes.static_transforms import TF_STATIC_TOPIC, StaticTransforms, waiting_message
 
-INPUTS = {"ranked_grasps": PoseArray, "support_plane": PoseStamped, "object_cloud": PointCloud2,
-          "robot_wrench": WrenchStamped, "ranking": PointCloud2}
+INPUTS = {
+    "ranked_grasps": PoseArray,
+    "support_plane": PoseStamped,
+    "object_cloud": PointCloud2,
+    "robot_wrench": WrenchStamped,
+    "ranking": PointCloud2,
+}
 WRENCH_FIELDS = ("x", "y", "z", "fx", "fy", "fz", "tx", "ty", "tz")
 BASE_FRAME = "panda_link0"
 # The ranked grasps tried at most, best first: a ranking holds up to about a hundred (a chair's,
@@ -131,6 +136,7 @@ class ArmExecutor(LoadshareNode):
                 self._publish_wrench()
             else:
                 self.replan()
+
         return callback
 
     def on_config(self, config: ArmConfig) -> None:
@@ -186,16 +192,27 @@ class ArmExecutor(LoadshareNode):
             reasons = "; ".join(f"#{i} {reason}: {detail}" for i, reason, detail in rejections[:5])
             n = len(grasps)
             among = f"the first {MAX_CANDIDATES} of {n}" if n > MAX_CANDIDATES else str(n)
-            self.diagnostics.report(ERROR, f"no feasible grasp among {among}: {reasons}",
-                                    candidates=len(grasps), plan_ms=elapsed_ms, **counts)
+            self.diagnostics.report(
+                ERROR,
+                f"no feasible grasp among {among}: {reasons}",
+                candidates=len(grasps),
+                plan_ms=elapsed_ms,
+                **counts,
+            )
             return
         self._plan = plan
         self._publish_plan(ranked.header, plan)
         self.diagnostics.report(
-            OK, f"selected grasp #{plan.index} of {len(grasps)} after {len(rejections)} rejected; "
-            f"trajectory {plan.trajectory.times[-1]:.2f} s", candidates=len(grasps),
-            selected_index=plan.index, turned_over=plan.turned, plan_ms=elapsed_ms,
-            duration_s=float(plan.trajectory.times[-1]), **counts)
+            OK,
+            f"selected grasp #{plan.index} of {len(grasps)} after {len(rejections)} rejected; "
+            f"trajectory {plan.trajectory.times[-1]:.2f} s",
+            candidates=len(grasps),
+            selected_index=plan.index,
+            turned_over=plan.turned,
+            plan_ms=elapsed_ms,
+            duration_s=float(plan.trajectory.times[-1]),
+            **counts,
+        )
 
     def _scene(self, frame: str) -> Scene:
         """The support plane and object box, checked to be in the grasps' frame."""
@@ -204,11 +221,12 @@ class ArmExecutor(LoadshareNode):
         for topic in ("support_plane", "object_cloud"):
             msg = self._inputs.get(topic)
             if msg is not None and msg.header.frame_id != frame:
-                raise ArmError(f"{topic} is in frame '{msg.header.frame_id}', ranked_grasps in "
-                               f"'{frame}' (no TF lookup: publish them in one frame)")
+                raise ArmError(
+                    f"{topic} is in frame '{msg.header.frame_id}', ranked_grasps in "
+                    f"'{frame}' (no TF lookup: publish them in one frame)"
+                )
         position, quat = pose_to_arrays(self._inputs["support_plane"].pose)
-        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))) or \
-                np.linalg.norm(quat) < 1e-9:
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))) or np.linalg.norm(quat) < 1e-9:
             raise ArmError("support_plane is not a finite pose")
         cloud = self._inputs.get("object_cloud")
         points = cloud_to_xyz(cloud).reshape(-1, 3) if cloud is not None else None
@@ -216,13 +234,21 @@ class ArmExecutor(LoadshareNode):
 
     def _publish_plan(self, header, plan: MotionPlan) -> None:
         pose = plan.pose
-        self._pub_grasp.publish(PoseStamped(header=header, pose=pose_from_arrays(
-            pose[:3, 3], matrix_to_quat(pose[:3, :3]))))
+        self._pub_grasp.publish(
+            PoseStamped(header=header, pose=pose_from_arrays(pose[:3, 3], matrix_to_quat(pose[:3, :3])))
+        )
         traj, arm = plan.trajectory, len(ARM_JOINTS)
         now = JointTrajectory().header  # stamp zero: the controller starts it on arrival
         for pub, columns in ((self._pub_traj, slice(0, arm)), (self._pub_hand, slice(arm, None))):
-            pub.publish(joint_trajectory_from_arrays(now, traj.joint_names[columns], traj.times,
-                                                     traj.positions[:, columns], traj.velocities[:, columns]))
+            pub.publish(
+                joint_trajectory_from_arrays(
+                    now,
+                    traj.joint_names[columns],
+                    traj.times,
+                    traj.positions[:, columns],
+                    traj.velocities[:, columns],
+                )
+            )
         self._publish_wrench()
 
     def _optimum(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -246,8 +272,11 @@ class ArmExecutor(LoadshareNode):
         wrench = self._inputs.get("robot_wrench")
         if i == 0 and wrench is not None:
             if wrench.header.frame_id != ranked.header.frame_id:
-                self.diagnostics.report(ERROR, f"robot_wrench is in frame '{wrench.header.frame_id}', "
-                                        f"ranked_grasps in '{ranked.header.frame_id}'")
+                self.diagnostics.report(
+                    ERROR,
+                    f"robot_wrench is in frame '{wrench.header.frame_id}', "
+                    f"ranked_grasps in '{ranked.header.frame_id}'",
+                )
                 return None
             return point_to_array(wrench.wrench.force), point_to_array(wrench.wrench.torque), position
         if ranking is not None:
@@ -255,8 +284,10 @@ class ArmExecutor(LoadshareNode):
             # grasp keeps the candidates' header): the other one is on its way
             self.diagnostics.count("wrench_waits_for_ranking")
         elif wrench is not None:
-            self.diagnostics.report(ERROR, f"no optimal wrench for the selected grasp #{i}: no "
-                                    "ranking, and robot_wrench is grasp #0's")
+            self.diagnostics.report(
+                ERROR,
+                f"no optimal wrench for the selected grasp #{i}: no ranking, and robot_wrench is grasp #0's",
+            )
         return None
 
     def _publish_wrench(self) -> None:

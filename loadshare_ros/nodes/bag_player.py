@@ -41,8 +41,13 @@ from loadshare_ros.core.rosbag import (
 from loadshare_ros.nodes.common import LoadshareNode
 
 EXIT_PARAMS = 1
-EXIT_CODES = {BagNotFoundError: 2, BagMetadataError: 3, BagDamagedError: 4, UnknownMessageTypeError: 5,
-              NoCloudTopicError: 6}
+EXIT_CODES = {
+    BagNotFoundError: 2,
+    BagMetadataError: 3,
+    BagDamagedError: 4,
+    UnknownMessageTypeError: 5,
+    NoCloudTopicError: 6,
+}
 DEFAULT_QOS = QosSpec("reliable", "volatile", "keep_last", 10)  # ros2 bag play's default
 CLOUD_QOS = QosSpec()  # a cloud recorded without QoS: sensor data
 PREFETCH = 16  # messages read ahead (VGA: 80 MB), more than one 48 MiB mcap chunk
@@ -63,10 +68,13 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
     return QoSProfile(
         depth=max(spec.depth, 1),
         history=HistoryPolicy.KEEP_ALL if spec.history == "keep_all" else HistoryPolicy.KEEP_LAST,
-        reliability=ReliabilityPolicy.BEST_EFFORT if spec.reliability == "best_effort"
+        reliability=ReliabilityPolicy.BEST_EFFORT
+        if spec.reliability == "best_effort"
         else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.durability == "transient_local"
-        else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if spec.durability == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )
 
 
 class BagPlayer(LoadshareNode):
@@ -86,8 +94,11 @@ class BagPlayer(LoadshareNode):
             if cls is None:
                 raise UnknownMessageTypeError(info.path, topic.name, topic.msgtype)
             fields = cls.get_fields_and_field_types()
-            if self.config.restamp and next(iter(fields), None) == "header" \
-                    and fields["header"] == "std_msgs/Header":
+            if (
+                self.config.restamp
+                and next(iter(fields), None) == "header"
+                and fields["header"] == "std_msgs/Header"
+            ):
                 self._stamped.add(topic.name)
             spec = topic.qos[0] if topic.qos else (CLOUD_QOS if topic.msgtype == POINTCLOUD2 else DEFAULT_QOS)
             if self.config.reliable:  # a reliable writer also serves best-effort readers
@@ -95,15 +106,18 @@ class BagPlayer(LoadshareNode):
             self.publishers_[topic.name] = self.create_publisher(cls, topic.name, qos_profile(spec))
             self.get_logger().info(f"{topic.name} [{topic.msgtype}] {topic.count} msgs, QoS {spec}")
         if self.config.start_offset * 1e9 > info.duration_ns:
-            raise ValueError(f"start_offset {self.config.start_offset} s is beyond the recording "
-                             f"({info.duration_ns / 1e9:.3f} s)")
+            raise ValueError(
+                f"start_offset {self.config.start_offset} s is beyond the recording "
+                f"({info.duration_ns / 1e9:.3f} s)"
+            )
         self.clock_pub = None
         if self.config.clock:
             from rosgraph_msgs.msg import Clock
 
             # rclpy's and rclcpp's time sources subscribe best effort, depth 1
-            self.clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(
-                depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+            self.clock_pub = self.create_publisher(
+                Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            )
             self._clock_msg = Clock()
         self.clouds = [t.name for t in info.topics if t.msgtype == POINTCLOUD2]
         self.published = 0
@@ -115,8 +129,9 @@ class BagPlayer(LoadshareNode):
                 return
             time.sleep(0.02)
         if need:
-            self.get_logger().warning(f"playing although fewer than {need} subscribers after "
-                                      f"{self.config.wait_timeout} s")
+            self.get_logger().warning(
+                f"playing although fewer than {need} subscribers after {self.config.wait_timeout} s"
+            )
 
     def play(self) -> int:
         """Play the recording (and again while ``loop``); returns the exit code."""
@@ -137,11 +152,15 @@ class BagPlayer(LoadshareNode):
         if self.reader.damaged:
             for line in self.reader.skipped:
                 print(f"[bag_player] skipped: {line}", file=sys.stderr)
-            print(f"[bag_player] damaged bag {info.path}: published {self.published} readable messages",
-                  file=sys.stderr)
+            print(
+                f"[bag_player] damaged bag {info.path}: published {self.published} readable messages",
+                file=sys.stderr,
+            )
             return EXIT_CODES[BagDamagedError]
-        self.get_logger().info(f"done: published {self.published} messages in {elapsed:.2f} s "
-                               f"({self.published / max(elapsed, 1e-9):.1f} msgs/s)")
+        self.get_logger().info(
+            f"done: published {self.published} messages in {elapsed:.2f} s "
+            f"({self.published / max(elapsed, 1e-9):.1f} msgs/s)"
+        )
         return 0
 
     def _play_once(self, info, tty: bool) -> None:
@@ -167,8 +186,12 @@ class BagPlayer(LoadshareNode):
             if tty and now - last_print > 0.1:
                 last_print = now
                 done = (stamp - info.start_ns) / 1e9
-                print(f"\r[bag_player] {done:7.2f} / {info.duration_ns / 1e9:.2f} s  {self.published} msgs  "
-                      f"rate {rate:g}x ", end="", flush=True)
+                print(
+                    f"\r[bag_player] {done:7.2f} / {info.duration_ns / 1e9:.2f} s  {self.published} msgs  "
+                    f"rate {rate:g}x ",
+                    end="",
+                    flush=True,
+                )
 
     def _prefetched(self, start_ns: int):
         """The reader's messages, read (and decompressed) PREFETCH ahead in a thread, so that a

@@ -51,12 +51,19 @@ from loadshare_ros.nodes.static_transforms import StaticTransforms, waiting_mess
 class CloudFilter(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("cloud_filter", CloudFilterConfig)
-        self._pub_target = self.create_publisher(PointCloud2, "target_cloud", SENSOR_QOS,
-                                                 qos_overriding_options=SENSOR_OVERRIDES)
+        self._pub_target = self.create_publisher(
+            PointCloud2, "target_cloud", SENSOR_QOS, qos_overriding_options=SENSOR_OVERRIDES
+        )
         self._pub_plane = self.create_publisher(PoseStamped, "support_plane", LATCHED_QOS)
         # raw: the serialized bytes, read without copying the points (conversions.xyz_from_cdr)
-        self.create_subscription(PointCloud2, CAMERA_TOPIC, self._on_cloud, SENSOR_QOS, raw=True,
-                                 qos_overriding_options=SENSOR_OVERRIDES)
+        self.create_subscription(
+            PointCloud2,
+            CAMERA_TOPIC,
+            self._on_cloud,
+            SENSOR_QOS,
+            raw=True,
+            qos_overriding_options=SENSOR_OVERRIDES,
+        )
         self.create_service(Trigger, "~/reset", self._reset)
         self._transforms = StaticTransforms(self)
         self._last_frame: str | None = None
@@ -91,8 +98,9 @@ class CloudFilter(LoadshareNode):
             target = extract_target(xyz, config)
         except TargetError as exc:
             self.diagnostics.count(f"no_target_{exc.stage}")
-            self.diagnostics.report(WARN, f"no target: {exc}", stage=exc.stage,
-                                    **_flat(exc.counts, exc.timings))
+            self.diagnostics.report(
+                WARN, f"no target: {exc}", stage=exc.stage, **_flat(exc.counts, exc.timings)
+            )
             return
         except LoadshareError as exc:  # a cloud the chain cannot handle: reported, the node goes on
             self.diagnostics.count("chain_errors")
@@ -108,21 +116,31 @@ class CloudFilter(LoadshareNode):
         publish_ms = 1000.0 * (time.perf_counter() - start)
         self.diagnostics.count("targets")
         self.diagnostics.report(
-            OK, f"target {len(target.points)} points, {target.clusters} clusters, "
-            f"{target.timings['total']:.1f} ms", clusters=target.clusters,
-            normal=" ".join(f"{v:.4f}" for v in target.plane[:3]), plane_offset=float(target.plane[3]),
-            **{"ms.convert": convert_ms, "ms.publish": publish_ms}, **_flat(target.counts, target.timings))
+            OK,
+            f"target {len(target.points)} points, {target.clusters} clusters, "
+            f"{target.timings['total']:.1f} ms",
+            clusters=target.clusters,
+            normal=" ".join(f"{v:.4f}" for v in target.plane[:3]),
+            plane_offset=float(target.plane[3]),
+            **{"ms.convert": convert_ms, "ms.publish": publish_ms},
+            **_flat(target.counts, target.timings),
+        )
 
     def _check_sequence(self, header: Header) -> None:
         frame, stamp = header.frame_id, stamp_ns(header.stamp)
         if self._last_frame is not None and frame != self._last_frame:
             self.diagnostics.count("frame_changes")
-            self.diagnostics.report(WARN, f"frame_id changed from {self._last_frame!r} to {frame!r}; "
-                                    "outputs follow the input's frame")
+            self.diagnostics.report(
+                WARN,
+                f"frame_id changed from {self._last_frame!r} to {frame!r}; outputs follow the input's frame",
+            )
         if self._last_stamp is not None and stamp < self._last_stamp:
             self.diagnostics.count("stamps_backwards")
-            self.diagnostics.report(WARN, f"stamp went backwards by {(self._last_stamp - stamp) / 1e9:.3f} s "
-                                    "(bag restarted or clock reset?); processing it")
+            self.diagnostics.report(
+                WARN,
+                f"stamp went backwards by {(self._last_stamp - stamp) / 1e9:.3f} s "
+                "(bag restarted or clock reset?); processing it",
+            )
         self._last_frame, self._last_stamp = frame, stamp
 
 

@@ -27,26 +27,36 @@ from loadshare_ros.node_table import IDLE_ENV, NAMESPACE
 # waits, so a node that keeps up on average loses none to a moment without a core (another
 # node's burst, a driver sending two at once): one late frame costs up to a period of latency,
 # not the frame. A node that falls further behind drops the older frames instead of queueing.
-SENSOR_QOS = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
-                        reliability=qos_profile_sensor_data.reliability,
-                        durability=qos_profile_sensor_data.durability)
+SENSOR_QOS = QoSProfile(
+    depth=2,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=qos_profile_sensor_data.reliability,
+    durability=qos_profile_sensor_data.durability,
+)
 # The sensor-data entities take ROS 2's standard QoS override parameters
 # (qos_overrides.<topic>.<publisher|subscription>.<history|depth|reliability>, read at start-up):
 # a replay that must see every frame makes them reliable with a queue (``replay_overrides``).
 SENSOR_OVERRIDES = QoSOverridingOptions.with_default_policies()
 # Results: reliable and transient local, so late subscribers (RViz, other stacks, a restarted
 # node) receive the last value.
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 # The planners' subscriptions to the latched topics republished with every frame (support_plane,
 # human_grasp): they keep the first message and replan only once a later one moved
 # (latched.replans). Through a queue of one, a planner busy or waiting for a core (it runs
 # under SCHED_IDLE) would keep whichever message came last before it woke: a replay would not
 # repeat. A queue of a second of frames keeps the order, each queued message costs a comparison.
-PER_FRAME_QOS = QoSProfile(depth=30, history=HistoryPolicy.KEEP_LAST, reliability=LATCHED_QOS.reliability,
-                           durability=LATCHED_QOS.durability)
+PER_FRAME_QOS = QoSProfile(
+    depth=30,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=LATCHED_QOS.reliability,
+    durability=LATCHED_QOS.durability,
+)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 PARAMETER_TYPES = frozenset(t.value for t in Parameter.Type)
@@ -100,8 +110,9 @@ class LoadshareNode(Node):
 
     def create_subscription(self, msg_type, topic: str, callback: Callable, qos_profile, **kwargs):
         """rclpy's, with the callback guarded (``guarded``)."""
-        return super().create_subscription(msg_type, topic, self.guarded(callback, topic), qos_profile,
-                                           **kwargs)
+        return super().create_subscription(
+            msg_type, topic, self.guarded(callback, topic), qos_profile, **kwargs
+        )
 
     def guarded(self, callback: Callable, what: str) -> Callable:
         """``callback``, with any exception it lets through reported as a bug.
@@ -110,15 +121,18 @@ class LoadshareNode(Node):
         a fault of the code. It is logged with its traceback and reported as an ERROR
         diagnostic (counted as ``bugs``), and the node stays up for the next message.
         """
+
         def run_guarded(*args):
             try:
                 return callback(*args)
             except Exception as exc:  # the point: no exception ends the node
                 self.get_logger().error(f"bug while handling {what}: {exc!r}\n{traceback.format_exc()}")
                 self.diagnostics.count("bugs")
-                self.diagnostics.report(ERROR, f"bug while handling {what}: {type(exc).__name__}: {exc} "
-                                        "(traceback in the log)")
+                self.diagnostics.report(
+                    ERROR, f"bug while handling {what}: {type(exc).__name__}: {exc} (traceback in the log)"
+                )
                 return None
+
         return run_guarded
 
     def _build(self, changes: dict[str, Any]) -> Any:
@@ -151,9 +165,13 @@ class LoadshareNode(Node):
     def _known_types_only(self, callback: Callable, per_parameter: bool) -> Callable:
         """A parameter service's callback that rejects values of a type ParameterType does not
         define: rclpy's raises on them, and the exception ends the node's spin."""
+
         def checked(request, response):
-            unknown = {id(p): f"parameter {p.name!r} has value type {p.value.type}, not a ParameterType"
-                       for p in request.parameters if p.value.type not in PARAMETER_TYPES}
+            unknown = {
+                id(p): f"parameter {p.name!r} has value type {p.value.type}, not a ParameterType"
+                for p in request.parameters
+                if p.value.type not in PARAMETER_TYPES
+            }
             if not unknown:
                 return callback(request, response)
             reason = "; ".join(unknown.values())
@@ -163,9 +181,14 @@ class LoadshareNode(Node):
                 return response
             known = [p for p in request.parameters if id(p) not in unknown]
             results = iter(callback(type(request)(parameters=known), type(response)()).results)
-            response.results = [SetParametersResult(successful=False, reason=unknown[id(p)])
-                                if id(p) in unknown else next(results) for p in request.parameters]
+            response.results = [
+                SetParametersResult(successful=False, reason=unknown[id(p)])
+                if id(p) in unknown
+                else next(results)
+                for p in request.parameters
+            ]
             return response
+
         return checked
 
 
@@ -184,8 +207,9 @@ def _descriptor(spec: Any) -> ParameterDescriptor:
     elif isinstance(spec.default, int):
         desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
     elif isinstance(spec.default, float):
-        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                        to_value=float(spec.high))]
+        desc.floating_point_range = [
+            FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high))
+        ]
     return desc
 
 
@@ -212,8 +236,12 @@ class Diagnostics:
         elif level == WARN:
             self.count("warnings")
             logger.warning(message, throttle_duration_sec=1.0)
-        status = DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(),
-                                  message=message, hardware_id="loadshare_ros")
+        status = DiagnosticStatus(
+            level=level,
+            name=self._node.get_fully_qualified_name(),
+            message=message,
+            hardware_id="loadshare_ros",
+        )
         items = {**{f"count.{k}": v for k, v in self.counts.items()}, **values}
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in items.items()]
         array = DiagnosticArray(status=[status])
@@ -265,4 +293,3 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-

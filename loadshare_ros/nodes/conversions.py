@@ -48,8 +48,7 @@ def pose_to_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
 def pose_from_arrays(position: np.ndarray, quat: np.ndarray) -> Pose:
     pose = Pose()
     pose.position = Point(x=float(position[0]), y=float(position[1]), z=float(position[2]))
-    pose.orientation = Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]),
-                                  w=float(quat[3]))
+    pose.orientation = Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]), w=float(quat[3]))
     return pose
 
 
@@ -74,8 +73,20 @@ def pose_array_to_arrays(msg: PoseArray) -> tuple[np.ndarray, np.ndarray]:
     """(positions (N, 3), quaternions (N, 4)) of a PoseArray."""
     if not msg.poses:
         return np.zeros((0, 3)), np.zeros((0, 4))
-    data = np.array([[p.position.x, p.position.y, p.position.z, p.orientation.x,
-                      p.orientation.y, p.orientation.z, p.orientation.w] for p in msg.poses])
+    data = np.array(
+        [
+            [
+                p.position.x,
+                p.position.y,
+                p.position.z,
+                p.orientation.x,
+                p.orientation.y,
+                p.orientation.z,
+                p.orientation.w,
+            ]
+            for p in msg.poses
+        ]
+    )
     return data[:, :3], data[:, 3:]
 
 
@@ -86,8 +97,10 @@ def pose_array_from_arrays(header, positions: np.ndarray, quats: np.ndarray) -> 
 
 
 def wrench_from_arrays(force: np.ndarray, torque: np.ndarray) -> Wrench:
-    return Wrench(force=Vector3(x=float(force[0]), y=float(force[1]), z=float(force[2])),
-                  torque=Vector3(x=float(torque[0]), y=float(torque[1]), z=float(torque[2])))
+    return Wrench(
+        force=Vector3(x=float(force[0]), y=float(force[1]), z=float(force[2])),
+        torque=Vector3(x=float(torque[0]), y=float(torque[1]), z=float(torque[2])),
+    )
 
 
 def float_array(values: np.ndarray, labels: tuple[str, ...] = ()) -> Float64MultiArray:
@@ -133,8 +146,16 @@ def cloud_to_array(msg: PointCloud2 | RawCloud, require: tuple[str, ...] = ("x",
     Raises:
         CloudLayoutError: the layout does not describe the data (see core.pointcloud).
     """
-    return cloud_view(cloud_fields(msg), msg.point_step, msg.row_step, msg.height, msg.width,
-                      msg.is_bigendian, msg.data, require)
+    return cloud_view(
+        cloud_fields(msg),
+        msg.point_step,
+        msg.row_step,
+        msg.height,
+        msg.width,
+        msg.is_bigendian,
+        msg.data,
+        require,
+    )
 
 
 class SerializedCloudError(CloudLayoutError):
@@ -177,8 +198,9 @@ def cloud_from_cdr(data: bytes) -> RawCloud:
         nonlocal pos
         pos += -(pos - 4) % size  # alignment counts from the end of the encapsulation header
         if pos + size > len(view):
-            raise SerializedCloudError(f"serialized PointCloud2 ends at byte {len(view)}, inside a "
-                                       f"field at byte {pos}")
+            raise SerializedCloudError(
+                f"serialized PointCloud2 ends at byte {len(view)}, inside a field at byte {pos}"
+            )
         value = struct.unpack_from(order + fmt, view, pos)[0]
         pos += size
         return value
@@ -186,10 +208,11 @@ def cloud_from_cdr(data: bytes) -> RawCloud:
     def chunk(length: int) -> memoryview:
         nonlocal pos
         if pos + length > len(view):
-            raise SerializedCloudError(f"serialized PointCloud2 ends at byte {len(view)}, inside "
-                                       f"{length} bytes at byte {pos}")
+            raise SerializedCloudError(
+                f"serialized PointCloud2 ends at byte {len(view)}, inside {length} bytes at byte {pos}"
+            )
         pos += length
-        return view[pos - length:pos]
+        return view[pos - length : pos]
 
     def string() -> str:
         return bytes(chunk(read("I", 4))).rstrip(b"\0").decode(errors="replace")
@@ -201,8 +224,9 @@ def cloud_from_cdr(data: bytes) -> RawCloud:
     is_bigendian = bool(read("B", 1))
     point_step, row_step = read("I", 4), read("I", 4)
     points = chunk(read("I", 4))
-    return RawCloud(header, height, width, fields, is_bigendian, point_step, row_step, points,
-                    bool(read("B", 1)))
+    return RawCloud(
+        header, height, width, fields, is_bigendian, point_step, row_step, points, bool(read("B", 1))
+    )
 
 
 def xyz_from_cdr(data: bytes) -> tuple[Header, np.ndarray]:
@@ -228,10 +252,18 @@ def cloud_to_xyz(msg: PointCloud2 | RawCloud) -> np.ndarray:
 
 def cloud_from_buffer(header, buf: CloudBuffer) -> PointCloud2:
     """A PointCloud2 message holding ``buf`` (one copy of the bytes)."""
-    msg = PointCloud2(header=header, height=buf.height, width=buf.width, point_step=buf.point_step,
-                      row_step=buf.row_step, is_bigendian=buf.is_bigendian, is_dense=buf.is_dense)
-    msg.fields = [PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
-                  for f in buf.fields]
+    msg = PointCloud2(
+        header=header,
+        height=buf.height,
+        width=buf.width,
+        point_step=buf.point_step,
+        row_step=buf.row_step,
+        is_bigendian=buf.is_bigendian,
+        is_dense=buf.is_dense,
+    )
+    msg.fields = [
+        PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in buf.fields
+    ]
     data = array.array("B")
     data.frombytes(buf.data)  # assigning an array.array skips rclpy's per-byte check
     msg.data = data
@@ -250,8 +282,9 @@ def cloud_from_points(header, points: np.ndarray, layout: str = "xyz") -> PointC
     return cloud_from_buffer(header, xyz_buffer(points) if layout == "xyz" else openni_buffer(points))
 
 
-def joint_trajectory_from_arrays(header, joint_names, times: np.ndarray, positions: np.ndarray,
-                                 velocities: np.ndarray):
+def joint_trajectory_from_arrays(
+    header, joint_names, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray
+):
     """A trajectory_msgs/JointTrajectory: times (T,) [s], positions and velocities (T, n)."""
     # imported here: only the arm executor needs these message types
     from builtin_interfaces.msg import Duration
@@ -260,6 +293,11 @@ def joint_trajectory_from_arrays(header, joint_names, times: np.ndarray, positio
     msg = JointTrajectory(header=header, joint_names=list(joint_names))
     for t, q, v in zip(times, positions, velocities):
         sec, nanosec = divmod(int(round(float(t) * 1e9)), 1_000_000_000)
-        msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=v.tolist(),
-                                               time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        msg.points.append(
+            JointTrajectoryPoint(
+                positions=q.tolist(),
+                velocities=v.tolist(),
+                time_from_start=Duration(sec=sec, nanosec=nanosec),
+            )
+        )
     return msg

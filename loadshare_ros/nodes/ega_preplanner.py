@@ -49,8 +49,11 @@ class EgaPreplanner(LoadshareNode):
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_table = self.create_publisher(PointCloud2, "candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
-        for topic, msg_type in (("object_cloud", PointCloud2), ("support_plane", PoseStamped),
-                                ("human_grasp", PointStamped)):
+        for topic, msg_type in (
+            ("object_cloud", PointCloud2),
+            ("support_plane", PoseStamped),
+            ("human_grasp", PointStamped),
+        ):
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for object_cloud and support_plane")
@@ -74,6 +77,7 @@ class EgaPreplanner(LoadshareNode):
                 self.diagnostics.count(f"inputs_{offer.name.lower()}")
                 return
             self.replan()
+
         return callback
 
     def _plane(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -100,8 +104,11 @@ class EgaPreplanner(LoadshareNode):
         plane = self._plane()
         plane_frame = plane_msg.header.frame_id if plane_msg is not None else ""
         if plane is not None and plane_frame != header.frame_id:
-            self._publish_nothing(header, f"support_plane is in {plane_frame!r}, object_cloud in "
-                                  f"{header.frame_id!r}: no transform is applied")
+            self._publish_nothing(
+                header,
+                f"support_plane is in {plane_frame!r}, object_cloud in "
+                f"{header.frame_id!r}: no transform is applied",
+            )
             return
         try:
             points = cloud_to_xyz(cloud).reshape(-1, 3)
@@ -127,19 +134,30 @@ class EgaPreplanner(LoadshareNode):
         self.diagnostics.report(ERROR, f"no grasp candidates: {reason}", candidates=0)
 
     def _report(self, plan: GraspPlan, elapsed_ms: float, human_known: bool) -> None:
-        values = {"candidates": len(plan), "faces": len(plan.faces), "plan_ms": elapsed_ms,
-                  "human_grasp_known": human_known}
+        values = {
+            "candidates": len(plan),
+            "faces": len(plan.faces),
+            "plan_ms": elapsed_ms,
+            "human_grasp_known": human_known,
+        }
         values.update({f"rejected_faces.{k}": v for k, v in plan.rejected_faces.items()})
         values.update({f"rejected_sides.{k}": v for k, v in plan.rejected_sides.items()})
         values.update({f"rejected_candidates.{k}": v for k, v in plan.rejected_candidates.items()})
         if len(plan):
             self.diagnostics.report(OK, f"{len(plan)} grasp candidates on {len(plan.faces)} faces", **values)
         elif not plan.faces:
-            self.diagnostics.report(ERROR, "no grasp candidates: no planar rectangular face in the object "
-                                    "cloud (see rejected_faces.*)", **values)
+            self.diagnostics.report(
+                ERROR,
+                "no grasp candidates: no planar rectangular face in the object cloud (see rejected_faces.*)",
+                **values,
+            )
         else:
-            self.diagnostics.report(WARN, f"no grasp candidates on {len(plan.faces)} faces: the hand fits "
-                                    "nowhere (see rejected_sides.*, rejected_candidates.*)", **values)
+            self.diagnostics.report(
+                WARN,
+                f"no grasp candidates on {len(plan.faces)} faces: the hand fits "
+                "nowhere (see rejected_sides.*, rejected_candidates.*)",
+                **values,
+            )
 
 
 def plan_markers(header, plan: GraspPlan) -> MarkerArray:
@@ -147,8 +165,9 @@ def plan_markers(header, plan: GraspPlan) -> MarkerArray:
     ending at the grasp point, namespace ``grasps``), replacing the previous ones."""
     markers = [Marker(header=header, action=Marker.DELETEALL)]
     for i, face in enumerate(plan.faces):
-        m = Marker(header=header, ns="faces", id=i, type=Marker.LINE_STRIP, action=Marker.ADD,
-                   color=FACE_COLOUR)
+        m = Marker(
+            header=header, ns="faces", id=i, type=Marker.LINE_STRIP, action=Marker.ADD, color=FACE_COLOUR
+        )
         m.scale.x = 0.005
         m.pose.orientation.w = 1.0
         corners = face.corners()
@@ -159,8 +178,10 @@ def plan_markers(header, plan: GraspPlan) -> MarkerArray:
         m.scale.x, m.scale.y, m.scale.z = 0.004, 0.01, 0.015
         m.pose.orientation.w = 1.0
         tail = p - 0.08 * r[:, 2]
-        m.points = [Point(x=float(tail[0]), y=float(tail[1]), z=float(tail[2])),
-                    Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))]
+        m.points = [
+            Point(x=float(tail[0]), y=float(tail[1]), z=float(tail[2])),
+            Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+        ]
         markers.append(m)
     return MarkerArray(markers=markers)
 

@@ -66,8 +66,12 @@ from loadshare_ros.nodes.latched import remember
 # support_plane: latched, with a queue deeper than a replay's target queue (graph.REPLAY_DEPTH),
 # so that a lagging detector still receives the plane of every frame it has to process
 PLANE_HISTORY = 16
-PLANE_QOS = QoSProfile(depth=PLANE_HISTORY, history=HistoryPolicy.KEEP_LAST,
-                       reliability=LATCHED_QOS.reliability, durability=LATCHED_QOS.durability)
+PLANE_QOS = QoSProfile(
+    depth=PLANE_HISTORY,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=LATCHED_QOS.reliability,
+    durability=LATCHED_QOS.durability,
+)
 # The state file's modification time is refreshed this often while the object is latched, and a
 # file older than RESUME_MAX_AGE is from a run that ended long ago, not from a crash just now.
 STATE_KEEPALIVE = 1.0  # [s]
@@ -99,8 +103,9 @@ class HumanGraspDetector(LoadshareNode):
         self._pub_cog = self.create_publisher(PointStamped, "object_cog", LATCHED_QOS)
         self._pub_grasp = self.create_publisher(PointStamped, "human_grasp", LATCHED_QOS)
         self.create_subscription(PoseStamped, "support_plane", self._on_plane, PLANE_QOS)
-        self.create_subscription(PointCloud2, "target_cloud", self._on_cloud, SENSOR_QOS,
-                                 qos_overriding_options=SENSOR_OVERRIDES)
+        self.create_subscription(
+            PointCloud2, "target_cloud", self._on_cloud, SENSOR_QOS, qos_overriding_options=SENSOR_OVERRIDES
+        )
         self.create_service(Trigger, "~/reset", self._reset)
         self.diagnostics.report(OK, "waiting for target_cloud")
 
@@ -132,8 +137,10 @@ class HumanGraspDetector(LoadshareNode):
         age = time.time() - path.stat().st_mtime
         try:
             if age > RESUME_MAX_AGE:
-                raise StateFileError(f"{path} was last kept alive {age:.0f} s ago (a run that ended, "
-                                     f"not a restart; at most {RESUME_MAX_AGE:.0f} s)")
+                raise StateFileError(
+                    f"{path} was last kept alive {age:.0f} s ago (a run that ended, "
+                    f"not a restart; at most {RESUME_MAX_AGE:.0f} s)"
+                )
             return load_state(path, self.config)
         except StateFileError as exc:
             self.diagnostics.report(WARN, f"state_file not resumed: {exc}")
@@ -146,9 +153,12 @@ class HumanGraspDetector(LoadshareNode):
         if frame_id == saved.frame_id and stamp >= saved.latched_ns:
             overlap = resume_overlap(saved, points, self.config)
         if overlap < RESUME_OVERLAP:
-            self.diagnostics.report(WARN, f"state_file not resumed: the cloud (frame {frame_id!r}) "
-                                    f"shows {overlap:.0%} of the saved object (frame "
-                                    f"{saved.frame_id!r}; {RESUME_OVERLAP:.0%} needed)")
+            self.diagnostics.report(
+                WARN,
+                f"state_file not resumed: the cloud (frame {frame_id!r}) "
+                f"shows {overlap:.0%} of the saved object (frame "
+                f"{saved.frame_id!r}; {RESUME_OVERLAP:.0%} needed)",
+            )
             self._remove_state()
             return
         self._state, self._saved = saved.state, saved
@@ -160,8 +170,9 @@ class HumanGraspDetector(LoadshareNode):
             grasped = Header(frame_id=saved.frame_id, stamp=stamp_from_ns(saved.grasp_ns))
             self._pub_grasp.publish(point_stamped(grasped, saved.state.grasp))
         self.diagnostics.count("resumed")
-        self.diagnostics.report(OK, f"resumed the latched object from {self._state_path()} "
-                                f"({overlap:.0%} of it in view)")
+        self.diagnostics.report(
+            OK, f"resumed the latched object from {self._state_path()} ({overlap:.0%} of it in view)"
+        )
 
     def _save(self, frame_id: str, stamp: int, update) -> None:
         """Keep the state file in step with the published outputs, and alive."""
@@ -170,8 +181,10 @@ class HumanGraspDetector(LoadshareNode):
             return
         if update.latched:
             saved = SavedState(self._state, frame_id, stamp, 0)
-        elif update.grasp is not None and (saved.state.grasp is None or np.linalg.norm(
-                update.grasp - saved.state.grasp) >= GRASP_SAVE_DISTANCE):
+        elif update.grasp is not None and (
+            saved.state.grasp is None
+            or np.linalg.norm(update.grasp - saved.state.grasp) >= GRASP_SAVE_DISTANCE
+        ):
             saved = SavedState(self._state, frame_id, saved.latched_ns, stamp)
         now = time.monotonic()
         try:
@@ -211,22 +224,35 @@ class HumanGraspDetector(LoadshareNode):
         jump = self._stamps.jumped_back(stamp)
         if jump:
             self.diagnostics.count("stamp_jumps")
-            self.diagnostics.report(WARN, f"target_cloud stamp jumped back {jump:.1f} s (a looped bag or "
-                                    "a restarted camera): the object reference is forgotten")
+            self.diagnostics.report(
+                WARN,
+                f"target_cloud stamp jumped back {jump:.1f} s (a looped bag or "
+                "a restarted camera): the object reference is forgotten",
+            )
             self._forget()
         if self._last is not None and header.frame_id != self._last[0]:
-            self.diagnostics.report(WARN, f"target_cloud frame_id changed from {self._last[0]!r} to "
-                                    f"{header.frame_id!r}: the object reference is forgotten")
+            self.diagnostics.report(
+                WARN,
+                f"target_cloud frame_id changed from {self._last[0]!r} to "
+                f"{header.frame_id!r}: the object reference is forgotten",
+            )
             self._forget()
         if self._last is not None and stamp < self._last[1]:
-            self.diagnostics.report(WARN, "target_cloud stamp went backwards: frame dropped",
-                                    stamp_ns=stamp, last_stamp_ns=self._last[1])
+            self.diagnostics.report(
+                WARN,
+                "target_cloud stamp went backwards: frame dropped",
+                stamp_ns=stamp,
+                last_stamp_ns=self._last[1],
+            )
             return
         self.diagnostics.count("clouds")
         plane = self._planes.get(stamp, self._plane)
         if plane is not None and self._plane_frame != header.frame_id:
-            self.diagnostics.report(WARN, f"support_plane is in {self._plane_frame!r}, the cloud in "
-                                    f"{header.frame_id!r}: plane not used")
+            self.diagnostics.report(
+                WARN,
+                f"support_plane is in {self._plane_frame!r}, the cloud in "
+                f"{header.frame_id!r}: plane not used",
+            )
             plane = None
         try:
             points = cloud_to_xyz(msg).reshape(-1, 3)
@@ -251,8 +277,15 @@ class HumanGraspDetector(LoadshareNode):
         if ref is None and plane is None and self.config.cog_method != "aabb":
             self.diagnostics.report(WARN, "waiting for support_plane", phase=phase, ms=ms)
         else:
-            self.diagnostics.report(OK, phase, phase=phase, new_points=update.new_points,
-                                    spread=update.spread, overlap=update.overlap, ms=ms)
+            self.diagnostics.report(
+                OK,
+                phase,
+                phase=phase,
+                new_points=update.new_points,
+                spread=update.spread,
+                overlap=update.overlap,
+                ms=ms,
+            )
 
 
 def main(args=None) -> int:

@@ -34,8 +34,15 @@ def _marker(header, mid: int, mtype: int, colour: ColorRGBA, scale: tuple[float,
     return m
 
 
-def ranking_markers(header, human: np.ndarray, cog: np.ndarray, cand_pos: np.ndarray,
-                    cand_quat: np.ndarray, ranking: Ranking, clearance: float) -> MarkerArray:
+def ranking_markers(
+    header,
+    human: np.ndarray,
+    cog: np.ndarray,
+    cand_pos: np.ndarray,
+    cand_quat: np.ndarray,
+    ranking: Ranking,
+    clearance: float,
+) -> MarkerArray:
     """The MarkerArray of one ranking (positions in the header frame [m])."""
     out = MarkerArray()
     clear = Marker(header=header, ns=NS, action=Marker.DELETEALL)
@@ -44,8 +51,7 @@ def ranking_markers(header, human: np.ndarray, cog: np.ndarray, cand_pos: np.nda
     sphere.pose = pose_from_arrays(human, (0, 0, 0, 1))
     out.markers.append(sphere)
     if clearance > 0:
-        zone = _marker(header, 1, Marker.SPHERE, ColorRGBA(r=1.0, g=0.4, b=0.7, a=0.15),
-                       (2 * clearance,) * 3)
+        zone = _marker(header, 1, Marker.SPHERE, ColorRGBA(r=1.0, g=0.4, b=0.7, a=0.15), (2 * clearance,) * 3)
         zone.pose = sphere.pose
         out.markers.append(zone)
     centre = _marker(header, 2, Marker.SPHERE, YELLOW, (0.04, 0.04, 0.04))
@@ -68,10 +74,12 @@ def ranking_markers(header, human: np.ndarray, cog: np.ndarray, cand_pos: np.nda
             tip = cand_pos[best] + 0.1 * axes[:, k]
             arrow.points = [Point(x=float(a), y=float(b), z=float(c)) for a, b, c in (cand_pos[best], tip)]
             out.markers.append(arrow)
-        text = _marker(header, 20, Marker.TEXT_VIEW_FACING, ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0),
-                       (0.0, 0.0, 0.04))
+        text = _marker(
+            header, 20, Marker.TEXT_VIEW_FACING, ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0), (0.0, 0.0, 0.04)
+        )
         text.pose = pose_from_arrays(cand_pos[best] + np.array([0.0, -0.08, 0.0]), (0, 0, 0, 1))
-        text.text = (f"best #{best}: cost {ranking.costs[best]:.3g}, robot share "
-                     f"{ranking.robot_share[best]:.0%}")
+        text.text = (
+            f"best #{best}: cost {ranking.costs[best]:.3g}, robot share {ranking.robot_share[best]:.0%}"
+        )
         out.markers.append(text)
     return out

@@ -64,9 +64,13 @@ class QpPostPlanner(LoadshareNode):
         super().__init__("qp_postplanner", PostPlannerConfig)
         self._planes: dict[int, PoseStamped] = {}  # by stamp, the last PLANE_HISTORY
         self._inputs = LatchedInputs(on_forget=self._planes.clear)
-        for topic, msg_type in (("human_grasp", PointStamped), ("object_cog", PointStamped),
-                                ("grasp_candidates", PoseArray), ("support_plane", PoseStamped),
-                                ("candidates", PointCloud2)):
+        for topic, msg_type in (
+            ("human_grasp", PointStamped),
+            ("object_cog", PointStamped),
+            ("grasp_candidates", PoseArray),
+            ("support_plane", PoseStamped),
+            ("candidates", PointCloud2),
+        ):
             self.create_subscription(msg_type, topic, self._setter(topic), planner_qos(topic))
         self._pub_ranking = self.create_publisher(PointCloud2, "ranking", LATCHED_QOS)
         self._pub_ranked = self.create_publisher(PoseArray, "ranked_grasps", LATCHED_QOS)
@@ -76,13 +80,14 @@ class QpPostPlanner(LoadshareNode):
         self._pub_human = self.create_publisher(WrenchStamped, "human_wrench", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
         self.create_service(Trigger, "~/reset", self._reset)
-        self.diagnostics.report(OK, "waiting for human_grasp, object_cog, grasp_candidates, "
-                                "support_plane")
+        self.diagnostics.report(OK, "waiting for human_grasp, object_cog, grasp_candidates, support_plane")
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            replace = {"support_plane": lambda: self._remember(msg),
-                       "human_grasp": lambda: self._inputs.stale_grasp("object_cog")}.get(topic)
+            replace = {
+                "support_plane": lambda: self._remember(msg),
+                "human_grasp": lambda: self._inputs.stale_grasp("object_cog"),
+            }.get(topic)
             offer = self._inputs.offer(topic, msg, replace)
             if offer is Offer.NEW_RECORDING:
                 self.diagnostics.report(WARN, NEW_RECORDING)
@@ -92,6 +97,7 @@ class QpPostPlanner(LoadshareNode):
             cands = self._inputs.get("grasp_candidates")
             if topic != "candidates" or (cands is not None and cands.header == msg.header):
                 self.replan()  # a table comes before its grasp_candidates: ranked when they come
+
         return callback
 
     def _remember(self, plane: PoseStamped) -> bool:
@@ -117,21 +123,29 @@ class QpPostPlanner(LoadshareNode):
         return response
 
     def replan(self) -> None:
-        missing = [t for t in ("human_grasp", "object_cog", "grasp_candidates", "support_plane")
-                   if t not in self._inputs]
+        missing = [
+            t
+            for t in ("human_grasp", "object_cog", "grasp_candidates", "support_plane")
+            if t not in self._inputs
+        ]
         if missing:
             self.diagnostics.report(OK, f"waiting for {', '.join(missing)}")
             return
         human, cog = self._inputs["human_grasp"], self._inputs["object_cog"]
         if older_than_latch(human, cog):
-            self.diagnostics.report(OK, "waiting for a human_grasp of this object_cog's lift (the kept one "
-                                    "is older than the latch)")
+            self.diagnostics.report(
+                OK,
+                "waiting for a human_grasp of this object_cog's lift (the kept one is older than the latch)",
+            )
             return
         cands, plane = self._inputs["grasp_candidates"], self._task_plane()
         frames = {m.header.frame_id for m in (human, cog, cands, plane)}
         if len(frames) != 1:
-            self.diagnostics.report(ERROR, f"inputs in different frames {sorted(frames)}: not "
-                                    "ranking (loadshare_ros does not transform between frames)")
+            self.diagnostics.report(
+                ERROR,
+                f"inputs in different frames {sorted(frames)}: not "
+                "ranking (loadshare_ros does not transform between frames)",
+            )
             return
         cand_pos, cand_quat = pose_array_to_arrays(cands)
         try:
@@ -152,9 +166,17 @@ class QpPostPlanner(LoadshareNode):
                 self._publish_ranking(cands.header, cand_pos, cand_quat, None, None)
             return
         self._publish_ranking(cands.header, cand_pos, cand_quat, ranking, axes)
-        self._pub_markers.publish(markers.ranking_markers(
-            cands.header, point_to_array(human.point), origin, cand_pos, cand_quat, ranking,
-            config.human_clearance))
+        self._pub_markers.publish(
+            markers.ranking_markers(
+                cands.header,
+                point_to_array(human.point),
+                origin,
+                cand_pos,
+                cand_quat,
+                ranking,
+                config.human_clearance,
+            )
+        )
         self._report(ranking, elapsed_ms)
 
     @staticmethod
@@ -180,20 +202,23 @@ class QpPostPlanner(LoadshareNode):
                     return np.asarray(rows["opening"], dtype=float)
         return np.full(n, np.nan)
 
-    def _publish_ranking(self, header, cand_pos, cand_quat, ranking: Ranking | None,
-                         axes: np.ndarray | None) -> None:
+    def _publish_ranking(
+        self, header, cand_pos, cand_quat, ranking: Ranking | None, axes: np.ndarray | None
+    ) -> None:
         if ranking is None:  # nothing to rank: an empty ranking replaces the old one
             order, details = np.zeros(0, dtype=int), np.zeros((0, len(DETAIL_COLUMNS)))
             wrenches = np.zeros((0, 2, 6))
         else:
             order = ranking.order
-            details = np.column_stack([ranking.costs[order], ranking.robot_share[order],
-                                       ranking.internal_force[order], order])
+            details = np.column_stack(
+                [ranking.costs[order], ranking.robot_share[order], ranking.internal_force[order], order]
+            )
             # (R, agents, 6): every agent's optimum per ranked grasp, object -> header frame
             wrenches = ranking.wrenches[order] @ np.kron(np.eye(2), axes.T)
         opening = self._openings(self._inputs["grasp_candidates"])[order]
-        table = np.column_stack([cand_pos[order], cand_quat[order], details[:, :3], opening,
-                                 wrenches[:, -1], order])
+        table = np.column_stack(
+            [cand_pos[order], cand_quat[order], details[:, :3], opening, wrenches[:, -1], order]
+        )
         self._pub_ranking.publish(cloud_from_buffer(header, table_buffer(RANKING_FIELDS, table)))
         self._pub_ranked.publish(pose_array_from_arrays(header, cand_pos[order], cand_quat[order]))
         self._pub_costs.publish(float_array(details[:, 0], ("rank",)))
@@ -205,19 +230,34 @@ class QpPostPlanner(LoadshareNode):
 
     def _report(self, ranking: Ranking, elapsed_ms: float) -> None:
         n, order = len(ranking.costs), ranking.order
-        values = dict(candidates=n, ranked=len(order), dropped_too_close=int(ranking.too_close.sum()),
-                      dropped_infeasible=int(ranking.infeasible.sum()),
-                      solved_with_limits=int(ranking.limited.sum()), rank_ms=elapsed_ms)
+        values = dict(
+            candidates=n,
+            ranked=len(order),
+            dropped_too_close=int(ranking.too_close.sum()),
+            dropped_infeasible=int(ranking.infeasible.sum()),
+            solved_with_limits=int(ranking.limited.sum()),
+            rank_ms=elapsed_ms,
+        )
         if not len(order):
-            self.diagnostics.report(WARN, f"no candidate of {n} can be ranked (too close to the "
-                                    "human or beyond the force limits)", **values)
+            self.diagnostics.report(
+                WARN,
+                f"no candidate of {n} can be ranked (too close to the human or beyond the force limits)",
+                **values,
+            )
             return
         best = order[0]
-        values.update(best_index=int(best), best_cost=float(ranking.costs[best]),
-                      best_robot_share=float(ranking.robot_share[best]))
-        self.diagnostics.report(OK, f"ranked {len(order)} of {n} candidates; best #{best} cost "
-                                f"{ranking.costs[best]:.4g}, robot share "
-                                f"{ranking.robot_share[best]:.2f}", **values)
+        values.update(
+            best_index=int(best),
+            best_cost=float(ranking.costs[best]),
+            best_robot_share=float(ranking.robot_share[best]),
+        )
+        self.diagnostics.report(
+            OK,
+            f"ranked {len(order)} of {n} candidates; best #{best} cost "
+            f"{ranking.costs[best]:.4g}, robot share "
+            f"{ranking.robot_share[best]:.2f}",
+            **values,
+        )
 
 
 def main(args: list[str] | None = None) -> int:

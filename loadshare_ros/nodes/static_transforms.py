@@ -23,9 +23,12 @@ from loadshare_ros.nodes.common import ERROR, LoadshareNode
 from loadshare_ros.nodes.conversions import transform_to_matrix
 
 # tf2_ros's static listener: every publisher's latched message, each holding many transforms
-TF_STATIC_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF_STATIC_QOS = QoSProfile(
+    depth=100,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 TF_STATIC_TOPIC = "/tf_static"
 
 
@@ -62,8 +65,10 @@ class StaticTransforms:
 
 
 def waiting_message(config: Any, frame: str) -> str:
-    return (f"waiting for {TF_STATIC_TOPIC} to connect the cloud's frame '{frame}' to base_frame "
-            f"'{config.base_frame}'")
+    return (
+        f"waiting for {TF_STATIC_TOPIC} to connect the cloud's frame '{frame}' to base_frame "
+        f"'{config.base_frame}'"
+    )
 
 
 @functools.lru_cache(maxsize=8)

@@ -86,8 +86,9 @@ class KinectModel:
     def project(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) pixel coordinates (u, v) of (N, 3) points in the optical frame [m]."""
         p = np.atleast_2d(points)
-        return np.stack([self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy],
-                        axis=1)
+        return np.stack(
+            [self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy], axis=1
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,8 +122,9 @@ class Raycast:
     shadow: np.ndarray
 
 
-def cast(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]],
-         world_T_camera: np.ndarray) -> Raycast:
+def cast(
+    model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]], world_T_camera: np.ndarray
+) -> Raycast:
     """Cast the camera's and the projector's rays into triangle meshes.
 
     Args:
@@ -136,8 +138,10 @@ def cast(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]],
 
     scene = o3d.t.geometry.RaycastingScene()
     for vertices, triangles in meshes:
-        scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
-                            o3d.core.Tensor(np.asarray(triangles, dtype=np.uint32)))
+        scene.add_triangles(
+            o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
+            o3d.core.Tensor(np.asarray(triangles, dtype=np.uint32)),
+        )
     rot, origin = world_T_camera[:3, :3], world_T_camera[:3, 3]
     rays_cam = model.pixel_rays().reshape(-1, 3)
     norm = np.linalg.norm(rays_cam, axis=1)
@@ -170,8 +174,12 @@ def cast(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]],
     return Raycast(z, ids, shadow)
 
 
-def expose(model: KinectModel, raycast: Raycast, static_noise: np.ndarray | None,
-           rng: np.random.Generator | None = None) -> DepthFrame:
+def expose(
+    model: KinectModel,
+    raycast: Raycast,
+    static_noise: np.ndarray | None,
+    rng: np.random.Generator | None = None,
+) -> DepthFrame:
     """One depth frame of a cast geometry: the sensor's noise, quantisation and range.
 
     Args:
@@ -189,18 +197,27 @@ def expose(model: KinectModel, raycast: Raycast, static_noise: np.ndarray | None
     z = np.where(lit, z, np.nan)
     xyz = (model.pixel_rays().reshape(-1, 3) * z[:, None]).astype(np.float32)
     shape = (model.height, model.width)
-    return DepthFrame(xyz.reshape(*shape, 3), np.where(lit, raycast.ids, -1).astype(np.int32).reshape(shape),
-                      raycast.shadow.reshape(shape))
+    return DepthFrame(
+        xyz.reshape(*shape, 3),
+        np.where(lit, raycast.ids, -1).astype(np.int32).reshape(shape),
+        raycast.shadow.reshape(shape),
+    )
 
 
-def render(model: KinectModel, meshes: list[tuple[np.ndarray, np.ndarray]], world_T_camera: np.ndarray,
-           static_noise: np.ndarray | None, rng: np.random.Generator | None = None) -> DepthFrame:
+def render(
+    model: KinectModel,
+    meshes: list[tuple[np.ndarray, np.ndarray]],
+    world_T_camera: np.ndarray,
+    static_noise: np.ndarray | None,
+    rng: np.random.Generator | None = None,
+) -> DepthFrame:
     """Ray-cast one depth frame of triangle meshes: ``expose(cast(...))`` (arguments as there)."""
     return expose(model, cast(model, meshes, world_T_camera), static_noise, rng)
 
 
-def _noisy_depth(model: KinectModel, z: np.ndarray, static: np.ndarray,
-                 rng: np.random.Generator) -> np.ndarray:
+def _noisy_depth(
+    model: KinectModel, z: np.ndarray, static: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """Depth with the axial noise, quantised to the disparity steps, one step of flicker (NaN kept)."""
     step = model.quantisation_step(z)
     sigma_g = np.sqrt(np.maximum(model.sigma(z) ** 2 - step**2 * (1.0 / 12.0 + model.flicker), 0.0))

@@ -56,8 +56,10 @@ def cell_params(scene: Scene) -> dict:
     """The ROS 2 parameter file of the scene's cell (``<bag>.params.yaml``): the base pose for
     ``arm_executor``, the world's up in the camera frame for ``cloud_filter``."""
     up = np.linalg.inv(scene.world_T_camera)[:3, :3] @ np.array([0.0, 0.0, 1.0])
-    return {"/**/arm_executor": {"ros__parameters": {"base_pose": _round(cell_base_pose(scene))}},
-            "/**/cloud_filter": {"ros__parameters": {"plane.up": _round(up)}}}
+    return {
+        "/**/arm_executor": {"ros__parameters": {"base_pose": _round(cell_base_pose(scene))}},
+        "/**/cloud_filter": {"ros__parameters": {"plane.up": _round(up)}},
+    }
 
 
 def cell_params_yaml(scene: Scene) -> str:
@@ -67,17 +69,20 @@ def cell_params_yaml(scene: Scene) -> str:
     params = cell_params(scene)
     side = (scene.draw or {}).get("grasp_side", "")
     edge = "rim" if side == "rim" else f"{side} top edge".lstrip()
-    lines = [f"# cell of the population scene {scene.name}: Panda on the floor at world "
-             f"({base[0, 3]:.3f}, {base[1, 3]:.3f}, 0), yaw {yaw_deg:.1f} deg,",
-             f"# across the object from the human (who holds the {scene.grasp_part}'s {edge}), "
-             f"{BASE_CLEARANCE:.2f} m beyond the footprint's",
-             "# farthest corner, facing the footprint centre (the world origin).",
-             "# base_pose: panda_link0 in camera_depth_optical_frame, x y z [m] qx qy qz qw.",
-             "# plane.up: the world's up in camera_depth_optical_frame."]
+    lines = [
+        f"# cell of the population scene {scene.name}: Panda on the floor at world "
+        f"({base[0, 3]:.3f}, {base[1, 3]:.3f}, 0), yaw {yaw_deg:.1f} deg,",
+        f"# across the object from the human (who holds the {scene.grasp_part}'s {edge}), "
+        f"{BASE_CLEARANCE:.2f} m beyond the footprint's",
+        "# farthest corner, facing the footprint centre (the world origin).",
+        "# base_pose: panda_link0 in camera_depth_optical_frame, x y z [m] qx qy qz qw.",
+        "# plane.up: the world's up in camera_depth_optical_frame.",
+    ]
     for node, section in params.items():
         lines += [f"{node}:", "  ros__parameters:"]
-        lines += [f"    {k}: [{', '.join(repr(x) for x in v)}]"
-                  for k, v in section["ros__parameters"].items()]
+        lines += [
+            f"    {k}: [{', '.join(repr(x) for x in v)}]" for k, v in section["ros__parameters"].items()
+        ]
     return "\n".join(lines) + "\n"
 
 

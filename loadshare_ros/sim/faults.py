@@ -35,9 +35,14 @@ FAULTS = (*(f"kill:{n.executable}" for n in NODES), "pause:camera", "pause:qp_po
 DELAY = 0.3  # [s] after the trigger's first message
 CAMERA = "bag_player"
 # the output that shows a part of the graph is back: its own, republished every frame or on replan
-OUTPUT_OF = {"camera": "support_plane", "cloud_filter": "support_plane", "human_grasp_detector": "object_cog",
-             "ega_preplanner": "grasp_candidates", "qp_postplanner": "ranked_grasps",
-             "arm_executor": "selected_grasp"}
+OUTPUT_OF = {
+    "camera": "support_plane",
+    "cloud_filter": "support_plane",
+    "human_grasp_detector": "object_cog",
+    "ega_preplanner": "grasp_candidates",
+    "qp_postplanner": "ranked_grasps",
+    "arm_executor": "selected_grasp",
+}
 
 
 def trigger(fault: str) -> str:
@@ -95,8 +100,7 @@ def _children(root: int) -> dict[int, str]:
 
 def _process(root: int, name: str) -> int | None:
     """The pid of ``loadshare_ros.nodes.<name>`` under ``root``."""
-    return next((pid for pid, cmd in _children(root).items() if f"loadshare_ros.nodes.{name} " in cmd),
-                None)
+    return next((pid for pid, cmd in _children(root).items() if f"loadshare_ros.nodes.{name} " in cmd), None)
 
 
 def _domain_processes() -> list[int]:
@@ -105,8 +109,11 @@ def _domain_processes() -> list[int]:
     pids = []
     for entry in Path("/proc").iterdir():
         try:
-            if entry.name.isdigit() and b"loadshare_ros.nodes." in (entry / "cmdline").read_bytes() \
-                    and domain in (entry / "environ").read_bytes().split(b"\0"):
+            if (
+                entry.name.isdigit()
+                and b"loadshare_ros.nodes." in (entry / "cmdline").read_bytes()
+                and domain in (entry / "environ").read_bytes().split(b"\0")
+            ):
                 pids.append(int(entry.name))
         except OSError:
             continue
@@ -116,8 +123,15 @@ def _domain_processes() -> list[int]:
 class _Watcher:
     """Records, with receipt times, the outputs and diagnostics the fault is judged by."""
 
-    TOPICS = ("support_plane", "object_cog", "human_grasp", "grasp_candidates", "ranked_grasps",
-              "selected_grasp", "joint_trajectory")
+    TOPICS = (
+        "support_plane",
+        "object_cog",
+        "human_grasp",
+        "grasp_candidates",
+        "ranked_grasps",
+        "selected_grasp",
+        "joint_trajectory",
+    )
 
     def __init__(self) -> None:
         import rclpy
@@ -136,9 +150,15 @@ class _Watcher:
         # every message, not the last one: a ranking replaced before this process took it would
         # leave its selected grasp looking stale
         qos = QoSProfile(depth=1000, reliability=LATCHED_QOS.reliability, durability=LATCHED_QOS.durability)
-        types = {"support_plane": PoseStamped, "object_cog": PointStamped, "human_grasp": PointStamped,
-                 "grasp_candidates": PoseArray, "ranked_grasps": PoseArray, "selected_grasp": PoseStamped,
-                 "joint_trajectory": JointTrajectory}
+        types = {
+            "support_plane": PoseStamped,
+            "object_cog": PointStamped,
+            "human_grasp": PointStamped,
+            "grasp_candidates": PoseArray,
+            "ranked_grasps": PoseArray,
+            "selected_grasp": PoseStamped,
+            "joint_trajectory": JointTrajectory,
+        }
         for topic, msg_type in types.items():
             self.node.create_subscription(msg_type, f"{NAMESPACE}/{topic}", self._keeper(topic), qos)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
@@ -150,6 +170,7 @@ class _Watcher:
         def keep(msg) -> None:
             with self.lock:
                 self.messages[topic].append((time.monotonic(), msg))
+
         return keep
 
     def first(self, topic: str) -> float | None:
@@ -168,10 +189,16 @@ def stale_outputs(messages: dict[str, list[tuple[float, object]]]) -> list[str]:
     from loadshare_ros.nodes.conversions import stamp_ns
 
     ranked = {stamp_ns(m.header.stamp) for _, m in messages["ranked_grasps"]}
-    out = [f"selected_grasp stamped {stamp_ns(m.header.stamp)} ns: no ranked_grasps carried it"
-           for _, m in messages["selected_grasp"] if stamp_ns(m.header.stamp) not in ranked]
-    out += [f"joint_trajectory stamped {stamp_ns(m.header.stamp)} ns, not zero"
-            for _, m in messages["joint_trajectory"] if stamp_ns(m.header.stamp)]
+    out = [
+        f"selected_grasp stamped {stamp_ns(m.header.stamp)} ns: no ranked_grasps carried it"
+        for _, m in messages["selected_grasp"]
+        if stamp_ns(m.header.stamp) not in ranked
+    ]
+    out += [
+        f"joint_trajectory stamped {stamp_ns(m.header.stamp)} ns, not zero"
+        for _, m in messages["joint_trajectory"]
+        if stamp_ns(m.header.stamp)
+    ]
     return out
 
 
@@ -181,10 +208,25 @@ def run(bag: Path, fault: str | None, folder: Path, timeout: float = 90.0) -> Fa
         raise ValueError(f"unknown fault {fault!r}: one of {', '.join(FAULTS)}")
     decision = folder / f"decision_{(fault or 'none').replace(':', '_')}.json"
     watcher = _Watcher()
-    cmd = [sys.executable, "-m", "loadshare_ros.graph", "--bag", str(bag), "--rate", "1.0", "--live-qos",
-           "--restamp", "--respawn", "--timeout", str(timeout), "--json", str(decision)]
-    graph = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                             stdin=subprocess.DEVNULL)
+    cmd = [
+        sys.executable,
+        "-m",
+        "loadshare_ros.graph",
+        "--bag",
+        str(bag),
+        "--rate",
+        "1.0",
+        "--live-qos",
+        "--restamp",
+        "--respawn",
+        "--timeout",
+        str(timeout),
+        "--json",
+        str(decision),
+    ]
+    graph = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL
+    )
     output: list[str] = []
     reader = threading.Thread(target=lambda: output.extend(graph.stdout), daemon=True)
     reader.start()
@@ -213,8 +255,9 @@ def run(bag: Path, fault: str | None, folder: Path, timeout: float = 90.0) -> Fa
         back = next((t - fault_at for t, _ in messages[shows] if t > settled), None)
     after = {t: sum(1 for r, _ in m if fault_at is not None and r > fault_at) for t, m in messages.items()}
     snapshot = json.loads(decision.read_text()) if decision.exists() else {}
-    return FaultRun(fault, graph.returncode, snapshot, back, after, stale_outputs(messages), orphans,
-                    "".join(output))
+    return FaultRun(
+        fault, graph.returncode, snapshot, back, after, stale_outputs(messages), orphans, "".join(output)
+    )
 
 
 def _apply(graph_pid: int, fault: str) -> float:

@@ -27,9 +27,12 @@ RANDOM_USAGE = "make_scene_bag --random N [--seed S] [--noise static|independent
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="make_scene_bag", description=__doc__.split("\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                epilog=f"random scenes: {RANDOM_USAGE} (make_scene_bag --random 1 --help)")
+    p = argparse.ArgumentParser(
+        prog="make_scene_bag",
+        description=__doc__.split("\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog=f"random scenes: {RANDOM_USAGE} (make_scene_bag --random 1 --help)",
+    )
     p.add_argument("scene", choices=sorted(SCENES), help="scene to simulate")
     p.add_argument("output", type=Path, help="bag directory to create (must not exist)")
     p.add_argument("--seed", type=int, default=0, help="noise seed: the same seed gives the same bytes")
@@ -37,10 +40,22 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--approach", type=int, default=FrameLayout.approach, help="frames of the hand closing in")
     p.add_argument("--hold", type=int, default=FrameLayout.hold, help="frames from the touch on, hand still")
     xyz = ("X", "Y", "Z")
-    p.add_argument("--camera-position", type=float, nargs=3, default=DEFAULT_CAMERA[0], metavar=xyz,
-                   help="camera position in the world (z up, floor at z = 0) [m]")
-    p.add_argument("--camera-target", type=float, nargs=3, default=DEFAULT_CAMERA[1], metavar=xyz,
-                   help="point the camera looks at [m]")
+    p.add_argument(
+        "--camera-position",
+        type=float,
+        nargs=3,
+        default=DEFAULT_CAMERA[0],
+        metavar=xyz,
+        help="camera position in the world (z up, floor at z = 0) [m]",
+    )
+    p.add_argument(
+        "--camera-target",
+        type=float,
+        nargs=3,
+        default=DEFAULT_CAMERA[1],
+        metavar=xyz,
+        help="point the camera looks at [m]",
+    )
     p.add_argument("--rate", type=float, default=RATE_HZ, help="frame rate of the stamps [Hz]")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="rosbag2 storage")
     p.add_argument("--no-compress", action="store_true", help="write without zstd compression")
@@ -48,14 +63,21 @@ def parser() -> argparse.ArgumentParser:
 
 
 def random_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="make_scene_bag --random", usage=RANDOM_USAGE,
-                                description="record N scenes of the random population (scene i: seed S + i)",
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="make_scene_bag --random",
+        usage=RANDOM_USAGE,
+        description="record N scenes of the random population (scene i: seed S + i)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("--random", type=int, required=True, metavar="N", help="number of scenes")
     p.add_argument("output", type=Path, help="directory of the bags (created if missing)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first scene (also its noise seed)")
-    p.add_argument("--noise", choices=(*sorted(population.NOISE_MODELS), "mixed"), default="mixed",
-                   help="depth noise: static field, independent per frame, or drawn per scene")
+    p.add_argument(
+        "--noise",
+        choices=(*sorted(population.NOISE_MODELS), "mixed"),
+        default="mixed",
+        help="depth noise: static field, independent per frame, or drawn per scene",
+    )
     lay = population.POPULATION_LAYOUT
     p.add_argument("--alone", type=int, default=lay.alone, help="frames of the object alone")
     p.add_argument("--approach", type=int, default=lay.approach, help="frames of the hand closing in")
@@ -81,16 +103,19 @@ def main_random(argv: list[str]) -> int:
             draw = population.draw(seed, noise)
             scene = population.build(draw, layout)
             bag = args.output / scene.name
-            write_scene_bag(bag, scene, population.kinect_model(draw), seed, args.storage,
-                            not args.no_compress, args.rate)
+            write_scene_bag(
+                bag, scene, population.kinect_model(draw), seed, args.storage, not args.no_compress, args.rate
+            )
             params = bag.with_name(bag.name + ".params.yaml")
             params.write_text(cell_params_yaml(scene))
             size = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
-            print(f"{bag}: seed {seed}, {draw.kind}{f' ({draw.style})' if draw.style else ''}, "
-                  f"{layout.count} frames, noise persistence {draw.noise_persistence:.2f}, camera "
-                  f"{draw.camera_distance:.2f} m away {draw.camera_height:.2f} m high, grasp "
-                  f"{draw.grasp_part} {draw.grasp_side}, {size:.1f} MB, {time.perf_counter() - start:.1f} s",
-                  flush=True)
+            print(
+                f"{bag}: seed {seed}, {draw.kind}{f' ({draw.style})' if draw.style else ''}, "
+                f"{layout.count} frames, noise persistence {draw.noise_persistence:.2f}, camera "
+                f"{draw.camera_distance:.2f} m away {draw.camera_height:.2f} m high, grasp "
+                f"{draw.grasp_part} {draw.grasp_side}, {size:.1f} MB, {time.perf_counter() - start:.1f} s",
+                flush=True,
+            )
     except (BagError, ValueError, RuntimeError) as exc:
         print(f"make_scene_bag: error: {exc}", file=sys.stderr)
         return 2
@@ -108,16 +133,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.rate <= 0:
             raise ValueError(f"--rate must be > 0, got {args.rate}")
         start = time.perf_counter()
-        truth = write_scene_bag(args.output, scene, KINECT, args.seed, args.storage, not args.no_compress,
-                                args.rate)
+        truth = write_scene_bag(
+            args.output, scene, KINECT, args.seed, args.storage, not args.no_compress, args.rate
+        )
     except (BagError, ValueError) as exc:
         print(f"make_scene_bag: error: {exc}", file=sys.stderr)
         return 2
     size = sum(f.stat().st_size for f in args.output.iterdir()) / 1e6
     frames = truth["frames"]
-    print(f"{args.output}: {frames['count']} frames of '{args.scene}' (alone {frames['alone']}, approach "
-          f"{frames['approach']}, touch {frames['touch']}, hold {frames['hold']}), {size:.1f} MB, "
-          f"{time.perf_counter() - start:.1f} s; ground truth {ground_truth_path(args.output)}")
+    print(
+        f"{args.output}: {frames['count']} frames of '{args.scene}' (alone {frames['alone']}, approach "
+        f"{frames['approach']}, touch {frames['touch']}, hold {frames['hold']}), {size:.1f} MB, "
+        f"{time.perf_counter() - start:.1f} s; ground truth {ground_truth_path(args.output)}"
+    )
     return 0
 
 

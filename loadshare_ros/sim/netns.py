@@ -78,9 +78,11 @@ class Host:
     def env(self) -> dict[str, str]:
         """The DDS environment of a process on this host: its profile, the other host's
         address for it, and discovery as the profile says (no rmw_fastrtps additions)."""
-        return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(self.profile),
-                "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
-                PEER_VARIABLES[self.role]: self.peer}
+        return {
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(self.profile),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+            PEER_VARIABLES[self.role]: self.peer,
+        }
 
     def command(self, cmd: list[str]) -> list[str]:
         """``cmd`` run on this host with its DDS environment (``ip netns exec`` execs it: the
@@ -91,8 +93,9 @@ class Host:
         """This end of the veth pair's counters: tx/rx bytes and packets."""
         out = json.loads(_ip("-n", self.netns, "-s", "-j", "link", "show", "dev", self.device).stdout)
         stats = out[0]["stats64"]
-        return {f"{way}_{unit}": int(stats[way][unit])
-                for way in ("tx", "rx") for unit in ("bytes", "packets")}
+        return {
+            f"{way}_{unit}": int(stats[way][unit]) for way in ("tx", "rx") for unit in ("bytes", "packets")
+        }
 
     def pids(self) -> list[int]:
         proc = _ip("netns", "pids", self.netns, check=False)
@@ -113,10 +116,10 @@ class Cell:
         self.slot = slot
         a, b = f"{SUBNET}.{slot}.1", f"{SUBNET}.{slot}.2"
         config = share_dir() / "config"
-        self.camera = Host("camera", f"ls{slot}cam", f"ls{slot}c", a, b,
-                           config / "fastdds_camera_host.xml")
-        self.planner = Host("planner", f"ls{slot}plan", f"ls{slot}p", b, a,
-                            config / "fastdds_planner_host.xml")
+        self.camera = Host("camera", f"ls{slot}cam", f"ls{slot}c", a, b, config / "fastdds_camera_host.xml")
+        self.planner = Host(
+            "planner", f"ls{slot}plan", f"ls{slot}p", b, a, config / "fastdds_planner_host.xml"
+        )
         self._owner = build
         if build:
             try:
@@ -154,8 +157,20 @@ class Cell:
                 self._delete(host)
         for host in self.hosts:
             _ip("netns", "add", host.netns)
-        _ip("link", "add", self.camera.device, "netns", self.camera.netns, "type", "veth",
-            "peer", "name", self.planner.device, "netns", self.planner.netns)
+        _ip(
+            "link",
+            "add",
+            self.camera.device,
+            "netns",
+            self.camera.netns,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            self.planner.device,
+            "netns",
+            self.planner.netns,
+        )
         for host in self.hosts:
             _ip("-n", host.netns, "addr", "add", f"{host.address}/30", "dev", host.device)
             _ip("-n", host.netns, "link", "set", "lo", "up")
@@ -176,8 +191,12 @@ class Cell:
     def wire(self) -> dict[str, int]:
         """Bytes and packets on the veth pair so far, each way ("camera_to_planner_bytes" ...)."""
         c = self.camera.counters()
-        return {"camera_to_planner_bytes": c["tx_bytes"], "camera_to_planner_packets": c["tx_packets"],
-                "planner_to_camera_bytes": c["rx_bytes"], "planner_to_camera_packets": c["rx_packets"]}
+        return {
+            "camera_to_planner_bytes": c["tx_bytes"],
+            "camera_to_planner_packets": c["tx_packets"],
+            "planner_to_camera_bytes": c["rx_bytes"],
+            "planner_to_camera_packets": c["rx_packets"],
+        }
 
     def close(self) -> None:
         """Kill what still runs in the cell, delete its namespaces (and so the veth pair)."""

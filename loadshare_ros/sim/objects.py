@@ -20,11 +20,17 @@ if TYPE_CHECKING:  # population imports this module
 KINDS = ("box", "table", "round_table", "bench", "stool", "chair", "crate")
 
 
-def _cyl(name: str, diameter: float, length: float, rotation: np.ndarray, center_local,
-         density: float) -> Part:
+def _cyl(
+    name: str, diameter: float, length: float, rotation: np.ndarray, center_local, density: float
+) -> Part:
     """A vertical cylinder part centred at ``center_local`` in the object frame (origin at 0)."""
-    return Part(name, "cylinder", (float(diameter), float(diameter), float(length)),
-                transform(rotation, rotation @ np.asarray(center_local, float)), density)
+    return Part(
+        name,
+        "cylinder",
+        (float(diameter), float(diameter), float(length)),
+        transform(rotation, rotation @ np.asarray(center_local, float)),
+        density,
+    )
 
 
 def object_parts(d: SceneDraw) -> tuple[Part, ...]:
@@ -58,10 +64,19 @@ def object_parts(d: SceneDraw) -> tuple[Part, ...]:
         parts.append(_cyl(name, L, t, rot, (0, 0, H - t / 2), d.density))
         if d.style == "pedestal":
             column = H - t - d.foot_thickness
-            parts.append(_cyl("column", d.leg, column, rot, (0, 0, d.foot_thickness + column / 2),
-                              d.leg_density))
-            parts.append(_cyl("foot", d.foot_diameter, d.foot_thickness, rot, (0, 0, d.foot_thickness / 2),
-                              d.leg_density))
+            parts.append(
+                _cyl("column", d.leg, column, rot, (0, 0, d.foot_thickness + column / 2), d.leg_density)
+            )
+            parts.append(
+                _cyl(
+                    "foot",
+                    d.foot_diameter,
+                    d.foot_thickness,
+                    rot,
+                    (0, 0, d.foot_thickness / 2),
+                    d.leg_density,
+                )
+            )
             return tuple(parts)
         radius = L / 2 - d.leg_inset - d.leg / 2
         ang = 2 * np.pi * np.arange(d.leg_count) / d.leg_count
@@ -73,12 +88,28 @@ def object_parts(d: SceneDraw) -> tuple[Part, ...]:
         wall = H - t
         parts.append(_box("bottom", (L, W, t), rot, o, (0, 0, t / 2), d.density))
         for sy in (1, -1):  # long walls over the full length
-            parts.append(_box(f"side_{'+' if sy > 0 else '-'}y", (L, t, wall), rot, o,
-                              (0, sy * (W / 2 - t / 2), t + wall / 2), d.density))
+            parts.append(
+                _box(
+                    f"side_{'+' if sy > 0 else '-'}y",
+                    (L, t, wall),
+                    rot,
+                    o,
+                    (0, sy * (W / 2 - t / 2), t + wall / 2),
+                    d.density,
+                )
+            )
         low = wall - d.handle_drop
         for sx in (1, -1):  # short walls between them, lower: the handle holes
-            parts.append(_box(f"end_{'+' if sx > 0 else '-'}x", (t, W - 2 * t, low), rot, o,
-                              (sx * (L / 2 - t / 2), 0, t + low / 2), d.density))
+            parts.append(
+                _box(
+                    f"end_{'+' if sx > 0 else '-'}x",
+                    (t, W - 2 * t, low),
+                    rot,
+                    o,
+                    (sx * (L / 2 - t / 2), 0, t + low / 2),
+                    d.density,
+                )
+            )
         return tuple(parts)
     raise ValueError(f"unknown kind {d.kind!r}; one of {KINDS}")
 

@@ -28,10 +28,10 @@ from loadshare_ros.core.target import CloudFilterConfig, TargetError, extract_ta
 COG_BOUND = {"box": 0.02}  # in the support plane (the box kind); others OTHER_COG_BOUND
 OTHER_COG_BOUND = 0.04
 GRASP_BOUND = 0.03
-GRASP_LATENCY = 5    # frames after the touch
-LATCH_LATENCY = 20   # frames after the first frame of the object alone
+GRASP_LATENCY = 5  # frames after the touch
+LATCH_LATENCY = 20  # frames after the first frame of the object alone
 SURFACE_BOUND = 0.01
-COST_BOUND = 1.10    # true cost over the best true cost among the candidates
+COST_BOUND = 1.10  # true cost over the best true cost among the candidates
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,10 +45,12 @@ class Configs:
     arm: object = None  # core.arm.ArmConfig: imported only when the executor runs (Pinocchio)
 
 
-SECTIONS = {"cloud_filter": ("cloud_filter", CloudFilterConfig),
-            "human_grasp_detector": ("detector", HumanGraspConfig),
-            "ega_preplanner": ("preplanner", PrePlannerConfig),
-            "qp_postplanner": ("postplanner", PostPlannerConfig)}
+SECTIONS = {
+    "cloud_filter": ("cloud_filter", CloudFilterConfig),
+    "human_grasp_detector": ("detector", HumanGraspConfig),
+    "ega_preplanner": ("preplanner", PrePlannerConfig),
+    "qp_postplanner": ("postplanner", PostPlannerConfig),
+}
 
 
 def load_configs(*param_files: str | Path | dict, executor: bool = True) -> Configs:
@@ -149,8 +151,9 @@ def decide(frames: Iterable[np.ndarray], configs: Configs, executor: bool = True
         return out
     start = time.perf_counter()
     try:
-        out.ranking = rank_in_object_frame(configs.postplanner, out.cog, out.plane[1], out.grasp,
-                                           out.plan.positions)
+        out.ranking = rank_in_object_frame(
+            configs.postplanner, out.cog, out.plane[1], out.grasp, out.plan.positions
+        )
     except RankingError as exc:
         out.errors["postplanner"] = str(exc)
         return out
@@ -163,8 +166,9 @@ def decide(frames: Iterable[np.ndarray], configs: Configs, executor: bool = True
     return out
 
 
-def rank_in_object_frame(config: PostPlannerConfig, cog: np.ndarray, normal: np.ndarray,
-                         human: np.ndarray, candidates: np.ndarray) -> Ranking:
+def rank_in_object_frame(
+    config: PostPlannerConfig, cog: np.ndarray, normal: np.ndarray, human: np.ndarray, candidates: np.ndarray
+) -> Ranking:
     """The post-planner's ranking in the object frame at ``cog``, z along the support normal and
     x from the camera's x (the support_plane pose's axes), positions in the camera frame."""
     axes = frame_from_z(np.asarray(normal, float), x_hint=(1.0, 0.0, 0.0))
@@ -179,7 +183,8 @@ def _execute(out: Decision, configs: Configs) -> None:
     try:
         scene = scene_of(point, frame_from_z(normal, x_hint=(1.0, 0.0, 0.0)), out.object_cloud)
         plan, out.rejections = ArmModel(configs.arm).select(
-            grasp_transforms(out.plan.positions[order], out.plan.quats[order]), scene)
+            grasp_transforms(out.plan.positions[order], out.plan.quats[order]), scene
+        )
     except ArmError as exc:
         out.errors["executor"] = str(exc)
         return
@@ -189,12 +194,18 @@ def _execute(out: Decision, configs: Configs) -> None:
 
 # ---- the verdict against the ground truth ---------------------------------------------------
 
+
 def true_costs(truth: dict, positions: np.ndarray, config: PostPlannerConfig | None = None) -> np.ndarray:
     """(N,) costs of grasps at ``positions`` (camera frame) from the true CoG and human grasp."""
     config = config or PostPlannerConfig()
     normal = np.array(truth["support_plane"]["normal"])
-    return rank_in_object_frame(dataclasses.replace(config, human_clearance=0.0), truth["object"]["cog"],
-                                normal, truth["human_grasp"]["point"], positions).costs
+    return rank_in_object_frame(
+        dataclasses.replace(config, human_clearance=0.0),
+        truth["object"]["cog"],
+        normal,
+        truth["human_grasp"]["point"],
+        positions,
+    ).costs
 
 
 def surface_distance(truth: dict, points: np.ndarray) -> np.ndarray:
@@ -315,9 +326,12 @@ def judge_snapshot(snapshot: dict, truth: dict) -> tuple[dict, list[str]]:
         return {}, ["no decision (no joint_trajectory)"]
     normal = np.array(truth["support_plane"]["normal"])
     d = np.array(snapshot["object_cog"]) - np.array(truth["object"]["cog"])
-    fig = {"cog_error": float(np.linalg.norm(d - (d @ normal) * normal)),
-           "grasp_error": float(np.linalg.norm(np.array(snapshot["human_grasp"])
-                                               - np.array(truth["human_grasp"]["point"])))}
+    fig = {
+        "cog_error": float(np.linalg.norm(d - (d @ normal) * normal)),
+        "grasp_error": float(
+            np.linalg.norm(np.array(snapshot["human_grasp"]) - np.array(truth["human_grasp"]["point"]))
+        ),
+    }
     ranked, selected = np.array(snapshot["ranked_grasps"][0]), np.array(snapshot["selected_grasp"][0])
     costs = true_costs(truth, np.vstack([ranked, selected]))
     fig["selected_cost_ratio"] = float(costs[-1] / costs[:-1].min())
@@ -331,8 +345,9 @@ def judge_snapshot(snapshot: dict, truth: dict) -> tuple[dict, list[str]]:
     return fig, failures
 
 
-def run_scene(scene, configs: Configs, model=None, seed: int = 0,
-              executor: bool = True) -> tuple[Decision, Verdict, dict]:
+def run_scene(
+    scene, configs: Configs, model=None, seed: int = 0, executor: bool = True
+) -> tuple[Decision, Verdict, dict]:
     """Simulate ``scene`` (a ``sim.scenes.Scene``) with the Kinect ``model`` and noise ``seed``,
     decide on its frames and judge the decision: (decision, verdict, ground truth)."""
     from loadshare_ros.sim.sequence import KINECT, ground_truth, simulate

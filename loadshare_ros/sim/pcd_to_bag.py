@@ -101,19 +101,39 @@ def camera_info_message(k: Intrinsics, height: int, width: int, stamp_ns: int, f
     """CDR bytes of a sensor_msgs/msg/CameraInfo with the intrinsics and no distortion."""
     ts = typestore()
     t = ts.types
-    header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](
-        sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), frame_id=frame_id)
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](
+            sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000
+        ),
+        frame_id=frame_id,
+    )
     kmat = np.array([k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1], dtype=np.float64)
     pmat = np.array([k.fx, 0, k.cx, 0, 0, k.fy, k.cy, 0, 0, 0, 1, 0], dtype=np.float64)
     roi = t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-    msg = t[CAMERA_INFO](header=header, height=height, width=width, distortion_model="plumb_bob",
-                         d=np.zeros(5), k=kmat, r=np.eye(3).ravel(), p=pmat, binning_x=0, binning_y=0,
-                         roi=roi)
+    msg = t[CAMERA_INFO](
+        header=header,
+        height=height,
+        width=width,
+        distortion_model="plumb_bob",
+        d=np.zeros(5),
+        k=kmat,
+        r=np.eye(3).ravel(),
+        p=pmat,
+        binning_x=0,
+        binning_y=0,
+        roi=roi,
+    )
     return bytes(ts.serialize_cdr(msg, CAMERA_INFO))
 
 
-def convert(output: Path, pcds: list[Path], frame_id: str = CLOUD_FRAME, rate_hz: float = RATE_HZ,
-            storage: str = "mcap", compress: bool = True) -> list[dict]:
+def convert(
+    output: Path,
+    pcds: list[Path],
+    frame_id: str = CLOUD_FRAME,
+    rate_hz: float = RATE_HZ,
+    storage: str = "mcap",
+    compress: bool = True,
+) -> list[dict]:
     """Write ``pcds`` in order as a bag at ``output``; returns one summary dict per file.
 
     Raises:
@@ -129,22 +149,32 @@ def convert(output: Path, pcds: list[Path], frame_id: str = CLOUD_FRAME, rate_hz
         for path, cloud, stamp in zip(pcds, clouds, stamps):
             stamp = int(stamp)
             bag.write(CLOUD_TOPIC, stamp, cloud_message(structured_buffer(cloud.data), stamp, frame_id))
-            item = {"file": path.name, "stamp_ns": stamp, "fields": list(cloud.fields),
-                    "height": cloud.height, "width": cloud.width, "viewpoint": list(cloud.viewpoint)}
+            item = {
+                "file": path.name,
+                "stamp_ns": stamp,
+                "fields": list(cloud.fields),
+                "height": cloud.height,
+                "width": cloud.width,
+                "viewpoint": list(cloud.viewpoint),
+            }
             if cloud.height > 1:
                 k = fit_intrinsics(cloud)
                 info = camera_info_message(k, cloud.height, cloud.width, stamp, frame_id)
                 bag.write(info_topic, stamp, info)
-                item["intrinsics"] = {f: round(v, 4) if isinstance(v, float) else v
-                                      for f, v in dataclasses.asdict(k).items()}
+                item["intrinsics"] = {
+                    f: round(v, 4) if isinstance(v, float) else v for f, v in dataclasses.asdict(k).items()
+                }
             summary.append(item)
         bag.set_custom_data("loadshare_ros.pcd_sources", json.dumps(summary))
     return summary
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="pcd_to_bag", description=__doc__.split("\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="pcd_to_bag",
+        description=__doc__.split("\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("output", type=Path, help="bag directory to create (must not exist)")
     p.add_argument("pcd", type=Path, nargs="+", help="PCD files, played in this order")
     p.add_argument("--frame-id", default=CLOUD_FRAME, help="header.frame_id of the clouds")
@@ -161,8 +191,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for item in summary:
         k = item.get("intrinsics", {})
-        print(f"{item['file']}: {item['height']}x{item['width']} fields {' '.join(item['fields'])}; "
-              f"fx {k.get('fx')} fy {k.get('fy')} cx {k.get('cx')} cy {k.get('cy')} (rms {k.get('rms')} px)")
+        print(
+            f"{item['file']}: {item['height']}x{item['width']} fields {' '.join(item['fields'])}; "
+            f"fx {k.get('fx')} fy {k.get('fy')} cx {k.get('cx')} cy {k.get('cy')} (rms {k.get('rms')} px)"
+        )
     return 0
 
 

@@ -34,38 +34,83 @@ MAX_SIDES = 20
 WOOD = (500.0, 800.0)  # [kg/m^3]
 # [m] unless named otherwise; every range is uniform. (lo, hi) per field of SceneDraw.
 RANGES: dict[str, dict[str, tuple[float, float]]] = {
-    "box": {"length": (0.25, 0.60), "width": (0.15, 0.30), "height": (0.15, 0.35),
-            "mass": (1.0, 8.0),  # [kg], at most BOX_MAX_DENSITY x volume
-            "density": (1.0 / (0.60 * 0.30 * 0.35), 400.0)},
-    "table": {"length": (0.60, 1.20), "width": (0.40, 0.80), "height": (0.40, 0.75),
-              "thickness": (0.018, 0.030), "leg": (0.035, 0.060), "leg_inset": (0.0, 0.06),
-              "density": WOOD, "leg_density": WOOD},
-    "round_table": {"length": (0.50, 0.90), "height": (0.45, 0.75), "thickness": (0.018, 0.030),
-                    "leg_pedestal": (0.06, 0.10),  # column diameter
-                    "foot_fraction": (0.5, 0.7),  # foot disk diameter / top diameter
-                    "foot_thickness": (0.02, 0.04),
-                    "leg_legs": (0.035, 0.05), "leg_inset": (0.02, 0.08), "leg_count": (3, 4),
-                    "density": WOOD, "leg_density": WOOD},
-    "bench": {"length": (1.00, 1.50), "width": (0.25, 0.40), "height": (0.40, 0.50),
-              "thickness": (0.025, 0.040),
-              "leg_slabs": (0.025, 0.040),  # slab thickness along the bench
-              "leg_legs": (0.04, 0.06), "leg_inset": (0.05, 0.15),  # from the ends
-              "density": WOOD, "leg_density": WOOD},
-    "stool": {"length": (0.30, 0.40),  # square side or diameter
-              "height": (0.40, 0.65), "thickness": (0.025, 0.040), "leg": (0.03, 0.045),
-              "leg_inset": (0.01, 0.04), "leg_count": (3, 4), "density": WOOD, "leg_density": WOOD},
-    "chair": {"length": (0.38, 0.48), "width": (0.38, 0.48),  # seat width (x), depth (y)
-              "height": (0.42, 0.48),  # seat height
-              "thickness": (0.02, 0.04), "back_height": (0.30, 0.45), "back_thickness": (0.02, 0.03),
-              "leg": (0.03, 0.045), "density": WOOD, "leg_density": WOOD},
-    "crate": {"length": (0.35, 0.60), "width": (0.25, 0.40),  # width <= length
-              "height": (0.20, 0.35), "thickness": (0.012, 0.018),  # walls and bottom
-              "handle_drop": (0.03, 0.05),  # the short (+-x) walls are this much lower: handle holes
-              "density": (300.0, 500.0)},  # light wood (poplar, pine)
-    "view": {"camera_distance": (1.0, 2.5), "camera_height": (1.1, 1.6), "camera_azimuth_deg": (-30.0, 30.0),
-             "target_fraction": (0.6, 0.9)},
-    "hand": {"approach_elevation_deg": (35.0, 70.0), "forearm_deg": (25.0, 50.0),
-             "grasp_along": (-0.6, 0.6)},
+    "box": {
+        "length": (0.25, 0.60),
+        "width": (0.15, 0.30),
+        "height": (0.15, 0.35),
+        "mass": (1.0, 8.0),  # [kg], at most BOX_MAX_DENSITY x volume
+        "density": (1.0 / (0.60 * 0.30 * 0.35), 400.0),
+    },
+    "table": {
+        "length": (0.60, 1.20),
+        "width": (0.40, 0.80),
+        "height": (0.40, 0.75),
+        "thickness": (0.018, 0.030),
+        "leg": (0.035, 0.060),
+        "leg_inset": (0.0, 0.06),
+        "density": WOOD,
+        "leg_density": WOOD,
+    },
+    "round_table": {
+        "length": (0.50, 0.90),
+        "height": (0.45, 0.75),
+        "thickness": (0.018, 0.030),
+        "leg_pedestal": (0.06, 0.10),  # column diameter
+        "foot_fraction": (0.5, 0.7),  # foot disk diameter / top diameter
+        "foot_thickness": (0.02, 0.04),
+        "leg_legs": (0.035, 0.05),
+        "leg_inset": (0.02, 0.08),
+        "leg_count": (3, 4),
+        "density": WOOD,
+        "leg_density": WOOD,
+    },
+    "bench": {
+        "length": (1.00, 1.50),
+        "width": (0.25, 0.40),
+        "height": (0.40, 0.50),
+        "thickness": (0.025, 0.040),
+        "leg_slabs": (0.025, 0.040),  # slab thickness along the bench
+        "leg_legs": (0.04, 0.06),
+        "leg_inset": (0.05, 0.15),  # from the ends
+        "density": WOOD,
+        "leg_density": WOOD,
+    },
+    "stool": {
+        "length": (0.30, 0.40),  # square side or diameter
+        "height": (0.40, 0.65),
+        "thickness": (0.025, 0.040),
+        "leg": (0.03, 0.045),
+        "leg_inset": (0.01, 0.04),
+        "leg_count": (3, 4),
+        "density": WOOD,
+        "leg_density": WOOD,
+    },
+    "chair": {
+        "length": (0.38, 0.48),
+        "width": (0.38, 0.48),  # seat width (x), depth (y)
+        "height": (0.42, 0.48),  # seat height
+        "thickness": (0.02, 0.04),
+        "back_height": (0.30, 0.45),
+        "back_thickness": (0.02, 0.03),
+        "leg": (0.03, 0.045),
+        "density": WOOD,
+        "leg_density": WOOD,
+    },
+    "crate": {
+        "length": (0.35, 0.60),
+        "width": (0.25, 0.40),  # width <= length
+        "height": (0.20, 0.35),
+        "thickness": (0.012, 0.018),  # walls and bottom
+        "handle_drop": (0.03, 0.05),  # the short (+-x) walls are this much lower: handle holes
+        "density": (300.0, 500.0),
+    },  # light wood (poplar, pine)
+    "view": {
+        "camera_distance": (1.0, 2.5),
+        "camera_height": (1.1, 1.6),
+        "camera_azimuth_deg": (-30.0, 30.0),
+        "target_fraction": (0.6, 0.9),
+    },
+    "hand": {"approach_elevation_deg": (35.0, 70.0), "forearm_deg": (25.0, 50.0), "grasp_along": (-0.6, 0.6)},
 }
 BOX_MAX_DENSITY = 400.0  # [kg/m^3] cardboard with contents (a box of paper)
 # (grasped part, side) the human may hold; "rim": a point on a round top's rim. The chair's +y
@@ -162,9 +207,23 @@ class SceneDraw:
         return cls(**{f.name: values[f.name] for f in dataclasses.fields(cls)})
 
 
-_OBJECT_FIELDS = ("style", "length", "width", "height", "thickness", "leg", "leg_count", "leg_inset",
-                  "foot_diameter", "foot_thickness", "back_height", "back_thickness", "handle_drop",
-                  "density", "leg_density")
+_OBJECT_FIELDS = (
+    "style",
+    "length",
+    "width",
+    "height",
+    "thickness",
+    "leg",
+    "leg_count",
+    "leg_inset",
+    "foot_diameter",
+    "foot_thickness",
+    "back_height",
+    "back_thickness",
+    "handle_drop",
+    "density",
+    "leg_density",
+)
 
 
 def _draw_object(kind: str, rng: np.random.Generator) -> dict:
@@ -181,32 +240,52 @@ def _draw_object(kind: str, rng: np.random.Generator) -> dict:
         mass = rng.uniform(r["mass"][0], min(r["mass"][1], BOX_MAX_DENSITY * volume))  # >= 2.25 kg cap
         f["density"] = float(mass / volume)
     elif kind == "table":
-        f |= {k: u(k) for k in ("length", "width", "height", "thickness", "leg", "leg_inset", "density",
-                                "leg_density")}
+        f |= {
+            k: u(k)
+            for k in ("length", "width", "height", "thickness", "leg", "leg_inset", "density", "leg_density")
+        }
         f["leg_count"] = 4
     elif kind == "round_table":
         f |= {k: u(k) for k in ("length", "height", "thickness", "density", "leg_density")}
         f["width"] = f["length"]
         f["style"] = str(rng.choice(["pedestal", "legs"]))
         if f["style"] == "pedestal":
-            f |= {"leg": u("leg_pedestal"), "leg_count": 1, "foot_diameter": u("foot_fraction") * f["length"],
-                  "foot_thickness": u("foot_thickness")}
+            f |= {
+                "leg": u("leg_pedestal"),
+                "leg_count": 1,
+                "foot_diameter": u("foot_fraction") * f["length"],
+                "foot_thickness": u("foot_thickness"),
+            }
         else:
             f |= {"leg": u("leg_legs"), "leg_inset": u("leg_inset"), "leg_count": int(rng.integers(3, 5))}
     elif kind == "bench":
-        f |= {k: u(k) for k in ("length", "width", "height", "thickness", "leg_inset", "density",
-                                "leg_density")}
+        f |= {
+            k: u(k) for k in ("length", "width", "height", "thickness", "leg_inset", "density", "leg_density")
+        }
         f["style"] = str(rng.choice(["slabs", "legs"]))
         f |= {"leg": u(f"leg_{f['style']}"), "leg_count": 2 if f["style"] == "slabs" else 4}
     elif kind == "stool":
-        f |= {k: u(k) for k in ("length", "height", "thickness", "leg", "leg_inset", "density",
-                                "leg_density")}
+        f |= {
+            k: u(k) for k in ("length", "height", "thickness", "leg", "leg_inset", "density", "leg_density")
+        }
         f["width"] = f["length"]
         f["style"] = str(rng.choice(["square", "round"]))
         f["leg_count"] = 4 if f["style"] == "square" else int(rng.integers(3, 5))
     elif kind == "chair":
-        f |= {k: u(k) for k in ("length", "width", "height", "thickness", "back_height", "back_thickness",
-                                "leg", "density", "leg_density")}
+        f |= {
+            k: u(k)
+            for k in (
+                "length",
+                "width",
+                "height",
+                "thickness",
+                "back_height",
+                "back_thickness",
+                "leg",
+                "density",
+                "leg_density",
+            )
+        }
         f["leg_count"] = 4
     elif kind == "crate":
         f |= {k: u(k) for k in ("length", "height", "thickness", "handle_drop", "density")}
@@ -245,26 +324,45 @@ def draw(seed: int, noise_persistence: float | None = None) -> SceneDraw:
             side, along = "rim", 0.0
         else:
             angle = 0.0
-        base = SceneDraw(seed, kind, **obj, yaw_deg=yaw_deg, grasp_part=part, grasp_side=side,
-                         grasp_along=along, grasp_angle_deg=angle, approach_elevation_deg=elevation,
-                         forearm_deg=forearm, camera_side=1, camera_azimuth_deg=0.0, camera_distance=0.0,
-                         camera_height=0.0, target_fraction=0.0, view_redraws=0, noise_persistence=1.0)
+        base = SceneDraw(
+            seed,
+            kind,
+            **obj,
+            yaw_deg=yaw_deg,
+            grasp_part=part,
+            grasp_side=side,
+            grasp_along=along,
+            grasp_angle_deg=angle,
+            approach_elevation_deg=elevation,
+            forearm_deg=forearm,
+            camera_side=1,
+            camera_azimuth_deg=0.0,
+            camera_distance=0.0,
+            camera_height=0.0,
+            target_fraction=0.0,
+            view_redraws=0,
+            noise_persistence=1.0,
+        )
         parts = object_parts(base)
         corners = bbox_corners(parts, yaw_deg)
         point, normal = grasp(base, parts)
         for _ in range(MAX_VIEWS):
             cand = dataclasses.replace(
-                base, camera_side=int(rng.choice([-1, 1])),
+                base,
+                camera_side=int(rng.choice([-1, 1])),
                 camera_azimuth_deg=float(rng.uniform(*view["camera_azimuth_deg"])),
                 camera_distance=float(rng.uniform(*view["camera_distance"])),
                 camera_height=float(rng.uniform(*view["camera_height"])),
-                target_fraction=float(rng.uniform(*view["target_fraction"])), view_redraws=redraws)
+                target_fraction=float(rng.uniform(*view["target_fraction"])),
+                view_redraws=redraws,
+            )
             cam = camera_pose(cand, parts, normal)
             angle_ok = HUMAN_SIDE_DEG[0] <= human_side_angle(normal, cam) <= HUMAN_SIDE_DEG[1]
             if angle_ok and view_fits(cam, corners) and grasp_visible(cam, point, normal, parts):
                 p = float(rng.uniform(0.0, 1.0))
-                return dataclasses.replace(cand, noise_persistence=p if noise_persistence is None
-                                           else float(noise_persistence))
+                return dataclasses.replace(
+                    cand, noise_persistence=p if noise_persistence is None else float(noise_persistence)
+                )
             redraws += 1
     raise RuntimeError(f"seed {seed}: no view of the {kind} fits the image after {redraws} draws")
 
@@ -273,13 +371,22 @@ def build(d: SceneDraw, layout: FrameLayout = POPULATION_LAYOUT) -> Scene:
     """The ``Scene`` of a draw (name ``<kind>_<seed>``), with its cell and the draw itself."""
     parts = object_parts(d)
     point, normal = grasp(d, parts)
-    return Scene(d.name, parts, FLOOR, camera_pose(d, parts, normal), point, normal, d.grasp_part, layout,
-                 approach_elevation=d.approach_elevation_deg, forearm_angle=d.forearm_deg,
-                 world_T_base=cell_world_T_base(parts, normal), draw=dataclasses.asdict(d))
+    return Scene(
+        d.name,
+        parts,
+        FLOOR,
+        camera_pose(d, parts, normal),
+        point,
+        normal,
+        d.grasp_part,
+        layout,
+        approach_elevation=d.approach_elevation_deg,
+        forearm_angle=d.forearm_deg,
+        world_T_base=cell_world_T_base(parts, normal),
+        draw=dataclasses.asdict(d),
+    )
 
 
 def kinect_model(d: SceneDraw, model: KinectModel = VGA) -> KinectModel:
     """``model`` with the draw's ``noise_persistence``."""
     return dataclasses.replace(model, noise_persistence=d.noise_persistence)
-
-

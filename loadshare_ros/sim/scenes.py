@@ -73,21 +73,43 @@ class Part:
         if self.shape == "box":
             corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
             local = corners * half
-            tris = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                             [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+            tris = np.array(
+                [
+                    [0, 1, 3],
+                    [0, 3, 2],
+                    [4, 6, 7],
+                    [4, 7, 5],
+                    [0, 4, 5],
+                    [0, 5, 1],
+                    [2, 3, 7],
+                    [2, 7, 6],
+                    [0, 2, 6],
+                    [0, 6, 4],
+                    [1, 5, 7],
+                    [1, 7, 3],
+                ]
+            )
         else:
             ang = np.linspace(0, 2 * np.pi, segments, endpoint=False)
             ring = np.stack([half[0] * np.cos(ang), half[1] * np.sin(ang)], axis=1)
-            local = np.vstack([np.column_stack([ring, np.full(segments, -half[2])]),
-                               np.column_stack([ring, np.full(segments, half[2])]),
-                               [[0, 0, -half[2]], [0, 0, half[2]]]])
+            local = np.vstack(
+                [
+                    np.column_stack([ring, np.full(segments, -half[2])]),
+                    np.column_stack([ring, np.full(segments, half[2])]),
+                    [[0, 0, -half[2]], [0, 0, half[2]]],
+                ]
+            )
             i = np.arange(segments)
             j = (i + 1) % segments
             bottom, top = 2 * segments, 2 * segments + 1
-            tris = np.vstack([np.column_stack([i, j, j + segments]),
-                              np.column_stack([i, j + segments, i + segments]),
-                              np.column_stack([np.full(segments, bottom), j, i]),
-                              np.column_stack([np.full(segments, top), i + segments, j + segments])])
+            tris = np.vstack(
+                [
+                    np.column_stack([i, j, j + segments]),
+                    np.column_stack([i, j + segments, i + segments]),
+                    np.column_stack([np.full(segments, bottom), j, i]),
+                    np.column_stack([np.full(segments, top), i + segments, j + segments]),
+                ]
+            )
         return local @ self.pose[:3, :3].T + self.pose[:3, 3], tris
 
 
@@ -205,9 +227,13 @@ def _cos_sin(angle_deg: float) -> tuple[float, float]:
     return float(np.cos(a)), float(np.sin(a))
 
 
-def hand_parts(grasp_point: np.ndarray, normal: np.ndarray, distance: float,
-               elevation_deg: float = APPROACH_ELEVATION, forearm_deg: float = FOREARM_ANGLE
-               ) -> tuple[Part, ...]:
+def hand_parts(
+    grasp_point: np.ndarray,
+    normal: np.ndarray,
+    distance: float,
+    elevation_deg: float = APPROACH_ELEVATION,
+    forearm_deg: float = FOREARM_ANGLE,
+) -> tuple[Part, ...]:
     """Palm, fingers and forearm of a hand closing on a top edge.
 
     The palm lies across the edge (half over the top face), the fingers wrap down the side face,
@@ -223,8 +249,13 @@ def hand_parts(grasp_point: np.ndarray, normal: np.ndarray, distance: float,
     g = np.asarray(grasp_point, float) + distance * (c * n + s * up)
     gap = 0.0015
     palm = Part("hand_palm", "box", (0.085, 0.10, 0.025), transform(rot, g + up * (gap + 0.0125)), 1000.0)
-    fingers = Part("hand_fingers", "box", (0.08, 0.02, 0.06),
-                   transform(rot, g + n * (gap + 0.01) + up * (0.025 - 0.03)), 1000.0)
+    fingers = Part(
+        "hand_fingers",
+        "box",
+        (0.08, 0.02, 0.06),
+        transform(rot, g + n * (gap + 0.01) + up * (0.025 - 0.03)),
+        1000.0,
+    )
     c, s = _cos_sin(forearm_deg)
     axis = c * n + s * up
     arm_rot = np.column_stack([edge, np.cross(axis, edge), axis])
@@ -233,9 +264,11 @@ def hand_parts(grasp_point: np.ndarray, normal: np.ndarray, distance: float,
     return palm, fingers, forearm
 
 
-GRASPABLE_RULE = (f"a part fits the open hand when it can be closed across one of its axes (box: x, y, z; "
-                  f"cylinder: its diameter or its length) at most {HAND_MAX_WIDTH} m wide, on faces at "
-                  f"least {HAND_MIN_EXTENT} m in both extents; not vertically when it stands on the floor")
+GRASPABLE_RULE = (
+    f"a part fits the open hand when it can be closed across one of its axes (box: x, y, z; "
+    f"cylinder: its diameter or its length) at most {HAND_MAX_WIDTH} m wide, on faces at "
+    f"least {HAND_MIN_EXTENT} m in both extents; not vertically when it stands on the floor"
+)
 
 
 def graspable(parts: tuple[Part, ...]) -> dict:
@@ -258,25 +291,41 @@ def graspable(parts: tuple[Part, ...]) -> dict:
         widths = np.asarray(p.size, float)  # a cylinder's (d, d, length) works the same way
         vertical = np.abs(p.pose[2, :3]) > 0.99  # which part axes are vertical
         on_floor = p.mesh()[0][:, 2].min() < 1e-6
-        ok = [float(widths[a]) for a in range(3)
-              if widths[a] <= HAND_MAX_WIDTH and np.delete(widths, a).min() >= HAND_MIN_EXTENT
-              and not (on_floor and vertical[a])]
+        ok = [
+            float(widths[a])
+            for a in range(3)
+            if widths[a] <= HAND_MAX_WIDTH
+            and np.delete(widths, a).min() >= HAND_MIN_EXTENT
+            and not (on_floor and vertical[a])
+        ]
         narrowest[p.name] = min(ok) if ok else None
     fitting = [name for name, w in narrowest.items() if w is not None]
     reason = None
     if not fitting:
-        reason = ("no part fits the open hand: every way to close the fingers across a part is wider than "
-                  f"{HAND_MAX_WIDTH} m or presses on a face narrower than {HAND_MIN_EXTENT} m ("
-                  + "; ".join(f"{p.name} {' x '.join(f'{s:.3f}' for s in p.size)} m" for p in parts) + ")")
-    return {"any": bool(fitting), "parts": fitting,
-            "narrowest": {k: None if v is None else round(v, 6) for k, v in narrowest.items()},
-            "rule": GRASPABLE_RULE, "reason": reason}
+        reason = (
+            "no part fits the open hand: every way to close the fingers across a part is wider than "
+            f"{HAND_MAX_WIDTH} m or presses on a face narrower than {HAND_MIN_EXTENT} m ("
+            + "; ".join(f"{p.name} {' x '.join(f'{s:.3f}' for s in p.size)} m" for p in parts)
+            + ")"
+        )
+    return {
+        "any": bool(fitting),
+        "parts": fitting,
+        "narrowest": {k: None if v is None else round(v, 6) for k, v in narrowest.items()},
+        "rule": GRASPABLE_RULE,
+        "reason": reason,
+    }
 
 
 def _box(name: str, size, rotation: np.ndarray, origin: np.ndarray, center_local, density: float) -> Part:
     """A box part whose centre is ``center_local`` in an object frame (rotation, origin)."""
-    return Part(name, "box", tuple(float(s) for s in size),
-                transform(rotation, origin + rotation @ np.asarray(center_local, float)), density)
+    return Part(
+        name,
+        "box",
+        tuple(float(s) for s in size),
+        transform(rotation, origin + rotation @ np.asarray(center_local, float)),
+        density,
+    )
 
 
 def _edge(part: Part, side: str, along: float) -> tuple[np.ndarray, np.ndarray]:
@@ -320,9 +369,10 @@ def chair_parts(rotation: np.ndarray, origin: np.ndarray) -> tuple[Part, ...]:
     seat = (0.42, 0.40, 0.03)
     height, leg = 0.45, 0.035
     back = (0.42, 0.025, 0.38)
-    parts = [_box("seat", seat, rotation, origin, (0, 0, height - seat[2] / 2), WOOD),
-             _box("backrest", back, rotation, origin,
-                  (0, seat[1] / 2 - back[1] / 2, height + back[2] / 2), WOOD)]
+    parts = [
+        _box("seat", seat, rotation, origin, (0, 0, height - seat[2] / 2), WOOD),
+        _box("backrest", back, rotation, origin, (0, seat[1] / 2 - back[1] / 2, height + back[2] / 2), WOOD),
+    ]
     leg_len = height - seat[2]
     for i, (sx, sy) in enumerate([(-1, -1), (1, -1), (1, 1), (-1, 1)]):
         c = (sx * (seat[0] / 2 - leg / 2), sy * (seat[1] / 2 - leg / 2), leg_len / 2)
@@ -354,5 +404,13 @@ def make_scene(name: str, layout: FrameLayout = FrameLayout(), camera: Camera = 
     parts = builder(yaw(np.radians(yaw_deg)), np.array([xy[0], xy[1], 0.0]))
     part = next(p for p in parts if p.name == grasp_part)
     point, normal = _edge(part, side, along)
-    return Scene(name, parts, FLOOR, look_at(np.array(camera[0]), np.array(camera[1])), point, normal,
-                 grasp_part, layout)
+    return Scene(
+        name,
+        parts,
+        FLOOR,
+        look_at(np.array(camera[0]), np.array(camera[1])),
+        point,
+        normal,
+        grasp_part,
+        layout,
+    )

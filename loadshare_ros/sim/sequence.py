@@ -25,8 +25,9 @@ RATE_HZ = 30.0
 START_NS = 1_700_000_000_000_000_000  # fixed first stamp: the same seed gives the same bytes
 
 
-def simulate(scene: Scene, model: KinectModel, seed: int, frames: range | None = None
-             ) -> Iterator[DepthFrame]:
+def simulate(
+    scene: Scene, model: KinectModel, seed: int, frames: range | None = None
+) -> Iterator[DepthFrame]:
     """The depth frames of ``scene`` (all of them by default), reproducible from ``seed``.
 
     Mesh index in ``DepthFrame.part_ids``: 0 the floor, 1..len(scene.parts) the object's parts
@@ -42,8 +43,9 @@ def simulate(scene: Scene, model: KinectModel, seed: int, frames: range | None =
         yield expose(model, casts[hand], static, np.random.default_rng([seed, k]))
 
 
-def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = START_NS,
-                 rate_hz: float = RATE_HZ) -> dict:
+def ground_truth(
+    scene: Scene, model: KinectModel, seed: int, start_ns: int = START_NS, rate_hz: float = RATE_HZ
+) -> dict:
     """The ground truth of a recording, in the camera frame unless a key says ``world``."""
     cam_T_world = np.linalg.inv(scene.world_T_camera)
 
@@ -55,9 +57,17 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
 
     def part(p: Part) -> dict:
         rot = cam_T_world[:3, :3] @ p.pose[:3, :3]
-        return {"name": p.name, "shape": p.shape, "size": list(p.size), "density": p.density,
-                "volume": round(p.volume, 9), "mass": round(p.mass, 6), "center": cam(p.center),
-                "quaternion": _round(matrix_to_quat(rot)), "center_world": _round(p.center)}
+        return {
+            "name": p.name,
+            "shape": p.shape,
+            "size": list(p.size),
+            "density": p.density,
+            "volume": round(p.volume, 9),
+            "mass": round(p.mass, 6),
+            "center": cam(p.center),
+            "quaternion": _round(matrix_to_quat(rot)),
+            "center_world": _round(p.center),
+        }
 
     cog = scene.cog
     foot = np.array([cog[0], cog[1], 0.0])
@@ -71,25 +81,40 @@ def ground_truth(scene: Scene, model: KinectModel, seed: int, start_ns: int = ST
         "topic": CLOUD_TOPIC,
         "units": {"length": "m", "mass": "kg", "force": "N", "time": "ns"},
         "frames": _frames(lay, rate_hz, start_ns),
-        "camera": {**{k: v for k, v in dataclasses.asdict(model).items()},
-                   "position_world": _round(scene.world_T_camera[:3, 3]),
-                   "quaternion_world": _round(matrix_to_quat(scene.world_T_camera[:3, :3])),
-                   "world_T_camera": [_round(r) for r in scene.world_T_camera]},
-        "support_plane": {"normal": cam_dir(np.array([0.0, 0.0, 1.0])),
-                          "offset": round(float(-up @ cam(np.zeros(3))), 6),
-                          "point": cam(foot)},
-        "object": {"mass": round(scene.mass, 6), "weight": round(scene.mass * 9.81, 6), "cog": cam(cog),
-                   "cog_world": _round(cog), "parts": [part(p) for p in scene.parts]},
-        "human_grasp": {"point": cam(scene.grasp_point), "point_world": _round(scene.grasp_point),
-                        "face_normal": cam_dir(scene.grasp_normal), "part": scene.grasp_part,
-                        "hand_parts": [part(p) for p in scene.hand(lay.touch)]},
+        "camera": {
+            **{k: v for k, v in dataclasses.asdict(model).items()},
+            "position_world": _round(scene.world_T_camera[:3, 3]),
+            "quaternion_world": _round(matrix_to_quat(scene.world_T_camera[:3, :3])),
+            "world_T_camera": [_round(r) for r in scene.world_T_camera],
+        },
+        "support_plane": {
+            "normal": cam_dir(np.array([0.0, 0.0, 1.0])),
+            "offset": round(float(-up @ cam(np.zeros(3))), 6),
+            "point": cam(foot),
+        },
+        "object": {
+            "mass": round(scene.mass, 6),
+            "weight": round(scene.mass * 9.81, 6),
+            "cog": cam(cog),
+            "cog_world": _round(cog),
+            "parts": [part(p) for p in scene.parts],
+        },
+        "human_grasp": {
+            "point": cam(scene.grasp_point),
+            "point_world": _round(scene.grasp_point),
+            "face_normal": cam_dir(scene.grasp_normal),
+            "part": scene.grasp_part,
+            "hand_parts": [part(p) for p in scene.hand(lay.touch)],
+        },
         "graspable": graspable(scene.parts),
     }
     if scene.draw is not None:  # a population scene: what it was drawn from, and its cell
         truth["population"] = dict(scene.draw)
         if scene.world_T_base is not None:
-            truth["population"]["cell"] = {"base_pose": _round(scene.base_pose),
-                                           "world_T_base": [_round(r) for r in scene.world_T_base]}
+            truth["population"]["cell"] = {
+                "base_pose": _round(scene.base_pose),
+                "world_T_base": [_round(r) for r in scene.world_T_base],
+            }
     return truth
 
 
@@ -97,9 +122,15 @@ def _frames(lay: FrameLayout, rate_hz: float, start_ns: int) -> dict:
     """The ground truth's frame ranges (inclusive): the object alone, the approach, the touch,
     the hold."""
     first = int(stamps_ns(lay.count, rate_hz, start_ns)[0])
-    return {"count": lay.count, "rate_hz": rate_hz, "first_stamp_ns": first,
-            "alone": [0, lay.alone - 1], "approach": [lay.alone, lay.touch - 1],
-            "touch": lay.touch, "hold": [lay.touch, lay.count - 1]}
+    return {
+        "count": lay.count,
+        "rate_hz": rate_hz,
+        "first_stamp_ns": first,
+        "alone": [0, lay.alone - 1],
+        "approach": [lay.alone, lay.touch - 1],
+        "touch": lay.touch,
+        "hold": [lay.touch, lay.count - 1],
+    }
 
 
 def _round(v) -> list[float]:
@@ -115,9 +146,16 @@ def ground_truth_path(bag: str | Path) -> Path:
 KINECT = KinectModel()
 
 
-def write_scene_bag(path: str | Path, scene: Scene, model: KinectModel = KINECT, seed: int = 0,
-                    storage: str = "mcap", compress: bool = True, rate_hz: float = RATE_HZ,
-                    start_ns: int = START_NS) -> dict:
+def write_scene_bag(
+    path: str | Path,
+    scene: Scene,
+    model: KinectModel = KINECT,
+    seed: int = 0,
+    storage: str = "mcap",
+    compress: bool = True,
+    rate_hz: float = RATE_HZ,
+    start_ns: int = START_NS,
+) -> dict:
     """Record ``scene`` as a rosbag2 at ``path`` with its ground truth beside it.
 
     Returns:

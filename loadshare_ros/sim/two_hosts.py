@@ -56,8 +56,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, help="write the decision's outputs and the wire's figures here")
     p.add_argument("--timeout", type=float, default=120.0, help="give up after this many s")
     p.add_argument("--restamp", action="store_true", help="fresh header stamps, as a live driver gives")
-    p.add_argument("--live-qos", action="store_true",
-                   help="the live camera's QoS (best effort, the newest two) instead of a lossless replay")
+    p.add_argument(
+        "--live-qos",
+        action="store_true",
+        help="the live camera's QoS (best effort, the newest two) instead of a lossless replay",
+    )
     p.add_argument("--verbose", action="store_true", help="show the nodes' logs")
     p.add_argument("--inside", type=int, help=argparse.SUPPRESS)  # the cell's slot, on its planner host
     return p
@@ -66,8 +69,9 @@ def parser() -> argparse.ArgumentParser:
 def inside_command(cell: Cell, argv: list[str]) -> list[str]:
     """The command that runs the split graph of ``argv`` (this module's options) from the planner
     host of ``cell``."""
-    return cell.planner.command([sys.executable, "-m", "loadshare_ros.sim.two_hosts",
-                                 "--inside", str(cell.slot), *argv])
+    return cell.planner.command(
+        [sys.executable, "-m", "loadshare_ros.sim.two_hosts", "--inside", str(cell.slot), *argv]
+    )
 
 
 def start_nodes(cell: Cell, procs: Processes, params: list[Path], ros_args: list[str], quiet: bool) -> None:
@@ -89,8 +93,14 @@ def endpoints(node, topic: str, here: bytes) -> list[dict]:
     when its GID's host id is ``here`` (the planner host's), else "camera"."""
     infos = [("publisher", i) for i in node.get_publishers_info_by_topic(topic)]
     infos += [("subscription", i) for i in node.get_subscriptions_info_by_topic(topic)]
-    return [{"node": f"{i.node_namespace.rstrip('/')}/{i.node_name}", "kind": kind,
-             "host": "planner" if host_id(i.endpoint_gid) == here else "camera"} for kind, i in infos]
+    return [
+        {
+            "node": f"{i.node_namespace.rstrip('/')}/{i.node_name}",
+            "kind": kind,
+            "host": "planner" if host_id(i.endpoint_gid) == here else "camera",
+        }
+        for kind, i in infos
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         return subprocess.call(inside_command(cell, argv))
 
 
-def camera_endpoints(observer, here: bytes, player: subprocess.Popen, watchdog: Watchdog,
-                     timeout: float) -> list[dict]:
+def camera_endpoints(
+    observer, here: bytes, player: subprocess.Popen, watchdog: Watchdog, timeout: float
+) -> list[dict]:
     """The camera topic's endpoints once the player's publisher is on the graph (it ends with the
     bag); a new participant's node names come a moment after its endpoints."""
     seen: list[dict] = []
@@ -123,14 +134,19 @@ def camera_endpoints(observer, here: bytes, player: subprocess.Popen, watchdog: 
 def report(observer, cell: Cell, wire: dict, seen: list[dict], out: Path | None) -> None:
     """The summary and the wire's figures on stdout, the JSON where asked."""
     print(observer.summary())
-    print(f"wire while playing: camera -> planner {wire['camera_to_planner_bytes']} bytes "
-          f"({wire['camera_to_planner_packets']} packets), planner -> camera "
-          f"{wire['planner_to_camera_bytes']} bytes; camera topic endpoints: "
-          + ", ".join(f"{e['node']} {e['kind']} on the {e['host']} host" for e in seen))
+    print(
+        f"wire while playing: camera -> planner {wire['camera_to_planner_bytes']} bytes "
+        f"({wire['camera_to_planner_packets']} packets), planner -> camera "
+        f"{wire['planner_to_camera_bytes']} bytes; camera topic endpoints: "
+        + ", ".join(f"{e['node']} {e['kind']} on the {e['host']} host" for e in seen)
+    )
     if out is not None:
         snapshot = to_json(observer.snapshot())
-        snapshot["two_hosts"] = {"wire": wire, "camera_topic": seen,
-                                 "addresses": {h.role: h.address for h in cell.hosts}}
+        snapshot["two_hosts"] = {
+            "wire": wire,
+            "camera_topic": seen,
+            "addresses": {h.role: h.address for h in cell.hosts},
+        }
         out.write_text(json.dumps(snapshot, indent=1))
 
 
@@ -152,16 +168,21 @@ def inside(args: argparse.Namespace) -> int:
     executor.add_node(observer)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     watchdog = Watchdog(procs, respawn=False)
-    old = {sig: signal.signal(sig, lambda *_: watchdog.interrupted.set())
-           for sig in (signal.SIGINT, signal.SIGTERM)}
+    old = {
+        sig: signal.signal(sig, lambda *_: watchdog.interrupted.set())
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         start_nodes(cell, procs, params, qos, quiet=not args.verbose)
         spinner.start()
         missing = observer.wait_for_graph(NODES, timeout=STARTUP, stop=watchdog)
         if missing:
             return startup_failure(missing, watchdog)
-        here = next(host_id(i.endpoint_gid) for i in observer.get_subscriptions_info_by_topic("/diagnostics")
-                    if i.node_name == observer.get_name())
+        here = next(
+            host_id(i.endpoint_gid)
+            for i in observer.get_subscriptions_info_by_topic("/diagnostics")
+            if i.node_name == observer.get_name()
+        )
         before = cell.wire()
         command = player_command(args.bag, args.rate, lossless, args.restamp)
         player = procs.start("bag_player", cell.camera.command(command), quiet=not args.verbose)

@@ -56,8 +56,9 @@ def view_fits(world_T_camera: np.ndarray, corners: np.ndarray, model: KinectMode
     return bool(((uv >= 0) & (uv <= [model.width - 1, model.height - 1])).all())
 
 
-def grasp_visible(world_T_camera: np.ndarray, point: np.ndarray, normal: np.ndarray,
-                  parts: tuple[Part, ...]) -> bool:
+def grasp_visible(
+    world_T_camera: np.ndarray, point: np.ndarray, normal: np.ndarray, parts: tuple[Part, ...]
+) -> bool:
     """Whether the camera sees the human's hand at ``point``: the segment from the camera to the
     point 2 cm out along the grasped side's normal and 2 cm up crosses no part (a chair's
     backrest hides its seat's far edge)."""

@@ -22,10 +22,27 @@ GRASP_BOUND = 0.03
 
 
 def run_graph(bag: str, out: Path) -> tuple[dict, str]:
-    proc = subprocess.run([sys.executable, "-m", "loadshare_ros.graph", "--bag", str(ROOT / "bags" / bag),
-                           "--rate", "0.2", "--timeout", "120", "--json", str(out / f"{bag}.json"),
-                           "--report", str(out / f"{bag}.png")],
-                          cwd=ROOT, capture_output=True, text=True, timeout=240)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "loadshare_ros.graph",
+            "--bag",
+            str(ROOT / "bags" / bag),
+            "--rate",
+            "0.2",
+            "--timeout",
+            "120",
+            "--json",
+            str(out / f"{bag}.json"),
+            "--report",
+            str(out / f"{bag}.png"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return json.loads((out / f"{bag}.json").read_text()), proc.stdout
 
@@ -84,8 +101,10 @@ def test_graph_decides_within_the_perception_bounds(bag, results):
     cloud_filter, detector = (snap["diagnostics"][n][2] for n in ("cloud_filter", "human_grasp_detector"))
     assert cloud_filter["count.clouds"] == str(clouds) and clouds > 0
     assert detector["count.clouds"] == cloud_filter["count.targets"]
-    print(f"{bag}: CoG in-plane {in_plane * 100:.1f} cm, vertical {abs(d @ normal) * 100:.1f} cm, "
-          f"human grasp {grasp_err * 100:.1f} cm")
+    print(
+        f"{bag}: CoG in-plane {in_plane * 100:.1f} cm, vertical {abs(d @ normal) * 100:.1f} cm, "
+        f"human grasp {grasp_err * 100:.1f} cm"
+    )
 
 
 @pytest.mark.parametrize("bag", BAGS)
@@ -111,6 +130,6 @@ def test_the_same_bag_gives_the_same_ranking_twice(results, tmp_path):
     assert a.shape == b.shape
     np.testing.assert_allclose(b, a, atol=1e-6)
     np.testing.assert_allclose(np.array(again["ranked_costs"]), np.array(first["ranked_costs"]), rtol=1e-9)
-    np.testing.assert_allclose(np.array(again["selected_grasp"][0]), np.array(first["selected_grasp"][0]),
-                               atol=1e-6)
-
+    np.testing.assert_allclose(
+        np.array(again["selected_grasp"][0]), np.array(first["selected_grasp"][0]), atol=1e-6
+    )

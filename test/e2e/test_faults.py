@@ -23,8 +23,26 @@ BACK_WITHIN = 15.0  # [s] from the fault to the faulty part's next output (a pla
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     folder = tmp_path_factory.mktemp("faults")
-    assert make_scene_bag(["--random", "1", "--seed", str(SEED), "--noise", "independent",
-                           "--alone", "80", "--approach", "6", "--hold", str(HOLD), str(folder)]) == 0
+    assert (
+        make_scene_bag(
+            [
+                "--random",
+                "1",
+                "--seed",
+                str(SEED),
+                "--noise",
+                "independent",
+                "--alone",
+                "80",
+                "--approach",
+                "6",
+                "--hold",
+                str(HOLD),
+                str(folder),
+            ]
+        )
+        == 0
+    )
     bag = next(p for p in folder.iterdir() if p.is_dir())
     return bag, json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
 
@@ -36,8 +54,10 @@ def test_the_graph_decides_through_the_fault(fault, scene, tmp_path):
     log = run.output[-3000:]
     assert run.returncode == 0, log
     figures, failures = judge_snapshot(run.decision, truth)
-    print(f"{fault}: back after {run.back_s} s, outputs after it {run.after}, "
-          + ", ".join(f"{k} {v:.3f}" for k, v in figures.items()))
+    print(
+        f"{fault}: back after {run.back_s} s, outputs after it {run.after}, "
+        + ", ".join(f"{k} {v:.3f}" for k, v in figures.items())
+    )
     assert not failures, f"{fault}: {failures}\n{log}"
     assert not run.stale, run.stale
     assert not run.orphans, f"processes alive after the graph: {run.orphans}"

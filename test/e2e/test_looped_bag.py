@@ -15,27 +15,57 @@ from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
 
 def test_a_looped_bag_latches_the_object_on_every_pass(start_node, ros_node, tmp_path):
     # population box 515: 54 frames, 1.8 s from the first stamp to the last, touched at frame 30
-    assert make_scene_bag(["--random", "1", "--seed", "515", "--alone", "24", "--approach", "6",
-                           "--hold", "24", str(tmp_path)]) == 0
+    assert (
+        make_scene_bag(
+            [
+                "--random",
+                "1",
+                "--seed",
+                "515",
+                "--alone",
+                "24",
+                "--approach",
+                "6",
+                "--hold",
+                "24",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     bag = next(p for p in tmp_path.iterdir() if p.is_dir())
     cell = bag.with_name(bag.name + ".params.yaml")
     cogs, grasps, jumps = [], [], [0]
     ros_node.create_subscription(PointStamped, "/loadshare/object_cog", cogs.append, LATCHED_QOS)
     ros_node.create_subscription(PointStamped, "/loadshare/human_grasp", grasps.append, LATCHED_QOS)
+
     def on_diagnostics(msg: DiagnosticArray) -> None:  # the detector counts the jumps it saw
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             if status.name.endswith("human_grasp_detector") and "count.stamp_jumps" in values:
                 jumps.append(int(values["count.stamp_jumps"]))
+
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)
     start_node("cloud_filter", "--params-file", str(cell))
     start_node("human_grasp_detector", "--params-file", str(cell))
     assert spin_until(ros_node, lambda: ros_node.count_subscribers("/loadshare/target_cloud") > 0, 30)
-    start_node("bag_player", "-p", f"bag:={bag}", "-p", "loop:=true", "-p", "reliable:=true",
-               "-p", "wait_subscribers:=1")
+    start_node(
+        "bag_player",
+        "-p",
+        f"bag:={bag}",
+        "-p",
+        "loop:=true",
+        "-p",
+        "reliable:=true",
+        "-p",
+        "wait_subscribers:=1",
+    )
     # three passes: latched and grasped on each
-    assert spin_until(ros_node, lambda: len(cogs) >= 3 and len(grasps) >= 3 and max(jumps) >= 2, 60), \
-        (len(cogs), len(grasps), max(jumps))
+    assert spin_until(ros_node, lambda: len(cogs) >= 3 and len(grasps) >= 3 and max(jumps) >= 2, 60), (
+        len(cogs),
+        len(grasps),
+        max(jumps),
+    )
     # each pass latched the object alone (before the touch at frame 30), at the same CoG
     first = 1_700_000_000 * 10**9
     stamps = [c.header.stamp.sec * 10**9 + c.header.stamp.nanosec - first for c in cogs[:3]]

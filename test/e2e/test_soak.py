@@ -19,7 +19,9 @@ def test_two_minutes_of_lifts_every_20_s(rclpy_context):
     windows = soak(minutes=2.0, window=1.0, lift=20.0, seed=515)
     lifts, decided = sum(w["lifts"] for w in windows), sum(w["decided"] for w in windows)
     sent, dropped = sum(w["sent"] for w in windows), sum(w["dropped"] for w in windows)
-    print(f"lifts decided {decided} of {lifts}, frames dropped {dropped} of {sent}, RSS growth "
-          f"{rss_growth(windows):+.1%}")
+    print(
+        f"lifts decided {decided} of {lifts}, frames dropped {dropped} of {sent}, RSS growth "
+        f"{rss_growth(windows):+.1%}"
+    )
     assert lifts >= 6 and decided == lifts, [w["missing"] for w in windows]
     assert rss_growth(windows) <= 0.05, [w["rss_mb"] for w in windows]

@@ -51,13 +51,35 @@ def test_a_failing_run_leaves_no_namespace_and_no_process():
 
 
 def test_the_planner_host_decides_what_one_host_decides_and_no_raw_cloud_crosses(cell, tmp_path):
-    one_host = subprocess.run([sys.executable, "-m", "loadshare_ros.graph", "--bag", str(BAG), "--rate", RATE,
-                               "--timeout", "60", "--json", str(tmp_path / "one.json")],
-                              cwd=ROOT, capture_output=True, text=True, timeout=100)
+    one_host = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "loadshare_ros.graph",
+            "--bag",
+            str(BAG),
+            "--rate",
+            RATE,
+            "--timeout",
+            "60",
+            "--json",
+            str(tmp_path / "one.json"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=100,
+    )
     assert one_host.returncode == 0, one_host.stdout[-3000:] + one_host.stderr[-3000:]
-    two = subprocess.run(inside_command(cell, ["--bag", str(BAG), "--rate", RATE, "--timeout", "60",
-                                               "--json", str(tmp_path / "two.json")]),
-                         cwd=ROOT, capture_output=True, text=True, timeout=100)
+    two = subprocess.run(
+        inside_command(
+            cell, ["--bag", str(BAG), "--rate", RATE, "--timeout", "60", "--json", str(tmp_path / "two.json")]
+        ),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=100,
+    )
     assert two.returncode == 0, two.stdout[-3000:] + two.stderr[-3000:]
     one, split = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("one", "two"))
 
@@ -75,14 +97,18 @@ def test_the_planner_host_decides_what_one_host_decides_and_no_raw_cloud_crosses
 
     # the camera topic's endpoints are all on the camera host: the player's and cloud_filter's
     ends = split["two_hosts"]["camera_topic"]
-    assert {(e["node"], e["kind"]) for e in ends} >= {("/loadshare/cloud_filter", "subscription"),
-                                                      ("/loadshare/bag_player", "publisher")}, ends
+    assert {(e["node"], e["kind"]) for e in ends} >= {
+        ("/loadshare/cloud_filter", "subscription"),
+        ("/loadshare/bag_player", "publisher"),
+    }, ends
     assert all(e["host"] == "camera" for e in ends), ends
     # and the wire carried less, camera to planner, than one raw cloud while all were played
     reader = BagReader(BAG)
     raw = [len(data) for _, _, data in reader.messages([CAMERA_TOPIC])]
     reader.close()
     crossed = split["two_hosts"]["wire"]["camera_to_planner_bytes"]
-    print(f"camera -> planner {crossed / 1e6:.2f} MB while {len(raw)} raw clouds of {max(raw) / 1e6:.1f} MB "
-          f"were played ({sum(raw) / 1e6:.0f} MB)")
+    print(
+        f"camera -> planner {crossed / 1e6:.2f} MB while {len(raw)} raw clouds of {max(raw) / 1e6:.1f} MB "
+        f"were played ({sum(raw) / 1e6:.0f} MB)"
+    )
     assert 0 < crossed < min(raw)

@@ -30,8 +30,9 @@ FRAME = "camera_depth_optical_frame"
 # Camera-like cloud frame looking down 30 deg; the arm base at the world origin (floor, z up).
 _P = math.radians(30)
 WORLD_T_CLOUD = np.eye(4)
-WORLD_T_CLOUD[:3, :3] = np.column_stack([[0, -1, 0], [-math.sin(_P), 0, -math.cos(_P)],
-                                         [math.cos(_P), 0, -math.sin(_P)]])
+WORLD_T_CLOUD[:3, :3] = np.column_stack(
+    [[0, -1, 0], [-math.sin(_P), 0, -math.cos(_P)], [math.cos(_P), 0, -math.sin(_P)]]
+)
 WORLD_T_CLOUD[:3, 3] = [-1.5, 0.2, 1.1]
 C = np.linalg.inv(WORLD_T_CLOUD)  # cloud_T_world = the base pose
 BASE_POSE = [float(v) for v in (*C[:3, 3], *matrix_to_quat(C[:3, :3]))]
@@ -57,31 +58,40 @@ class Harness:
         self.ranking = node.create_publisher(PointCloud2, "/loadshare/ranking", LATCHED_QOS)
         self.joints = node.create_publisher(JointState, "/joint_states", 10)
         self.selected, self.traj, self.hand, self.expected, self.diag = [], [], [], [], []
-        node.create_subscription(JointTrajectory, "/loadshare/hand_trajectory", self.hand.append,
-                                 LATCHED_QOS)
+        node.create_subscription(JointTrajectory, "/loadshare/hand_trajectory", self.hand.append, LATCHED_QOS)
         node.create_subscription(PoseStamped, "/loadshare/selected_grasp", self.selected.append, LATCHED_QOS)
-        node.create_subscription(JointTrajectory, "/loadshare/joint_trajectory", self.traj.append,
-                                 LATCHED_QOS)
-        node.create_subscription(WrenchStamped, "/loadshare/expected_wrench", self.expected.append,
-                                 LATCHED_QOS)
+        node.create_subscription(
+            JointTrajectory, "/loadshare/joint_trajectory", self.traj.append, LATCHED_QOS
+        )
+        node.create_subscription(
+            WrenchStamped, "/loadshare/expected_wrench", self.expected.append, LATCHED_QOS
+        )
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
 
     def _on_diag(self, msg):
         self.diag.extend(s for s in msg.status if s.name.endswith("arm_executor"))
 
     def connect(self):
-        assert spin_until(self.node, lambda: self.ranked.get_subscription_count() > 0 and
-                          self.plane.get_subscription_count() > 0 and
-                          self.wrench.get_subscription_count() > 0, 30)
+        assert spin_until(
+            self.node,
+            lambda: (
+                self.ranked.get_subscription_count() > 0
+                and self.plane.get_subscription_count() > 0
+                and self.wrench.get_subscription_count() > 0
+            ),
+            30,
+        )
 
     def send_plane(self, frame=FRAME):
-        self.plane.publish(PoseStamped(header=header(frame), pose=pose_from_arrays(
-            C[:3, 3], matrix_to_quat(C[:3, :3]))))
+        self.plane.publish(
+            PoseStamped(header=header(frame), pose=pose_from_arrays(C[:3, 3], matrix_to_quat(C[:3, :3])))
+        )
 
     def send_grasps(self, positions, frame=FRAME):
         positions = np.asarray(positions, dtype=float).reshape(-1, 3)
-        self.ranked.publish(pose_array_from_arrays(header(frame), positions,
-                                                   np.tile(QUAT, (len(positions), 1))))
+        self.ranked.publish(
+            pose_array_from_arrays(header(frame), positions, np.tile(QUAT, (len(positions), 1)))
+        )
 
     def send_ranking(self, positions, wrenches, sec: int = 11):
         """qp_postplanner's table of the grasps ``send_grasps`` sent (another ranking's with
@@ -94,6 +104,7 @@ class Harness:
     def wait_error(self, text: str, timeout=30.0) -> DiagnosticStatus:
         def found():
             return any(s.level == DiagnosticStatus.ERROR and text in s.message for s in self.diag)
+
         assert spin_until(self.node, found, timeout), [s.message for s in self.diag]
         return next(s for s in self.diag if s.level == DiagnosticStatus.ERROR and text in s.message)
 
@@ -136,16 +147,20 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     assert np.all(np.abs(v) <= arm.velocity_limit * (1 + 1e-9))
     # the trajectory passes through the selected grasp pose
     base_inv = np.linalg.inv(arm.config.base_transform())
-    reached = [np.linalg.norm(arm.tcp_pose(qk[:7])[:3, 3] - (base_inv[:3, :3] @ TOP + base_inv[:3, 3]))
-               for qk in q]
+    reached = [
+        np.linalg.norm(arm.tcp_pose(qk[:7])[:3, 3] - (base_inv[:3, :3] @ TOP + base_inv[:3, 3])) for qk in q
+    ]
     assert min(reached) <= 1e-3
     # every link above the support plane (the floor, z = 0 of the base frame), checked on the
     # robot's geometry points rather than with the node's own collision test
     from unit.test_arm import robot_points
+
     lowest = min(float(pts[:, 2].min()) for qk in q[::3] for pts in robot_points(arm, qk).values())
     assert lowest >= -1e-3
+
     def selected_status():
         return [s for s in h.diag if s.level == DiagnosticStatus.OK and "selected" in s.message]
+
     assert spin_until(h.node, selected_status, 10)
     status = selected_status()[-1]
     values = {kv.key: kv.value for kv in status.values}
@@ -159,8 +174,9 @@ def test_out_of_reach_top_grasp_selects_the_next_one_with_a_valid_trajectory(har
     h.send_ranking([TOP, FAR], [own, np.r_[force, torque]])
     spin_until(h.node, lambda: False, 1.5)
     assert not h.expected
-    assert len([s for s in h.diag if s.level == DiagnosticStatus.ERROR]) == errors, \
-        [s.message for s in h.diag]
+    assert len([s for s in h.diag if s.level == DiagnosticStatus.ERROR]) == errors, [
+        s.message for s in h.diag
+    ]
     # the expected wrench is grasp #1's own optimum (its row of the ranking), in its frame
     h.send_ranking([FAR, TOP], [np.r_[force, torque], own])
     assert spin_until(h.node, lambda: h.expected, 30), [s.message for s in h.diag]
@@ -183,8 +199,15 @@ def test_base_pose_is_published_as_tf_in_the_inputs_frame(harness):
     assert spin_until(h.node, lambda: tf, 20)
     (t,) = tf[-1].transforms
     assert t.header.frame_id == FRAME and t.child_frame_id == "panda_link0"
-    got = [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z,
-           t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w]
+    got = [
+        t.transform.translation.x,
+        t.transform.translation.y,
+        t.transform.translation.z,
+        t.transform.rotation.x,
+        t.transform.rotation.y,
+        t.transform.rotation.z,
+        t.transform.rotation.w,
+    ]
     np.testing.assert_allclose(got, BASE_POSE, atol=1e-9)
 
 
@@ -200,13 +223,17 @@ def test_the_motion_starts_from_the_published_joint_state(harness):
         h.joints.publish(JointState(name=names, position=positions))
         h.joints.publish(JointState(name=list(HAND_JOINTS), position=[0.5] * 4))  # the hand alone: q0 kept
         return False
+
     spin_until(h.node, stream, 1.0)
     h.send_plane()
     h.send_grasps([TOP])
     assert spin_until(h.node, lambda: h.traj, 60), [s.message for s in h.diag]
     np.testing.assert_allclose(h.traj[-1].points[0].positions, q0, atol=1e-12)
-    assert spin_until(h.node, lambda: any(kv.key == "start" and kv.value == "joint_states"
-                                          for s in h.diag for kv in s.values), 10)
+    assert spin_until(
+        h.node,
+        lambda: any(kv.key == "start" and kv.value == "joint_states" for s in h.diag for kv in s.values),
+        10,
+    )
 
 
 def test_survives_empty_nan_wrong_frame_and_unreachable_inputs(harness):
@@ -238,8 +265,10 @@ def test_replans_only_when_the_support_plane_moves(harness):
     n = len(h.traj)
 
     def plane_at(height: float) -> PoseStamped:
-        return PoseStamped(header=header(), pose=pose_from_arrays(
-            C[:3, :3] @ [0.0, 0.0, height] + C[:3, 3], matrix_to_quat(C[:3, :3])))
+        return PoseStamped(
+            header=header(),
+            pose=pose_from_arrays(C[:3, :3] @ [0.0, 0.0, height] + C[:3, 3], matrix_to_quat(C[:3, :3])),
+        )
 
     for height in (0.002, 0.005, 0.008):  # cloud_filter's frame-to-frame noise: no replan
         h.plane.publish(plane_at(height))
@@ -266,24 +295,38 @@ def test_base_frame_reads_the_base_from_tf_static(start_node, ros_node):
     h.node.create_subscription(TFMessage, "/tf_static", heard.append, TF_STATIC_QOS)
     h.send_plane()
     h.send_grasps([FAR, TOP])
-    assert spin_until(h.node, lambda: any(s.level == DiagnosticStatus.WARN and "waiting for /tf_static"
-                                          in s.message for s in h.diag), 30), [s.message for s in h.diag]
+    assert spin_until(
+        h.node,
+        lambda: any(
+            s.level == DiagnosticStatus.WARN and "waiting for /tf_static" in s.message for s in h.diag
+        ),
+        30,
+    ), [s.message for s in h.diag]
     assert not h.traj
     # the cell's tree: the world's root, the arm base at its origin, the camera's calibration
     tf = ros_node.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS)
     world_base = np.eye(4)
     world_base[:3, 3] = (0.7, -0.2, 0.0)
     cell = Header(frame_id="world")
-    tf.publish(TFMessage(transforms=[
-        transform_from_pose(cell, "panda_link0", (0.7, -0.2, 0.0, 0.0, 0.0, 0.0, 1.0)),
-        transform_from_pose(cell, FRAME, tuple(np.r_[(world_base @ WORLD_T_CLOUD)[:3, 3],
-                                                      matrix_to_quat(WORLD_T_CLOUD[:3, :3])]))]))
+    tf.publish(
+        TFMessage(
+            transforms=[
+                transform_from_pose(cell, "panda_link0", (0.7, -0.2, 0.0, 0.0, 0.0, 0.0, 1.0)),
+                transform_from_pose(
+                    cell,
+                    FRAME,
+                    tuple(np.r_[(world_base @ WORLD_T_CLOUD)[:3, 3], matrix_to_quat(WORLD_T_CLOUD[:3, :3])]),
+                ),
+            ]
+        )
+    )
     assert spin_until(h.node, lambda: h.traj and h.selected, 60), [s.message for s in h.diag]
     np.testing.assert_allclose(pose_to_arrays(h.selected[-1].pose)[0], TOP, atol=1e-9)
     arm = ArmModel(ArmConfig(base_pose=tuple(BASE_POSE)))
     base_inv = np.linalg.inv(pose_matrix(BASE_POSE))
     q = np.array([p.positions for p in h.traj[-1].points])
-    reached = [np.linalg.norm(arm.tcp_pose(qk)[:3, 3] - (base_inv[:3, :3] @ TOP + base_inv[:3, 3]))
-               for qk in q]
+    reached = [
+        np.linalg.norm(arm.tcp_pose(qk)[:3, 3] - (base_inv[:3, :3] @ TOP + base_inv[:3, 3])) for qk in q
+    ]
     assert min(reached) <= 1e-3
     assert all(t.header.frame_id == "world" for msg in heard for t in msg.transforms)

@@ -44,8 +44,10 @@ def play(start_node, ros_node, bag, *params):
     """Start the player on ``bag`` with ``name:=value`` parameters; a reliable subscriber (and the
     player's ``reliable``) when ``reliable:=true`` is among them, else the recorded best effort."""
     reliable = "reliable:=true" in params
-    got = Received(ros_node, qos=QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-                   if reliable else RECEIVE_QOS)
+    got = Received(
+        ros_node,
+        qos=QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE) if reliable else RECEIVE_QOS,
+    )
     args = ["-p", f"bag:={bag}", "-p", "wait_subscribers:=1", *(a for p in params for a in ("-p", p))]
     return got, start_node("bag_player", *args)
 
@@ -83,12 +85,25 @@ def test_recorded_best_effort_qos_in_order(start_node, ros_node):
 def test_start_offset_clock_and_remap(start_node, ros_node):
     _, expected = read_all(BOX)
     clock: list[Clock] = []
-    ros_node.create_subscription(Clock, "/clock", clock.append, QoSProfile(
-        depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ros_node.create_subscription(
+        Clock, "/clock", clock.append, QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
     got = Received(ros_node, "/kinect/points", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    proc = start_node("bag_player", "-p", f"bag:={BOX}", "-p", "wait_subscribers:=1", "-p", "reliable:=true",
-                      "-p", "start_offset:=0.5", "-p", "clock:=true",
-                      "-r", "/camera/depth/points:=/kinect/points")
+    proc = start_node(
+        "bag_player",
+        "-p",
+        f"bag:={BOX}",
+        "-p",
+        "wait_subscribers:=1",
+        "-p",
+        "reliable:=true",
+        "-p",
+        "start_offset:=0.5",
+        "-p",
+        "clock:=true",
+        "-r",
+        "/camera/depth/points:=/kinect/points",
+    )
     spin_until(ros_node, lambda: proc.proc.poll() is not None, 60)
     spin_until(ros_node, lambda: False, 0.5)
     assert wait_exit(proc) == 0, proc.output
@@ -105,8 +120,15 @@ def test_rate_changes_during_playback(start_node, ros_node):
     client = ros_node.create_client(SetParameters, "/loadshare/bag_player/set_parameters")
     assert client.wait_for_service(timeout_sec=10)
     start = time.monotonic()
-    future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(
-        name="rate", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=10.0))]))
+    future = client.call_async(
+        SetParameters.Request(
+            parameters=[
+                ParameterMsg(
+                    name="rate", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=10.0)
+                )
+            ]
+        )
+    )
     assert spin_until(ros_node, future.done, 10) and future.result().results[0].successful
     assert spin_until(ros_node, lambda: len(got.msgs) >= 30, 20), len(got.msgs)
     assert time.monotonic() - start < 5.0  # at 0.1x the other 29 frames would take 9.7 s
@@ -168,8 +190,11 @@ def string_bag(path):
     ts = rosbag.typestore()
     with Writer(path, version=9) as writer:
         conn = writer.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
-        writer.write(conn, 1, bytes(ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="hello"),
-                                                     "std_msgs/msg/String")))
+        writer.write(
+            conn,
+            1,
+            bytes(ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="hello"), "std_msgs/msg/String")),
+        )
 
 
 def test_unknown_message_type(start_node, tmp_path):
@@ -178,8 +203,9 @@ def test_unknown_message_type(start_node, tmp_path):
     with Writer(tmp_path / "bag", version=9) as writer:
         conn = writer.add_connection(CLOUD_TOPIC, rosbag.POINTCLOUD2, typestore=ts)
         writer.write(conn, 1, cloud)
-        gizmo = writer.add_connection("/gizmo", "acme_msgs/msg/Gizmo", msgdef="int32 teeth",
-                                      rihs01="RIHS01_" + "0" * 64)
+        gizmo = writer.add_connection(
+            "/gizmo", "acme_msgs/msg/Gizmo", msgdef="int32 teeth", rihs01="RIHS01_" + "0" * 64
+        )
         writer.write(gizmo, 2, b"\x00\x01\x00\x00\x05\x00\x00\x00")
     code, out = run_player(start_node, tmp_path / "bag")
     assert code == EXIT_CODES[rosbag.UnknownMessageTypeError] == 5

@@ -14,8 +14,9 @@ from test_qp_postplanner import HUMAN, Inputs, Outputs, candidates
 import loadshare_ros.nodes.qp_postplanner as qp
 
 
-@pytest.mark.parametrize("slip", [IndexError("index 3 is out of bounds"),
-                                  ValueError("operands could not be broadcast together")])
+@pytest.mark.parametrize(
+    "slip", [IndexError("index 3 is out of bounds"), ValueError("operands could not be broadcast together")]
+)
 def test_an_unexpected_exception_is_a_bug_report_and_the_next_input_is_ranked(ros_node, monkeypatch, slip):
     real, calls = qp.rank_about, []
 
@@ -24,6 +25,7 @@ def test_an_unexpected_exception_is_a_bug_report_and_the_next_input_is_ranked(ro
         if len(calls) == 1:
             raise slip  # what a core's slip looks like
         return real(*args)
+
     monkeypatch.setattr(qp, "rank_about", faulty)
     node = qp.QpPostPlanner()  # in this process, so that its core can be made to fail
     executor = SingleThreadedExecutor()
@@ -37,6 +39,7 @@ def test_an_unexpected_exception_is_a_bug_report_and_the_next_input_is_ranked(ro
             if predicate():
                 return True
         return False
+
     try:
         inputs, out = Inputs(ros_node), Outputs(ros_node)
         assert spin_until(lambda: inputs.cands.get_subscription_count() > 0)

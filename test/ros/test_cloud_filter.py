@@ -54,18 +54,24 @@ class Harness:
         seen = len(self.diags)
         for _ in range(5):  # best effort: a cloud may be lost, send it again
             self.pub.publish(msg)
-            if spin_until(self.node, lambda: any(expect in d.message and d.level == level
-                                                 for d in self.diags[seen:]), timeout=4.0):
+            if spin_until(
+                self.node,
+                lambda: any(expect in d.message and d.level == level for d in self.diags[seen:]),
+                timeout=4.0,
+            ):
                 return next(d for d in self.diags[seen:] if expect in d.message and d.level == level)
-        raise AssertionError(f"no {level!r} diagnostic with {expect!r}; got "
-                             f"{[(d.level, d.message) for d in self.diags[seen:]]}")
+        raise AssertionError(
+            f"no {level!r} diagnostic with {expect!r}; got "
+            f"{[(d.level, d.message) for d in self.diags[seen:]]}"
+        )
 
     def good(self, cloud: np.ndarray, frame: str = FRAME, sec: int | None = None) -> PointCloud2:
         """Send a good cloud; return the target_cloud answering it (same header)."""
         msg = cloud_from_points(self.header(frame, sec), cloud, layout="openni")
         status = self.send(msg, "target", DiagnosticStatus.OK)
-        assert spin_until(self.node, lambda: any(t.header.stamp == msg.header.stamp
-                                                 for t in self.targets), 5.0)
+        assert spin_until(
+            self.node, lambda: any(t.header.stamp == msg.header.stamp for t in self.targets), 5.0
+        )
         target = next(t for t in self.targets if t.header.stamp == msg.header.stamp)
         assert target.header.frame_id == frame
         values = {kv.key: kv.value for kv in status.values}
@@ -75,8 +81,15 @@ class Harness:
 
 
 def _raw(header: Header, fields, point_step: int, width: int, data: bytes, height: int = 1) -> PointCloud2:
-    msg = PointCloud2(header=header, height=height, width=width, point_step=point_step,
-                      row_step=point_step * width, is_bigendian=False, is_dense=False)
+    msg = PointCloud2(
+        header=header,
+        height=height,
+        width=width,
+        point_step=point_step,
+        row_step=point_step * width,
+        is_bigendian=False,
+        is_dense=False,
+    )
     msg.fields = [PointField(name=n, offset=o, datatype=t, count=1) for n, o, t in fields]
     msg.data = data
     return msg
@@ -95,8 +108,16 @@ def _check_target(target: PointCloud2, plane: PoseStamped) -> None:
     assert target.height == 1 and target.point_step == 12 and 200 < len(pts) < 2000
     extent = pts.max(axis=0) - pts.min(axis=0)
     assert np.all(extent < 0.3) and np.all(extent > 0.05)  # one cereal box, 14 x 18 x 14 cm
-    normal = quat_to_matrix(np.array([plane.pose.orientation.x, plane.pose.orientation.y,
-                                      plane.pose.orientation.z, plane.pose.orientation.w]))[:, 2]
+    normal = quat_to_matrix(
+        np.array(
+            [
+                plane.pose.orientation.x,
+                plane.pose.orientation.y,
+                plane.pose.orientation.z,
+                plane.pose.orientation.w,
+            ]
+        )
+    )[:, 2]
     np.testing.assert_allclose(normal, [0.0, -0.74, -0.67], atol=0.05)  # up, towards the camera
 
 
@@ -122,8 +143,13 @@ def test_bad_inputs_then_good_clouds(start_node, ros_node, real_cloud):
     empty = [
         (_raw(h.header(), XYZ, 12, 0, b"", height=0), "zero points"),
         (cloud_from_points(h.header(), np.full((480, 640, 3), np.nan, np.float32), "openni"), "all NaN"),
-        (cloud_from_points(h.header(), np.array([[np.inf, 0, 1], [0, -np.inf, 1], [1e30, 0, 1],
-                                                 [0, 0, 1e30]] * 50, np.float32)), "inf and 1e30"),
+        (
+            cloud_from_points(
+                h.header(),
+                np.array([[np.inf, 0, 1], [0, -np.inf, 1], [1e30, 0, 1], [0, 0, 1e30]] * 50, np.float32),
+            ),
+            "inf and 1e30",
+        ),
     ]
     for msg, what in empty:
         status = h.send(msg, "no target", DiagnosticStatus.WARN)
@@ -171,8 +197,9 @@ def test_keeps_up_with_30_hz_without_backlog(start_node, ros_node, real_cloud):
     last = stamp_ns(messages[-1].header.stamp)
     # no backlog: within a second of the last frame, its target (or one of the last few) is out,
     # not a frame from the middle of the burst still in some queue
-    assert spin_until(ros_node, lambda: h.targets and stamp_ns(h.targets[-1].header.stamp) >= last
-                      - 3 * 10**9, 1.5), [t.header.stamp.sec for t in h.targets[-5:]]
+    assert spin_until(
+        ros_node, lambda: h.targets and stamp_ns(h.targets[-1].header.stamp) >= last - 3 * 10**9, 1.5
+    ), [t.header.stamp.sec for t in h.targets[-5:]]
     processed = {t.header.stamp.sec for t in h.targets} & {m.header.stamp.sec for m in messages}
     assert len(processed) >= 10  # several frames a second on a shared machine, stale ones dropped
 
@@ -231,9 +258,19 @@ def test_crop_in_the_base_frame_read_from_tf_static(start_node, ros_node, real_c
     base = np.eye(4)  # the base in the cloud frame: its z up, 0.6 m below the camera's axis
     base[:3, :3], base[:3, 3] = frame_from_z(up, x_hint=(1.0, 0.0, 0.0)), (0.0, 0.6, 1.2)
     crop = {"crop_min": (-1.5, -1.5, -0.5), "crop_max": (1.5, 1.5, 1.5)}
-    start_node("cloud_filter", "-p", "crop.frame:=base", "-p", "base_frame:=panda_link0",
-               "-p", "plane.up:=[0.0, 0.0, 1.0]", "-p", f"crop.min:={list(crop['crop_min'])}",
-               "-p", f"crop.max:={list(crop['crop_max'])}")
+    start_node(
+        "cloud_filter",
+        "-p",
+        "crop.frame:=base",
+        "-p",
+        "base_frame:=panda_link0",
+        "-p",
+        "plane.up:=[0.0, 0.0, 1.0]",
+        "-p",
+        f"crop.min:={list(crop['crop_min'])}",
+        "-p",
+        f"crop.max:={list(crop['crop_max'])}",
+    )
     h = Harness(ros_node)
     assert spin_until(ros_node, lambda: h.pub.get_subscription_count() > 0, 30.0), "node not up"
     cloud = cloud_from_points(h.header(), real_cloud, layout="openni")
@@ -245,12 +282,24 @@ def test_crop_in_the_base_frame_read_from_tf_static(start_node, ros_node, real_c
     world_camera[:3, :3] = frame_from_z((0.3, 0.2, 1.0), x_hint=(0.0, 1.0, 0.0))
     tf = ros_node.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS)
     stamp = h.header()
-    tf.publish(TFMessage(transforms=[
-        transform_from_pose(Header(frame_id="world", stamp=stamp.stamp), FRAME, pose_tuple(world_camera)),
-        transform_from_pose(Header(frame_id="world", stamp=stamp.stamp), "panda_link0",
-                            pose_tuple(world_camera @ base))]))
+    tf.publish(
+        TFMessage(
+            transforms=[
+                transform_from_pose(
+                    Header(frame_id="world", stamp=stamp.stamp), FRAME, pose_tuple(world_camera)
+                ),
+                transform_from_pose(
+                    Header(frame_id="world", stamp=stamp.stamp),
+                    "panda_link0",
+                    pose_tuple(world_camera @ base),
+                ),
+            ]
+        )
+    )
     target = cloud_to_xyz(h.good(real_cloud))[0]
-    expected = extract_target(real_cloud, CloudFilterConfig(
-        crop_frame="base", base_pose=pose_tuple(base), plane_up=(0.0, 0.0, 1.0), **crop)).points
+    expected = extract_target(
+        real_cloud,
+        CloudFilterConfig(crop_frame="base", base_pose=pose_tuple(base), plane_up=(0.0, 0.0, 1.0), **crop),
+    ).points
     np.testing.assert_allclose(np.sort(target, axis=0), np.sort(expected, axis=0), atol=1e-6)
     _check_target(h.targets[-1], h.planes[-1])

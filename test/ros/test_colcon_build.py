@@ -29,32 +29,64 @@ def installed_env(install: Path) -> dict[str, str]:
 
 def ros2_run_path(env: dict[str, str], executable: str) -> Path:
     """Resolve an executable exactly as ros2run does, in a process with the installed env."""
-    code = ("import os, sys; from ament_index_python.packages import get_package_prefix; "
-            "print(os.path.join(get_package_prefix('loadshare_ros'), 'lib', 'loadshare_ros', sys.argv[1]))")
-    out = subprocess.run([sys.executable, "-c", code, executable], env=env, capture_output=True,
-                         text=True, check=True, cwd="/")
+    code = (
+        "import os, sys; from ament_index_python.packages import get_package_prefix; "
+        "print(os.path.join(get_package_prefix('loadshare_ros'), 'lib', 'loadshare_ros', sys.argv[1]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, executable], env=env, capture_output=True, text=True, check=True, cwd="/"
+    )
     return Path(out.stdout.strip())
 
 
 def test_colcon_build_and_ros2_run_qp_postplanner(tmp_path, ros_node):
     src = tmp_path / "src" / "loadshare_ros"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "build", "install",
-                                                              "log", "__pycache__", "bags", "*.so"))
-    build = subprocess.run([str(COLCON), "--log-base", str(tmp_path / "log"), "build",
-                            "--base-paths", str(tmp_path / "src"), "--build-base", str(tmp_path / "build"),
-                            "--install-base", str(tmp_path / "install")],
-                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "install", "log", "__pycache__", "bags", "*.so"
+        ),
+    )
+    build = subprocess.run(
+        [
+            str(COLCON),
+            "--log-base",
+            str(tmp_path / "log"),
+            "build",
+            "--base-paths",
+            str(tmp_path / "src"),
+            "--build-base",
+            str(tmp_path / "build"),
+            "--install-base",
+            str(tmp_path / "install"),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert build.returncode == 0, build.stdout + build.stderr
 
     env = installed_env(tmp_path / "install")
     # colcon compiled cloud_filter's C kernels (the copy of the source tree has none built)
-    kernel = subprocess.run([sys.executable, "-c", "import loadshare_ros.core._target as m; "
-                             "print(m.__file__)"], env=env, capture_output=True, text=True, cwd="/")
+    kernel = subprocess.run(
+        [sys.executable, "-c", "import loadshare_ros.core._target as m; print(m.__file__)"],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd="/",
+    )
     assert kernel.returncode == 0, kernel.stderr
     assert Path(kernel.stdout.strip()).is_relative_to(tmp_path / "install")
     # the arm executor finds the hand's URDF in the installed share directory
-    urdf = subprocess.run([sys.executable, "-c", "from loadshare_ros.core.arm import find_hand_urdf; "
-                           "print(find_hand_urdf())"], env=env, capture_output=True, text=True, cwd="/")
+    urdf = subprocess.run(
+        [sys.executable, "-c", "from loadshare_ros.core.arm import find_hand_urdf; print(find_hand_urdf())"],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd="/",
+    )
     assert urdf.returncode == 0, urdf.stderr
     share = tmp_path / "install" / "loadshare_ros" / "share" / "loadshare_ros"
     assert Path(urdf.stdout.strip()) == share / "urdf" / "barrett_hand.urdf"
@@ -63,8 +95,14 @@ def test_colcon_build_and_ros2_run_qp_postplanner(tmp_path, ros_node):
     params = tmp_path / "install" / "loadshare_ros" / "share" / "loadshare_ros" / "config" / "loadshare.yaml"
     assert params.exists()
 
-    proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(params)], env=env, cwd="/",
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [str(exe), "--ros-args", "--params-file", str(params)],
+        env=env,
+        cwd="/",
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         inputs, out = Inputs(ros_node), Outputs(ros_node)
         assert spin_until(ros_node, lambda: inputs.cands.get_subscription_count() > 0, 30)

@@ -31,8 +31,19 @@ def _layouts():
     return [
         (xyz, 12, 1, 50, False, 0),
         ((*xyz, Field("rgb", 16, FLOAT32)), 32, 6, 8, False, 0),
-        ((Field("z", 0, FLOAT32), Field("label", 4, UINT8), Field("x", 8, FLOAT32), Field("y", 12, FLOAT32)),
-         16, 3, 5, False, 0),
+        (
+            (
+                Field("z", 0, FLOAT32),
+                Field("label", 4, UINT8),
+                Field("x", 8, FLOAT32),
+                Field("y", 12, FLOAT32),
+            ),
+            16,
+            3,
+            5,
+            False,
+            0,
+        ),
         ((Field("x", 0, FLOAT64), Field("y", 8, FLOAT64), Field("z", 16, FLOAT64)), 24, 2, 7, False, 0),
         (xyz, 12, 4, 4, True, 0),
         (xyz, 16, 3, 5, False, 12),
@@ -40,8 +51,11 @@ def _layouts():
     ]
 
 
-@pytest.mark.parametrize("layout", _layouts(), ids=["xyz", "openni_rgb", "unordered", "float64",
-                                                    "big_endian", "row_padding", "empty"])
+@pytest.mark.parametrize(
+    "layout",
+    _layouts(),
+    ids=["xyz", "openni_rgb", "unordered", "float64", "big_endian", "row_padding", "empty"],
+)
 @pytest.mark.parametrize("frame", ["camera_depth_optical_frame", "", "abc"])  # string alignments
 def test_cloud_from_cdr_equals_rclpy_deserialization(layout, frame):
     fields, point_step, height, width, big, pad = layout
@@ -49,13 +63,23 @@ def test_cloud_from_cdr_equals_rclpy_deserialization(layout, frame):
     data = RNG.integers(0, 256, row_step * height, dtype=np.uint8).tobytes()
     header = Header(frame_id=frame)
     header.stamp.sec, header.stamp.nanosec = 1_700_000_123, 456_789
-    msg = cloud_from_buffer(header, CloudBuffer(fields, point_step, row_step, height, width, data,
-                                                is_bigendian=big, is_dense=width % 2 == 0))
+    msg = cloud_from_buffer(
+        header,
+        CloudBuffer(
+            fields, point_step, row_step, height, width, data, is_bigendian=big, is_dense=width % 2 == 0
+        ),
+    )
     raw = cloud_from_cdr(serialize_message(msg))
     ref = deserialize_message(serialize_message(msg), PointCloud2)
     assert raw.header == ref.header
     assert (raw.height, raw.width, raw.point_step, raw.row_step, raw.is_bigendian, raw.is_dense) == (
-        ref.height, ref.width, ref.point_step, ref.row_step, ref.is_bigendian, ref.is_dense)
+        ref.height,
+        ref.width,
+        ref.point_step,
+        ref.row_step,
+        ref.is_bigendian,
+        ref.is_dense,
+    )
     assert raw.fields == tuple(Field(f.name, f.offset, f.datatype, f.count) for f in ref.fields)
     assert bytes(raw.data) == bytes(ref.data)
     if width:
@@ -77,6 +101,7 @@ def test_xyz_from_cdr_shares_the_bytes():
 
 def test_big_endian_cdr_encapsulation():
     """Hand-built big-endian CDR (rclpy writes little-endian only) of a two-point cloud."""
+
     def aligned(buf: bytearray, size: int) -> None:
         buf.extend(b"\0" * (-(len(buf) - 4) % size))
 
@@ -101,8 +126,9 @@ def test_big_endian_cdr_encapsulation():
 
 
 def test_broken_buffers_raise_a_clear_error():
-    serialized = serialize_message(cloud_from_buffer(Header(frame_id="f"),
-                                                     xyz_buffer(np.zeros((2, 3), np.float32))))
+    serialized = serialize_message(
+        cloud_from_buffer(Header(frame_id="f"), xyz_buffer(np.zeros((2, 3), np.float32)))
+    )
     with pytest.raises(SerializedCloudError, match="not a CDR"):
         cloud_from_cdr(b"\x07\x07" + serialized[2:])
     with pytest.raises(SerializedCloudError, match="not a CDR"):
@@ -110,5 +136,3 @@ def test_broken_buffers_raise_a_clear_error():
     for cut in (6, 20, 40, len(serialized) - 10, len(serialized) - 1):
         with pytest.raises(SerializedCloudError, match="ends at byte"):
             cloud_from_cdr(serialized[:cut])
-
-

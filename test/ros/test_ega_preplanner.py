@@ -43,8 +43,9 @@ class Rig:
         self.markers: list[MarkerArray] = []
         self.diag: list[DiagnosticStatus] = []
         node.create_subscription(PoseArray, "/loadshare/grasp_candidates", self.grasps.append, LATCHED_QOS)
-        node.create_subscription(MarkerArray, "/loadshare/ega_preplanner/markers", self.markers.append,
-                                 LATCHED_QOS)
+        node.create_subscription(
+            MarkerArray, "/loadshare/ega_preplanner/markers", self.markers.append, LATCHED_QOS
+        )
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self.reset = node.create_client(Trigger, "/loadshare/ega_preplanner/reset")
 
@@ -80,8 +81,9 @@ def rig_and_node(rclpy_context):
     proc = NodeProcess("ega_preplanner")
     node = rclpy.create_node("test_ega_preplanner")
     rig = Rig(node)
-    assert spin_until(node, lambda: rig.cloud.get_subscription_count() > 0
-                      and rig.plane.get_subscription_count() > 0, 30.0), "node did not start"
+    assert spin_until(
+        node, lambda: rig.cloud.get_subscription_count() > 0 and rig.plane.get_subscription_count() > 0, 30.0
+    ), "node did not start"
     yield rig, proc
     node.destroy_node()
     assert proc.stop() == 0, proc.output
@@ -114,9 +116,13 @@ def test_box_candidates_match_the_core(rig_and_node):
     assert values["candidates"] == str(len(expected)) and values["faces"] == str(len(expected.faces))
     assert values["rejected_sides.too_wide"] == str(expected.rejected_sides["too_wide"])
     assert values["rejected_candidates.support_collision"] == str(
-        expected.rejected_candidates["support_collision"])
-    assert spin_until(rig.node, lambda: any(len(m.markers) == 1 + len(expected.faces) + len(expected)
-                                            for m in rig.markers), 5.0)
+        expected.rejected_candidates["support_collision"]
+    )
+    assert spin_until(
+        rig.node,
+        lambda: any(len(m.markers) == 1 + len(expected.faces) + len(expected) for m in rig.markers),
+        5.0,
+    )
 
 
 def test_human_grasp_removes_candidates(rig_and_node):
@@ -163,8 +169,10 @@ def test_faces_wider_than_the_hand_give_zero_candidates_after_a_parameter_change
     assert client.wait_for_service(timeout_sec=10.0)
 
     def set_opening(value: float) -> None:
-        param = ParameterMsg(name="gripper.max_opening",
-                             value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        param = ParameterMsg(
+            name="gripper.max_opening",
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value),
+        )
         future = client.call_async(SetParameters.Request(parameters=[param]))
         assert spin_until(rig.node, future.done, 10.0) and future.result().results[0].successful
 
@@ -226,8 +234,9 @@ def test_replans_only_when_the_support_plane_moves(rig_and_node):
     rig, _ = rig_and_node
     _, target, *_ = sim_object("box")
     normal = target.plane[:3]
-    n = settled(rig, lambda: (rig.send_plane(target.foot, normal, sec=20),
-                              rig.send_cloud(target.points, sec=20)))
+    n = settled(
+        rig, lambda: (rig.send_plane(target.foot, normal, sec=20), rig.send_cloud(target.points, sec=20))
+    )
     for step in range(1, 4):  # 3, 6, 9 mm: no replan
         rig.send_plane(target.foot + 0.003 * step * normal, normal, sec=20)
     spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)
@@ -248,8 +257,14 @@ def test_replans_only_when_the_human_grasp_moves(rig_and_node):
         msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
         rig.human.publish(msg)
 
-    n = settled(rig, lambda: (rig.send_plane(target.foot, target.plane[:3], sec=21),
-                              rig.send_cloud(target.points, sec=21), send(human, 30)))
+    n = settled(
+        rig,
+        lambda: (
+            rig.send_plane(target.foot, target.plane[:3], sec=21),
+            rig.send_cloud(target.points, sec=21),
+            send(human, 30),
+        ),
+    )
     for step in range(1, 4):  # 3, 6, 9 mm from the grasp planned with
         send(human + (0.003 * step, 0.0, 0.0), 30)
     spin_until(rig.node, lambda: len(rig.grasps) > n, 2.0)

@@ -37,10 +37,14 @@ def test_launch_file_starts_the_node_table(monkeypatch):
     assert module.launch_nodes is launch_nodes
     assert [n["executable"] for n in launch_nodes()] == [n.executable for n in NODES]
     # generate_launch_description() with recording stand-ins for the launch classes
-    fakes = {"launch": ["LaunchDescription"], "launch.actions": ["DeclareLaunchArgument"],
-             "launch.substitutions": ["LaunchConfiguration"], "launch_ros.actions": ["Node"],
-             "launch_ros.parameter_descriptions": ["ParameterValue"],
-             "launch_ros.substitutions": ["FindPackageShare"]}
+    fakes = {
+        "launch": ["LaunchDescription"],
+        "launch.actions": ["DeclareLaunchArgument"],
+        "launch.substitutions": ["LaunchConfiguration"],
+        "launch_ros.actions": ["Node"],
+        "launch_ros.parameter_descriptions": ["ParameterValue"],
+        "launch_ros.substitutions": ["FindPackageShare"],
+    }
     for name, classes in fakes.items():
         fake = types.ModuleType(name)
         for cls in classes:
@@ -48,8 +52,9 @@ def test_launch_file_starts_the_node_table(monkeypatch):
         monkeypatch.setitem(sys.modules, name, fake)
     monkeypatch.setitem(sys.modules, "launch_ros", types.ModuleType("launch_ros"))
     actions = module.generate_launch_description().args[0]
-    declared = {a.args[0]: a.kwargs["default_value"] for a in actions
-                if type(a).__name__ == "DeclareLaunchArgument"}
+    declared = {
+        a.args[0]: a.kwargs["default_value"] for a in actions if type(a).__name__ == "DeclareLaunchArgument"
+    }
     assert declared["namespace"] == "loadshare"  # relative: a pushed namespace prefixes it
     assert declared["camera_topic"] == CAMERA_TOPIC and declared["use_sim_time"] == "false"
     assert "params_file" in declared
@@ -75,20 +80,31 @@ def test_launch_file_starts_the_node_table(monkeypatch):
     env = "env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1"
     prefixes = {n["executable"]: n["prefix"] for n in launch_nodes()}
     idle = f"{env} LOADSHARE_SCHED_IDLE=1"
-    assert prefixes == {"cloud_filter": env, "human_grasp_detector": env, "ega_preplanner": idle,
-                        "qp_postplanner": idle, "arm_executor": idle}
+    assert prefixes == {
+        "cloud_filter": env,
+        "human_grasp_detector": env,
+        "ega_preplanner": idle,
+        "qp_postplanner": idle,
+        "arm_executor": idle,
+    }
     for entry in NODES:
         command = node_command(entry, [], [])
         assert " ".join(command).startswith(prefixes[entry.executable] + " " + sys.executable)
 
 
 def start_graph(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "loadshare_ros.graph", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "loadshare_ros.graph", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
-def children_when_up(graph: subprocess.Popen, count: int = len(NODES),
-                     timeout: float = 30.0) -> list[psutil.Process]:
+def children_when_up(
+    graph: subprocess.Popen, count: int = len(NODES), timeout: float = 30.0
+) -> list[psutil.Process]:
     """The graph's child processes once ``count`` nodes have started."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -135,13 +151,17 @@ def test_graph_timeout_stops_every_node():
     # (a process exec'ing from its prefix to python shows an empty command line for a moment)
     assert spin_until_true(lambda: all(p.cmdline()[:1] == [sys.executable] for p in kids), timeout=10)
     module = {p.cmdline()[p.cmdline().index("-m") + 1]: p.pid for p in kids}
+
     # (the thread that runs the callbacks, once the node is built: a respawned planner starts at
     # the ordinary policy, and the middleware's threads stay there)
     def policies() -> dict[str, tuple[int, set[int]]]:
         def threads(pid: int) -> set[int]:
             return {os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task") if int(t) != pid}
-        return {name.rsplit(".", 1)[1]: (os.sched_getscheduler(pid), threads(pid))
-                for name, pid in module.items()}
+
+        return {
+            name.rsplit(".", 1)[1]: (os.sched_getscheduler(pid), threads(pid)) for name, pid in module.items()
+        }
+
     want = {n.executable: (os.SCHED_IDLE if n.idle else os.SCHED_OTHER, {os.SCHED_OTHER}) for n in NODES}
     assert spin_until_true(lambda: policies() == want, timeout=20), policies()
     assert {os.getsid(p.pid) for p in kids} == {os.getsid(graph.pid)}
@@ -175,15 +195,22 @@ def test_composed_graph_runs_the_nodes_in_one_process(ros_node):
 def test_graph_stops_when_a_node_dies(ros_node):
     graph = start_graph("--timeout", "120")
     kids = children_when_up(graph)
-    assert spin_until(ros_node, lambda: len([n for n, ns in ros_node.get_node_names_and_namespaces()
-                                             if ns == NAMESPACE]) >= len(NODES), timeout=60)
+    assert spin_until(
+        ros_node,
+        lambda: (
+            len([n for n, ns in ros_node.get_node_names_and_namespaces() if ns == NAMESPACE]) >= len(NODES)
+        ),
+        timeout=60,
+    )
     time.sleep(5.0)  # the graph's own discovery of them, usually: then it is waiting for a decision
     victim = next(p for p in kids if "loadshare_ros.nodes.ega_preplanner" in " ".join(p.cmdline()))
     victim.kill()
     out, _ = graph.communicate(timeout=60)
     # 3 while it waits for the decision; 2 if its own discovery of the nodes was not done yet
-    expected = {3: "ega_preplanner stopped before the graph decided: exit code -9",
-                2: "ega_preplanner exited during start-up: exit code -9"}
+    expected = {
+        3: "ega_preplanner stopped before the graph decided: exit code -9",
+        2: "ega_preplanner exited during start-up: exit code -9",
+    }
     assert expected.get(graph.returncode, "no such exit code") in out, out
     assert_no_orphans(kids)
 
@@ -202,17 +229,24 @@ def test_replay_makes_the_per_frame_topics_reliable_with_a_queue(start_node, ros
     endpoints = {
         ("sub", CAMERA_TOPIC): lambda: ros_node.get_subscriptions_info_by_topic(CAMERA_TOPIC),
         ("pub", TARGET): lambda: ros_node.get_publishers_info_by_topic(TARGET),
-        ("sub", TARGET): lambda: [i for i in ros_node.get_subscriptions_info_by_topic(TARGET)
-                                  if i.node_name == "human_grasp_detector"],
+        ("sub", TARGET): lambda: [
+            i
+            for i in ros_node.get_subscriptions_info_by_topic(TARGET)
+            if i.node_name == "human_grasp_detector"
+        ],
     }
     assert spin_until(ros_node, lambda: all(get() for get in endpoints.values()), timeout=30)
     for key, get in endpoints.items():
         (info,) = get()
         assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE, key
     # the queue's depth is not discovered (it is the reader's and writer's own): ask the nodes
-    depths = {"cloud_filter": [f"qos_overrides.{CAMERA_TOPIC}.subscription.depth",
-                               f"qos_overrides.{TARGET}.publisher.depth"],
-              "human_grasp_detector": [f"qos_overrides.{TARGET}.subscription.depth"]}
+    depths = {
+        "cloud_filter": [
+            f"qos_overrides.{CAMERA_TOPIC}.subscription.depth",
+            f"qos_overrides.{TARGET}.publisher.depth",
+        ],
+        "human_grasp_detector": [f"qos_overrides.{TARGET}.subscription.depth"],
+    }
     for node, names in depths.items():
         client = ros_node.create_client(GetParameters, f"{NAMESPACE}/{node}/get_parameters")
         assert client.wait_for_service(timeout_sec=10)
@@ -244,8 +278,9 @@ sys.exit(graph.main(["--composed", "--nodes", "qp_postplanner", "--timeout", "60
 
 
 def test_composed_graph_stops_when_a_callback_raises():
-    proc = subprocess.run([sys.executable, "-c", BROKEN_GRAPH], cwd=ROOT, capture_output=True, text=True,
-                          timeout=90)
+    proc = subprocess.run(
+        [sys.executable, "-c", BROKEN_GRAPH], cwd=ROOT, capture_output=True, text=True, timeout=90
+    )
     out = proc.stdout + proc.stderr
     assert proc.returncode in (2, 3), out  # during start-up or while waiting for the decision
     assert "the composed graph" in out and "a bug in a callback" in out

@@ -42,19 +42,31 @@ class Harness:
         self.cloud_pub = node.create_publisher(PointCloud2, "/loadshare/target_cloud", SENSOR_QOS)
         self.plane_pub = node.create_publisher(PoseStamped, "/loadshare/support_plane", LATCHED_QOS)
         self.received = {"object_cloud": [], "object_cog": [], "human_grasp": []}
-        for topic, msg_type in (("object_cloud", PointCloud2), ("object_cog", PointStamped),
-                                ("human_grasp", PointStamped)):
-            node.create_subscription(msg_type, f"/loadshare/{topic}",
-                                     lambda m, t=topic: self.received[t].append(m), LATCHED_QOS)
+        for topic, msg_type in (
+            ("object_cloud", PointCloud2),
+            ("object_cog", PointStamped),
+            ("human_grasp", PointStamped),
+        ):
+            node.create_subscription(
+                msg_type, f"/loadshare/{topic}", lambda m, t=topic: self.received[t].append(m), LATCHED_QOS
+            )
         self.diagnostics = []
-        node.create_subscription(DiagnosticArray, "/diagnostics",
-                                 lambda m: self.diagnostics.extend(
-                                     s for s in m.status if "human_grasp_detector" in s.name), 50)
+        node.create_subscription(
+            DiagnosticArray,
+            "/diagnostics",
+            lambda m: self.diagnostics.extend(s for s in m.status if "human_grasp_detector" in s.name),
+            50,
+        )
         self.reset = node.create_client(Trigger, "/loadshare/human_grasp_detector/reset")
         self.stamp = 0
-        assert spin_until(node, lambda: self.cloud_pub.get_subscription_count() > 0
-                          and self.plane_pub.get_subscription_count() > 0
-                          and node.count_publishers("/diagnostics") > 0), "node not discovered"
+        assert spin_until(
+            node,
+            lambda: (
+                self.cloud_pub.get_subscription_count() > 0
+                and self.plane_pub.get_subscription_count() > 0
+                and node.count_publishers("/diagnostics") > 0
+            ),
+        ), "node not discovered"
         plane = PoseStamped(header=Header(frame_id=FRAME))
         plane.pose = pose_from_arrays(FOOT, matrix_to_quat(AXES))
         self.plane_pub.publish(plane)
@@ -134,21 +146,38 @@ def test_latches_cog_then_reports_grasp(harness):
 
 def bad_clouds(h: Harness) -> list[tuple[str, PointCloud2]]:
     good = cloud_from_points(h.header(step=0), box_cloud(np.random.default_rng(1)))
-    fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
-              for i, n in enumerate("xyz")]
+    fields = [
+        PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate("xyz")
+    ]
 
     def cloud(data: bytes, width: int, point_step: int = 12, fields=fields) -> PointCloud2:
-        return PointCloud2(header=h.header(step=0), height=1, width=width, fields=fields,
-                           point_step=point_step, row_step=point_step * width, data=data, is_dense=False)
+        return PointCloud2(
+            header=h.header(step=0),
+            height=1,
+            width=width,
+            fields=fields,
+            point_step=point_step,
+            row_step=point_step * width,
+            data=data,
+            is_dense=False,
+        )
 
     nan = np.full((50, 3), np.nan, np.float32)
     return [
         ("data length", cloud(bytes(good.data)[:-5], good.width)),
         ("point_step too small", cloud(bytes(good.data), good.width * 12 // 8, point_step=8)),
         ("missing z", cloud(bytes(good.data), good.width, fields=fields[:2])),
-        ("unsupported datatype", cloud(bytes(good.data), good.width, fields=[
-            PointField(name=n, offset=4 * i, datatype=7 if n != "z" else 99, count=1)
-            for i, n in enumerate("xyz")])),
+        (
+            "unsupported datatype",
+            cloud(
+                bytes(good.data),
+                good.width,
+                fields=[
+                    PointField(name=n, offset=4 * i, datatype=7 if n != "z" else 99, count=1)
+                    for i, n in enumerate("xyz")
+                ],
+            ),
+        ),
         ("zero points", cloud(b"", 0)),
         ("all NaN", cloud_from_points(h.header(step=0), nan)),
         ("Inf", cloud_from_points(h.header(step=0), np.full((50, 3), np.inf, np.float32))),
@@ -168,11 +197,15 @@ def test_survives_bad_input_and_processes_the_next_good_cloud(harness):
     assert spin_until(h.node, arrived, timeout=10.0)
     latch(h, rng)  # good clouds are processed normally
     # A changing frame_id warns and forgets the reference (it was in the other frame).
-    h.send(cloud_from_points(h.header(frame_id="other_frame"), box_cloud(rng)),
-           wait_for=h.expect(DiagnosticStatus.WARN, "frame_id changed"))
+    h.send(
+        cloud_from_points(h.header(frame_id="other_frame"), box_cloud(rng)),
+        wait_for=h.expect(DiagnosticStatus.WARN, "frame_id changed"),
+    )
     # A stamp going backwards warns and drops the frame.
-    h.send(cloud_from_points(h.header(frame_id="other_frame", step=-5), box_cloud(rng)),
-           wait_for=h.expect(DiagnosticStatus.WARN, "backwards"))
+    h.send(
+        cloud_from_points(h.header(frame_id="other_frame", step=-5), box_cloud(rng)),
+        wait_for=h.expect(DiagnosticStatus.WARN, "backwards"),
+    )
     assert all(m.header.frame_id == FRAME for m in h.received["object_cog"])
 
 
@@ -208,8 +241,10 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     import time
 
     def endpoints() -> set[bytes]:
-        infos = (*ros_node.get_subscriptions_info_by_topic("/loadshare/target_cloud"),
-                 *ros_node.get_publishers_info_by_topic("/diagnostics"))
+        infos = (
+            *ros_node.get_subscriptions_info_by_topic("/loadshare/target_cloud"),
+            *ros_node.get_publishers_info_by_topic("/diagnostics"),
+        )
         return {bytes(e.endpoint_gid) for e in infos}
 
     def restart() -> object:
@@ -240,8 +275,10 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
         topic.clear()
 
     proc = restart()
-    h.send(cloud_from_points(h.header(), box_cloud(rng, hand=True)),
-           wait_for=h.expect(DiagnosticStatus.OK, "resumed the latched object"))
+    h.send(
+        cloud_from_points(h.header(), box_cloud(rng, hand=True)),
+        wait_for=h.expect(DiagnosticStatus.OK, "resumed the latched object"),
+    )
     assert spin_until(ros_node, lambda: h.received["object_cog"] and h.received["human_grasp"], 10)
     assert h.received["object_cog"][-1] == cog and h.received["human_grasp"][-1] == grasp
     for _ in range(3):  # the hand's frames go on updating the grasp, nothing is latched anew

@@ -27,8 +27,15 @@ def readme_rows() -> list[dict]:
         source, _, sinks = route.partition("→")
         names = [t if t.startswith("/") else f"{NAMESPACE}/{t}" for t in re.findall(r"`([^`]+)`", topic)]
         sinks = set(re.findall(r"\w+", sinks)) | (set(PLANNERS) if "all planners" in sinks else set())
-        rows.append({"topics": names, "type": re.match(r"\w+/\w+", kind).group(0).replace("/", "/msg/"),
-                     "qos": qos, "from": source.strip(), "to": sinks & set(OURS)})
+        rows.append(
+            {
+                "topics": names,
+                "type": re.match(r"\w+/\w+", kind).group(0).replace("/", "/msg/"),
+                "qos": qos,
+                "from": source.strip(),
+                "to": sinks & set(OURS),
+            }
+        )
     return rows
 
 
@@ -43,6 +50,7 @@ def test_the_readme_table_is_what_the_nodes_publish_and_subscribe(start_node, ro
     def up() -> bool:
         names = {n for n, ns in ros_node.get_node_names_and_namespaces() if ns == NAMESPACE}
         return set(OURS) <= names and all(graph("publisher").values())
+
     assert spin_until(ros_node, up, 60)
     spin_until(ros_node, lambda: False, 2.0)  # every endpoint discovered
     published, subscribed = graph("publisher"), graph("subscriber")

@@ -23,8 +23,9 @@ def _call(ros_node, client, request):
 
 
 def _double(name: str, value: float) -> ParameterMsg:
-    return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                        double_value=value))
+    return ParameterMsg(
+        name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    )
 
 
 def test_a_parameter_of_an_unknown_type_is_rejected_and_the_node_stays_up(ros_node, start_node):
@@ -74,8 +75,9 @@ def test_grasp_candidates_with_a_zero_quaternion_are_rejected_and_others_normali
     long = cand_quat * 1000.0
     inputs.cands.publish(pose_array_from_arrays(inputs.header(), cand_pos, long))
     assert spin_until(ros_node, lambda: out.ranked)
-    quats = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
-                      for p in out.ranked[-1].poses])
+    quats = np.array(
+        [[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w] for p in out.ranked[-1].poses]
+    )
     np.testing.assert_allclose(np.linalg.norm(quats, axis=1), 1.0)
     assert not [m for m in out.errors() if "bug while handling" in m]
 
@@ -120,13 +122,16 @@ def test_the_executor_tries_at_most_max_candidates_of_a_long_ranking(rclpy_conte
     def collides(self, index, grasp, start=None):
         calls.append(index)
         raise GraspRejected("collision", "grasp: panda_link1_0 with support_slab")
+
     monkeypatch.setattr(Planner, "plan", collides)
     node = ae.ArmExecutor()  # in this process: its core is made to reject every grasp
     try:
         monkeypatch.setattr(node.diagnostics, "report", lambda level, text, **values: reports.append(text))
         node._inputs.offer("support_plane", PoseStamped(header=header(), pose=pose_from_arrays(TOP, QUAT)))
-        node._inputs.offer("ranked_grasps", pose_array_from_arrays(header(), np.tile(TOP, (10_000, 1)),
-                                                                   np.tile(QUAT, (10_000, 1))))
+        node._inputs.offer(
+            "ranked_grasps",
+            pose_array_from_arrays(header(), np.tile(TOP, (10_000, 1)), np.tile(QUAT, (10_000, 1))),
+        )
         node.replan()
         tried = len(set(calls))
         assert tried < 10_000 and f"first {tried} of 10000" in reports[-1]
@@ -154,9 +159,13 @@ def test_a_kept_human_grasp_older_than_the_latch_gives_way_to_the_next(ros_node,
         msg.header.stamp.sec = sec
         msg.point.x, msg.point.y, msg.point.z = (float(v) for v in p)
         pub.publish(msg)
+
     point(inputs.human, HUMAN, 5)  # stamped before the CoG's latch at 7
-    inputs.plane.publish(PoseStamped(header=inputs.header(), pose=pose_from_arrays(
-        COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))
+    inputs.plane.publish(
+        PoseStamped(
+            header=inputs.header(), pose=pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))
+        )
+    )
     point(inputs.cog, COG, 7)
     inputs.cands.publish(pose_array_from_arrays(inputs.header(), cand_pos, cand_quat))
     assert spin_until(ros_node, lambda: any("older than the latch" in s.message for s in out.diag))
@@ -203,6 +212,7 @@ def test_a_take_that_fails_in_the_shutdown_ends_the_node_cleanly():
         common.rclpy.spin = spin
         raise SystemExit(common.run(lambda: rclpy.create_node("shutdown_race")))
     """)
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                            cwd=ROOT)
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT
+    )
     assert result.returncode == 0, result.stderr

@@ -65,8 +65,11 @@ class Inputs:
         pub.publish(msg)
 
     def publish_all(self, cand_pos, cand_quat, human=HUMAN, frame=FRAME):
-        self.plane.publish(PoseStamped(header=self.header(), pose=pose_from_arrays(
-            COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))
+        self.plane.publish(
+            PoseStamped(
+                header=self.header(), pose=pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))
+            )
+        )
         self.point(self.cog, COG)
         self.point(self.human, human)
         self.cands.publish(pose_array_from_arrays(self.header(frame), cand_pos, cand_quat))
@@ -94,8 +97,15 @@ class Outputs:
 
 def expected_ranking(cand_pos, human=HUMAN, config=None):
     config = config or PostPlannerConfig()
-    return rank(((human - COG) @ AXES)[None], (cand_pos - COG) @ AXES, config.wrenches(),
-                [config.human()], config.robot(), config.cog_sigma, config.human_clearance)
+    return rank(
+        ((human - COG) @ AXES)[None],
+        (cand_pos - COG) @ AXES,
+        config.wrenches(),
+        [config.human()],
+        config.robot(),
+        config.cog_sigma,
+        config.human_clearance,
+    )
 
 
 def start_planner(ros_node, start_node):
@@ -111,8 +121,9 @@ def test_ranking_matches_core_and_reaches_late_subscribers(ros_node, start_node)
     node_proc, inputs, out = start_planner(ros_node, start_node)
     cand_pos, cand_quat = candidates()
     inputs.publish_all(cand_pos, cand_quat)
-    assert spin_until(ros_node, lambda: out.ranked and out.costs and out.details and out.robot
-                      and out.markers)
+    assert spin_until(
+        ros_node, lambda: out.ranked and out.costs and out.details and out.robot and out.markers
+    )
 
     ref = expected_ranking(cand_pos)
     ranked = np.array([[p.position.x, p.position.y, p.position.z] for p in out.ranked[-1].poses])
@@ -173,8 +184,15 @@ def test_bad_inputs_are_reported_and_the_next_good_input_is_ranked(ros_node, sta
 
     inputs.publish_all(cand_pos, cand_quat)
     ref = expected_ranking(cand_pos)
-    assert spin_until(ros_node, lambda: out.ranked and len(out.ranked[-1].poses) == len(ref.order)
-                      and out.costs and len(out.costs[-1].data) == len(ref.order))
+    assert spin_until(
+        ros_node,
+        lambda: (
+            out.ranked
+            and len(out.ranked[-1].poses) == len(ref.order)
+            and out.costs
+            and len(out.costs[-1].data) == len(ref.order)
+        ),
+    )
     np.testing.assert_allclose(np.array(out.costs[-1].data), ref.costs[ref.order], rtol=1e-9)
 
 
@@ -193,16 +211,19 @@ def test_parameter_changes_are_validated_and_replan(ros_node, start_node):
     inputs.publish_all(cand_pos, cand_quat)
     assert spin_until(ros_node, lambda: out.costs)
 
-    bad = _set(ros_node, client, "epsilon", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                            double_value=-1.0))
+    bad = _set(
+        ros_node, client, "epsilon", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
+    )
     assert not bad.successful and "epsilon" in bad.reason
-    bad = _set(ros_node, client, "task", ParameterValue(type=ParameterType.PARAMETER_STRING,
-                                                         string_value="dance"))
+    bad = _set(
+        ros_node, client, "task", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="dance")
+    )
     assert not bad.successful and "task" in bad.reason
 
     n_before = len(out.costs)
-    good = _set(ros_node, client, "epsilon", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                             double_value=0.5))
+    good = _set(
+        ros_node, client, "epsilon", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.5)
+    )
     assert good.successful
     assert spin_until(ros_node, lambda: len(out.costs) > n_before)
     ref = expected_ranking(cand_pos, config=PostPlannerConfig(epsilon=0.5))
@@ -223,8 +244,12 @@ def test_readme_listener_example_receives_the_ranking(ros_node, start_node):
     inputs.publish_all(cand_pos, cand_quat)
     assert spin_until(ros_node, lambda: out.costs)
     ref = expected_ranking(cand_pos)
-    listener = subprocess.run([sys.executable, str(ROOT / "examples" / "ranked_grasps_listener.py"),
-                               "--once"], capture_output=True, text=True, timeout=60)
+    listener = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "ranked_grasps_listener.py"), "--once"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert listener.returncode == 0, listener.stderr
     best = cand_pos[ref.order[0]]
     assert f"{len(ref.order)} grasps in {FRAME}" in listener.stdout
@@ -257,8 +282,9 @@ def test_the_task_frame_takes_the_plane_of_the_cogs_frame(ros_node, start_node):
     _, inputs, out = start_planner(ros_node, start_node)
     cand_pos, cand_quat = candidates()
     tilted = AXES @ frame_from_z(np.array([0.0, np.sin(np.radians(1.0)), np.cos(np.radians(1.0))]))
-    earlier = PoseStamped(header=inputs.header(),
-                          pose=pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(tilted)))
+    earlier = PoseStamped(
+        header=inputs.header(), pose=pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(tilted))
+    )
     earlier.header.stamp.sec = 5  # an earlier frame's plane, 1 deg off: within the replan tolerance
     inputs.plane.publish(earlier)
     inputs.point(inputs.cog, COG)  # stamped 7
@@ -269,8 +295,11 @@ def test_the_task_frame_takes_the_plane_of_the_cogs_frame(ros_node, start_node):
     ref = expected_ranking(cand_pos)
     assert not np.allclose(first, ref.costs[ref.order], rtol=1e-6)  # ranked in the tilted frame
     seen = len(out.costs)
-    inputs.plane.publish(PoseStamped(header=inputs.header(), pose=pose_from_arrays(
-        COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))))  # the CoG's frame's plane (stamp 7)
+    inputs.plane.publish(
+        PoseStamped(
+            header=inputs.header(), pose=pose_from_arrays(COG - 0.1 * AXES[:, 2], matrix_to_quat(AXES))
+        )
+    )  # the CoG's frame's plane (stamp 7)
     assert spin_until(ros_node, lambda: len(out.costs) > seen)
     np.testing.assert_allclose(np.array(out.costs[-1].data), ref.costs[ref.order], rtol=1e-9)
 
@@ -287,8 +316,10 @@ def test_a_support_plane_stamped_back_in_time_forgets_the_inputs(ros_node, start
     back = PoseStamped(header=inputs.header(), pose=plane)
     back.header.stamp.sec = 2  # 5 s before the inputs' stamp 7
     inputs.plane.publish(back)
-    assert spin_until(ros_node, lambda: any(
-        s.level == DiagnosticStatus.WARN and "jumped back" in s.message for s in out.diag))
+    assert spin_until(
+        ros_node,
+        lambda: any(s.level == DiagnosticStatus.WARN and "jumped back" in s.message for s in out.diag),
+    )
     waiting = "waiting for human_grasp, object_cog, grasp_candidates"
     assert spin_until(ros_node, lambda: any(waiting in s.message for s in out.diag))
     n = len(out.ranked)
@@ -312,5 +343,6 @@ def test_the_ranking_carries_the_openings_of_the_candidates_table(ros_node, star
     def openings():
         rows = cloud_to_array(out.ranking[-1], RANKING_FIELDS).reshape(-1) if out.ranking else None
         return rows["opening"] if rows is not None and len(rows) else None
+
     assert spin_until(ros_node, lambda: openings() is not None and not np.isnan(openings()).any())
     np.testing.assert_allclose(openings(), opening[ref.order])

@@ -33,8 +33,9 @@ from loadshare_ros.core.grasps import PrePlannerConfig
 # base stands at the world origin, so base_pose = cloud_T_world.
 _PITCH = math.radians(30)
 WORLD_T_CLOUD = np.eye(4)
-WORLD_T_CLOUD[:3, :3] = np.column_stack([[0, -1, 0], [-math.sin(_PITCH), 0, -math.cos(_PITCH)],
-                                         [math.cos(_PITCH), 0, -math.sin(_PITCH)]])
+WORLD_T_CLOUD[:3, :3] = np.column_stack(
+    [[0, -1, 0], [-math.sin(_PITCH), 0, -math.cos(_PITCH)], [math.cos(_PITCH), 0, -math.sin(_PITCH)]]
+)
 WORLD_T_CLOUD[:3, 3] = [-1.5, 0.2, 1.1]
 CLOUD_T_WORLD = np.linalg.inv(WORLD_T_CLOUD)
 BASE_POSE = tuple(CLOUD_T_WORLD[:3, 3]) + tuple(matrix_to_quat(CLOUD_T_WORLD[:3, :3]))
@@ -65,11 +66,13 @@ def arm() -> ArmModel:
 
 def box_scene() -> Scene:
     c = CLOUD_T_WORLD
-    return Scene(c[:3, 3], c[:3, 2], (c[:3, :3] @ BOX_CENTER + c[:3, 3])[None], c[:3, :3][None],
-                 BOX_HALF[None])
+    return Scene(
+        c[:3, 3], c[:3, 2], (c[:3, :3] @ BOX_CENTER + c[:3, 3])[None], c[:3, :3][None], BOX_HALF[None]
+    )
 
 
 # ---- the hand -----------------------------------------------------------------------------
+
 
 def test_hand_urdf_has_four_actuated_joints_and_coupled_fingers():
     assert find_hand_urdf() == ROOT / "urdf" / "barrett_hand.urdf"  # the source tree's, run from it
@@ -138,6 +141,7 @@ def test_the_arm_model_has_no_panda_hand_and_the_hand_on_the_flange(arm):
 
 # ---- IK -----------------------------------------------------------------------------------
 
+
 def test_fk_ik_round_trips(arm):
     rng = np.random.default_rng(7)
     home = np.array(PANDA_READY)
@@ -180,6 +184,7 @@ def test_the_local_jacobian_matches_finite_differences(arm):
 
 # ---- feasibility and trajectories -----------------------------------------------------------
 
+
 def robot_points(arm: ArmModel, q: np.ndarray) -> dict[str, np.ndarray]:
     """Base-frame points of every robot collision geometry at q: hull vertices, box corners,
     cylinder rims; computed from the geometry itself, not with coal's collision test."""
@@ -198,8 +203,9 @@ def robot_points(arm: ArmModel, q: np.ndarray) -> dict[str, np.ndarray]:
         elif isinstance(shape, coal.Cylinder):
             ang = np.linspace(0, 2 * np.pi, 32, endpoint=False)
             rim = np.column_stack([shape.radius * np.cos(ang), shape.radius * np.sin(ang)])
-            local = np.vstack([np.column_stack([rim, np.full(32, h)]) for h in (-shape.halfLength,
-                                                                                 shape.halfLength)])
+            local = np.vstack(
+                [np.column_stack([rim, np.full(32, h)]) for h in (-shape.halfLength, shape.halfLength)]
+            )
         else:  # the link meshes' convex hulls: their points include every extreme mesh vertex
             local = np.asarray(shape.points())
         m = gdata.oMg[k]
@@ -221,8 +227,11 @@ def check_trajectory(arm: ArmModel, plan, scene: Scene) -> None:
     base_inv = np.linalg.inv(arm.config.base_transform())
     normal = base_inv[:3, :3] @ scene.plane_normal
     point = base_inv[:3, :3] @ scene.plane_point + base_inv[:3, 3]
-    lowest = min(float(((pts - point) @ normal).min()) for k in range(0, len(q), 3)
-                 for pts in robot_points(arm, q[k]).values())
+    lowest = min(
+        float(((pts - point) @ normal).min())
+        for k in range(0, len(q), 3)
+        for pts in robot_points(arm, q[k]).values()
+    )
     assert lowest >= -1e-3
 
 
@@ -243,12 +252,13 @@ def test_top_ranked_grasp_out_of_reach_selects_the_next_feasible_one(arm):
     up = base_inv[:3, :3] @ scene.plane_normal
     np.testing.assert_allclose((lifted[:3, 3] - at_grasp[:3, 3]) @ up, arm.config.lift_height, atol=1e-3)
     pre = arm.tcp_pose(traj.positions[traj.waypoints["pregrasp"], :7])
-    np.testing.assert_allclose(at_grasp[:3, 3] - pre[:3, 3],
-                               arm.config.pregrasp_distance * target[:3, 2], atol=1e-3)
+    np.testing.assert_allclose(
+        at_grasp[:3, 3] - pre[:3, 3], arm.config.pregrasp_distance * target[:3, 2], atol=1e-3
+    )
     # the hand closes at the grasp: the fingers flex only between 'grasp' and 'closed'
     hand = traj.positions[:, 7:]
     assert np.all(hand[: traj.waypoints["grasp"] + 1] == 0)
-    assert np.all(hand[traj.waypoints["closed"]:, 1:] > 0.1)
+    assert np.all(hand[traj.waypoints["closed"] :, 1:] > 0.1)
 
 
 def test_the_independent_trajectory_check_can_fail(arm):
@@ -265,8 +275,12 @@ def test_a_grasp_through_the_floor_is_rejected_for_collision(arm):
     plan, rejections = arm.select(np.array([to_cloud(LOW_SIDE_GRASP)]), box_scene())
     assert plan is None
     assert rejections[0][1] == "collision" and "support_slab" in rejections[0][2]
-    assert reason_counts(rejections) == {"unreachable": 0, "joint_limits": 0, "collision": 1,
-                                         "discontinuity": 0}
+    assert reason_counts(rejections) == {
+        "unreachable": 0,
+        "joint_limits": 0,
+        "collision": 1,
+        "discontinuity": 0,
+    }
 
 
 def test_the_object_box_blocks_the_arm_but_not_the_hand_at_its_grasp(arm):
@@ -330,6 +344,7 @@ def test_bad_inputs_raise_arm_errors(arm):
 
 
 # ---- helpers --------------------------------------------------------------------------------
+
 
 def shell(rng, half: np.ndarray, n: int) -> np.ndarray:
     """(n, 3) points on the x and y faces of a box of half extents ``half``, standing on z = 0."""
@@ -408,8 +423,9 @@ def test_the_hand_closes_to_the_object_width_between_the_fingers(arm):
     rng = np.random.default_rng(5)
     ridge = np.column_stack([rng.uniform(0.5, 0.6, 400), np.linspace(-0.08, 0.08, 400), np.full(400, top)])
     for name, points, width in (("ridge", ridge, 0.16), ("box only", None, 2 * BOX_HALF[1])):
-        scene = dataclasses.replace(box_scene(), points=None if points is None else
-                                    points @ c[:3, :3].T + c[:3, 3])
+        scene = dataclasses.replace(
+            box_scene(), points=None if points is None else points @ c[:3, :3].T + c[:3, 3]
+        )
         plan, _ = arm.select(np.array([to_cloud(TOP_GRASP)]), scene)
         # a straight finger's tip (0.126 m) meets the side when it has moved in by the gap
         gap = 0.18 - width / 2
@@ -422,8 +438,11 @@ def test_the_hand_closes_to_the_object_width_between_the_fingers(arm):
 def test_object_boxes_of_a_table_leave_the_room_between_its_legs_free():
     rng = np.random.default_rng(5)
     top = shell(rng, np.array([0.45, 0.3, 0.0125]), 4000) + [0.0, 0.0, 0.475]
-    legs = [shell(rng, np.array([0.025, 0.025, 0.2375]), 500) + [sx * 0.38, sy * 0.24, 0.0]
-            for sx in (-1, 1) for sy in (-1, 1)]
+    legs = [
+        shell(rng, np.array([0.025, 0.025, 0.2375]), 500) + [sx * 0.38, sy * 0.24, 0.0]
+        for sx in (-1, 1)
+        for sy in (-1, 1)
+    ]
     centers, rotations, halves = object_boxes(np.vstack([top, *legs]), np.zeros(3), np.eye(3))
     assert 5 <= len(centers) <= MAX_OBJECT_BOXES
     under_top = np.array([0.0, 0.0, 0.25])  # between the legs
@@ -436,8 +455,11 @@ def test_object_boxes_of_a_table_leave_the_room_between_its_legs_free():
 
 def test_object_boxes_of_many_posts_stay_within_the_box_budget():
     rng = np.random.default_rng(6)
-    posts = [shell(rng, np.array([0.01, 0.01, 0.2]), 100) + [0.1 * i, 0.1 * j, 0.0]
-             for i in range(6) for j in range(6)]
+    posts = [
+        shell(rng, np.array([0.01, 0.01, 0.2]), 100) + [0.1 * i, 0.1 * j, 0.0]
+        for i in range(6)
+        for j in range(6)
+    ]
     centers, _, halves = object_boxes(np.vstack(posts), np.zeros(3), np.eye(3))
     assert len(centers) <= MAX_OBJECT_BOXES
     assert np.all(halves[:, 2] > 0.1)

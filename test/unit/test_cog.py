@@ -31,14 +31,27 @@ class Scene:
 
 
 BOX = Scene(parts=(((0.0, 0.0, 0.10), (0.40, 0.30, 0.20)),), densities=(1.0,))
-TABLE = Scene(parts=(((0.0, 0.0, 0.735), (1.20, 0.70, 0.03)),
-                     ((0.55, 0.30, 0.36), (0.04, 0.04, 0.72)), ((-0.55, 0.30, 0.36), (0.04, 0.04, 0.72)),
-                     ((0.55, -0.30, 0.36), (0.04, 0.04, 0.72)), ((-0.55, -0.30, 0.36), (0.04, 0.04, 0.72))),
-              densities=(1.0,) * 5)
-CHAIR = Scene(parts=(((0.0, 0.0, 0.45), (0.45, 0.45, 0.03)), ((0.0, 0.21, 0.70), (0.45, 0.03, 0.50)),
-                     ((0.2, 0.2, 0.22), (0.03, 0.03, 0.44)), ((-0.2, 0.2, 0.22), (0.03, 0.03, 0.44)),
-                     ((0.2, -0.2, 0.22), (0.03, 0.03, 0.44)), ((-0.2, -0.2, 0.22), (0.03, 0.03, 0.44))),
-              densities=(1.0,) * 6)
+TABLE = Scene(
+    parts=(
+        ((0.0, 0.0, 0.735), (1.20, 0.70, 0.03)),
+        ((0.55, 0.30, 0.36), (0.04, 0.04, 0.72)),
+        ((-0.55, 0.30, 0.36), (0.04, 0.04, 0.72)),
+        ((0.55, -0.30, 0.36), (0.04, 0.04, 0.72)),
+        ((-0.55, -0.30, 0.36), (0.04, 0.04, 0.72)),
+    ),
+    densities=(1.0,) * 5,
+)
+CHAIR = Scene(
+    parts=(
+        ((0.0, 0.0, 0.45), (0.45, 0.45, 0.03)),
+        ((0.0, 0.21, 0.70), (0.45, 0.03, 0.50)),
+        ((0.2, 0.2, 0.22), (0.03, 0.03, 0.44)),
+        ((-0.2, 0.2, 0.22), (0.03, 0.03, 0.44)),
+        ((0.2, -0.2, 0.22), (0.03, 0.03, 0.44)),
+        ((-0.2, -0.2, 0.22), (0.03, 0.03, 0.44)),
+    ),
+    densities=(1.0,) * 6,
+)
 SCENES = {"box": BOX, "table": TABLE, "chair": CHAIR}
 
 
@@ -47,7 +60,7 @@ class View:
     """Object placement and camera: world frame z up, floor z = 0."""
 
     object_xy: tuple = (0.0, 0.0)
-    yaw: float = 0.4          # object yaw [rad]
+    yaw: float = 0.4  # object yaw [rad]
     camera: tuple = (0.3, -2.0, 1.3)
 
     def object_to_world(self, p: np.ndarray) -> np.ndarray:
@@ -93,8 +106,9 @@ def kinect_sigma(z: np.ndarray) -> np.ndarray:
     return 0.0012 + 0.0019 * (z - 0.4) ** 2
 
 
-def render(parts_world: list[np.ndarray], view: View, rng: np.random.Generator,
-           voxel: float = 0.01) -> list[np.ndarray]:
+def render(
+    parts_world: list[np.ndarray], view: View, rng: np.random.Generator, voxel: float = 0.01
+) -> list[np.ndarray]:
     """The camera-visible, noisy, voxelised points of each part (camera frame).
 
     Args:
@@ -122,8 +136,9 @@ def render(parts_world: list[np.ndarray], view: View, rng: np.random.Generator,
         if len(p) == 0:
             out.append(np.zeros((0, 3), np.float32))
             continue
-        _, inverse, counts = np.unique(np.floor(p / voxel).astype(np.int64), axis=0,
-                                       return_inverse=True, return_counts=True)
+        _, inverse, counts = np.unique(
+            np.floor(p / voxel).astype(np.int64), axis=0, return_inverse=True, return_counts=True
+        )
         sums = np.zeros((len(counts), 3))
         np.add.at(sums, inverse.ravel(), p)
         out.append((sums / counts[:, None]).astype(np.float32))
@@ -149,9 +164,13 @@ def in_plane_error(estimate: np.ndarray, truth: np.ndarray, normal: np.ndarray) 
     return float(np.linalg.norm(d - vertical * normal)), abs(vertical)
 
 
-VIEWS = [View(), View(yaw=-0.3, camera=(-0.8, -1.8, 1.5)), View(yaw=1.2, camera=(1.2, -1.6, 1.1)),
-         View(object_xy=(0.4, 0.5), yaw=0.0, camera=(0.0, -1.5, 1.6)),
-         View(yaw=2.8, camera=(-0.5, 2.2, 1.4))]  # from behind: a chair shows its backrest's back
+VIEWS = [
+    View(),
+    View(yaw=-0.3, camera=(-0.8, -1.8, 1.5)),
+    View(yaw=1.2, camera=(1.2, -1.6, 1.1)),
+    View(object_xy=(0.4, 0.5), yaw=0.0, camera=(0.0, -1.5, 1.6)),
+    View(yaw=2.8, camera=(-0.5, 2.2, 1.4)),
+]  # from behind: a chair shows its backrest's back
 
 
 @pytest.mark.parametrize("name", list(SCENES))
@@ -221,12 +240,15 @@ def test_aabb_is_the_camera_axis_box_centre():
     np.testing.assert_allclose(aabb_centre(pts), [0.5, 1.0, 2.0], atol=0.01)
 
 
-@pytest.mark.parametrize("points, match", [
-    (np.zeros((2, 3)), "at least"),
-    (np.full((10, 3), np.nan), "at least"),
-    (np.zeros((10, 2)), "shape"),
-    (np.column_stack([np.linspace(0, 1, 10), np.full(10, -0.5), np.linspace(1, 2, 10)]), "no area"),
-])
+@pytest.mark.parametrize(
+    "points, match",
+    [
+        (np.zeros((2, 3)), "at least"),
+        (np.full((10, 3), np.nan), "at least"),
+        (np.zeros((10, 2)), "shape"),
+        (np.column_stack([np.linspace(0, 1, 10), np.full(10, -0.5), np.linspace(1, 2, 10)]), "no area"),
+    ],
+)
 def test_bad_points_raise_cog_error(points, match):
     with pytest.raises(CogError, match=match):
         support_box(points, np.zeros(3), np.array([0.0, -1.0, 0.0]))

@@ -36,8 +36,11 @@ def test_yaml_values_equal_the_dataclass_defaults(entry):
 
 def test_every_node_in_the_table_is_a_console_script():
     tree = ast.parse((ROOT / "setup.py").read_text())
-    executables = next(node.value for node in ast.walk(tree) if isinstance(node, ast.Assign)
-                       and getattr(node.targets[0], "id", "") == "EXECUTABLES")
+    executables = next(
+        node.value
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "EXECUTABLES"
+    )
     names = {k.value for k in executables.keys}
     assert {n.executable for n in NODES} <= names
     for name, target in zip(names, executables.values):
@@ -57,18 +60,25 @@ def imported_modules(source: str, package: tuple[str, ...]) -> list[str]:
         if isinstance(node, ast.Import):
             names += [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = list(package[:len(package) - node.level + 1]) if node.level else []
+            base = list(package[: len(package) - node.level + 1]) if node.level else []
             module = ".".join(base + ([node.module] if node.module else []))
             names += [module] + [f"{module}.{a.name}" for a in node.names]
     return names
 
 
 def test_imported_modules_resolves_every_form_of_import():
-    source = ("import loadshare_ros.nodes.common\nfrom loadshare_ros import node_table\n"
-              "from ...nodes import conversions\nfrom .. import node_table as table\nfrom . import ik\n")
+    source = (
+        "import loadshare_ros.nodes.common\nfrom loadshare_ros import node_table\n"
+        "from ...nodes import conversions\nfrom .. import node_table as table\nfrom . import ik\n"
+    )
     names = imported_modules(source, ("loadshare_ros", "core", "arm"))
-    assert {"loadshare_ros.nodes.common", "loadshare_ros.node_table", "loadshare_ros.nodes.conversions",
-            "loadshare_ros.core.node_table", "loadshare_ros.core.arm.ik"} <= set(names)
+    assert {
+        "loadshare_ros.nodes.common",
+        "loadshare_ros.node_table",
+        "loadshare_ros.nodes.conversions",
+        "loadshare_ros.core.node_table",
+        "loadshare_ros.core.arm.ik",
+    } <= set(names)
 
 
 def test_the_core_never_imports_ros_nor_the_nodes():
@@ -77,8 +87,11 @@ def test_the_core_never_imports_ros_nor_the_nodes():
         for name in imported_modules(path.read_text(), package):
             where = f"{path.relative_to(ROOT)} imports {name}"
             root = name.split(".")[0]
-            assert root not in {"rclpy", "rosidl_runtime_py"} and not root.endswith("_msgs") \
-                and root not in {"std_srvs", "builtin_interfaces"}, where
+            assert (
+                root not in {"rclpy", "rosidl_runtime_py"}
+                and not root.endswith("_msgs")
+                and root not in {"std_srvs", "builtin_interfaces"}
+            ), where
             assert not any(name == m or name.startswith(m + ".") for m in NOT_IN_CORE), where
 
 
@@ -88,8 +101,11 @@ def test_rviz_layout_shows_the_graphs_topics():
     layout = yaml.safe_load((ROOT / "config" / "loadshare.rviz").read_text())
     topics = {d["Topic"]["Value"] for d in layout["Visualization Manager"]["Displays"] if "Topic" in d}
     published = {f"/loadshare/{t}" for t in OUTPUTS} | {
-        "/camera/depth/points", "/loadshare/target_cloud", "/loadshare/markers",
-        "/loadshare/ega_preplanner/markers"}
+        "/camera/depth/points",
+        "/loadshare/target_cloud",
+        "/loadshare/markers",
+        "/loadshare/ega_preplanner/markers",
+    }
     assert topics <= published, topics - published
     assert {"/loadshare/markers", "/loadshare/selected_grasp", "/loadshare/support_plane"} <= topics
 
@@ -99,11 +115,16 @@ def test_rviz_layout_shows_the_graphs_topics():
 
 def test_the_repository_names_no_path_outside_itself():
     # a user clones the repository alone: nothing it ships may read a sibling folder
-    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
-                             check=True).stdout.split()
+    tracked = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
     outside = re.compile(r"\.\./shared|parent / \"shared\"|INTERFACES\.md")
-    offenders = [name for name in tracked if (ROOT / name).suffix not in {".pcd", ".mcap", ".png"}
-                 and (ROOT / name).is_file()
-                 and outside.search((ROOT / name).read_text(errors="replace"))]
+    offenders = [
+        name
+        for name in tracked
+        if (ROOT / name).suffix not in {".pcd", ".mcap", ".png"}
+        and (ROOT / name).is_file()
+        and outside.search((ROOT / name).read_text(errors="replace"))
+    ]
     assert not offenders, offenders
     assert (ROOT / "docs" / "interface.md").is_file()

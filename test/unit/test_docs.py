@@ -26,8 +26,9 @@ def generator():
 
 def test_parameters_md_is_what_the_generator_writes():
     current = PARAMETERS.read_text()
-    assert current == generator().expected(current), \
+    assert current == generator().expected(current), (
         f"docs/parameters.md is stale: run `{REGENERATE}` (after `source scripts/env.sh`)"
+    )
 
 
 def test_the_generators_check_flags_a_stale_file(tmp_path, monkeypatch):
@@ -58,8 +59,9 @@ def slug(heading: str) -> str:
 
 
 def anchors(path) -> set[str]:
-    return {slug(line.lstrip("#")) for line in without_code(path.read_text()).splitlines()
-            if line.startswith("#")}
+    return {
+        slug(line.lstrip("#")) for line in without_code(path.read_text()).splitlines() if line.startswith("#")
+    }
 
 
 def without_code(text: str) -> str:
@@ -99,7 +101,13 @@ def test_changelog_and_licence():
     assert "## [Unreleased]" in changelog
     assert re.search(r"^## \[\d+\.\d+\.\d+\] - \d{4}-\d{2}-\d{2}$", changelog, flags=re.M)
     assert set(re.findall(r"^### (\w+)", changelog, flags=re.M)) <= {
-        "Added", "Changed", "Deprecated", "Removed", "Fixed", "Security"}
+        "Added",
+        "Changed",
+        "Deprecated",
+        "Removed",
+        "Fixed",
+        "Security",
+    }
     licence = (ROOT / "LICENSE").read_text()
     assert "BSD 3-Clause License" in licence and "The loadshare_ros authors" in licence
     assert "<license>BSD-3-Clause</license>" in (ROOT / "package.xml").read_text()

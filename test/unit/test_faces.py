@@ -199,8 +199,9 @@ def test_dilate_and_opening_equal_ndimage():
             grid = np.zeros(shape, dtype=bool)
             grid[1:-1, 1:-1] = rng.random((shape[0] - 2, shape[1] - 2)) < density
             np.testing.assert_array_equal(_dilate(grid), ndimage.binary_dilation(grid, structure=square))
-            np.testing.assert_array_equal(_dilate(~_dilate(~grid)),
-                                          ndimage.binary_opening(grid, structure=square))
+            np.testing.assert_array_equal(
+                _dilate(~_dilate(~grid)), ndimage.binary_opening(grid, structure=square)
+            )
 
 
 def test_local_rows_equal_local():

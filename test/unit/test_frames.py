@@ -32,8 +32,11 @@ def test_lookup_composes_through_the_common_root():
     np.testing.assert_allclose(tree.lookup("base", "base"), np.eye(4), atol=1e-12)
     # a point on the base, expressed in the camera both ways
     p_base = np.array([0.1, 0.2, 0.3, 1.0])
-    np.testing.assert_allclose(np.linalg.inv(world_camera) @ world_stand @ stand_base @ p_base,
-                               tree.lookup("camera", "base") @ p_base, atol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.inv(world_camera) @ world_stand @ stand_base @ p_base,
+        tree.lookup("camera", "base") @ p_base,
+        atol=1e-12,
+    )
 
 
 def test_unconnected_frames_give_none_and_a_replaced_edge_counts():

@@ -10,8 +10,10 @@ from loadshare_ros.core.pointcloud import openni_buffer
 from loadshare_ros.sim import fuzz
 
 SAMPLES = {t: fuzz.sample(t, np.random.default_rng(1)) for t in fuzz.INPUT_TYPES}
-SAMPLES["organized"] = fuzz.cloud(fuzz.header("cam", 1_700_000_000 * 10**9),
-                                  openni_buffer(np.random.default_rng(2).normal(size=(12, 16, 3))))
+SAMPLES["organized"] = fuzz.cloud(
+    fuzz.header("cam", 1_700_000_000 * 10**9),
+    openni_buffer(np.random.default_rng(2).normal(size=(12, 16, 3))),
+)
 
 
 def test_at_least_fifteen_kinds_and_every_input_type_has_a_dozen():
@@ -44,7 +46,9 @@ def test_a_big_endian_cloud_holds_the_same_points():
 
     def xyz(m):
         fields = [Field(f.name, f.offset, f.datatype, f.count) for f in m.fields]
-        return xyz_view(cloud_view(fields, m.point_step, m.row_step, m.height, m.width, m.is_bigendian,
-                                   m.data))
+        return xyz_view(
+            cloud_view(fields, m.point_step, m.row_step, m.height, m.width, m.is_bigendian, m.data)
+        )
+
     assert swapped.is_bigendian and not msg.is_bigendian
     np.testing.assert_array_equal(xyz(swapped), xyz(msg))

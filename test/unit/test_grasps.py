@@ -56,10 +56,10 @@ def check_against_truth(result, scene, rot, origin, config=CONFIG):
     surface = np.vstack([surface_samples(p) for p in scene.parts])
     for k in range(len(result)):
         r_w = rot @ result.rotations[k]
-        boxes = hand_boxes(config, result.opening[k],
-                           swept=config.approach_clearance)
-        corners = np.array([[b[i, 0], b[j, 1], b[m, 2]] for b in boxes for i in (0, 1) for j in (0, 1)
-                            for m in (0, 1)])
+        boxes = hand_boxes(config, result.opening[k], swept=config.approach_clearance)
+        corners = np.array(
+            [[b[i, 0], b[j, 1], b[m, 2]] for b in boxes for i in (0, 1) for j in (0, 1) for m in (0, 1)]
+        )
         assert (corners @ r_w.T + pos_w[k])[:, 2].min() > 0.0, f"candidate {k} reaches into the floor"
         local = (surface - pos_w[k]) @ r_w
         # The palm rests on the face: the true surface may rise into it by the face's flatness
@@ -179,6 +179,7 @@ def test_config_validation():
 
 # ---- bad input ------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("n", [0, 5])
 def test_empty_or_tiny_cloud_raises(n):
     with pytest.raises(GraspError) as info:
@@ -243,8 +244,12 @@ def test_collision_check_equals_a_per_candidate_check():
     expected = []
     for off in offsets:
         shift = np.array([off, 0.0, 0.0])
-        corners = np.array([[b[i, 0], b[j, 1], b[k, 2]] for b in boxes for i in (0, 1) for j in (0, 1)
-                            for k in (0, 1)]) + shift
+        corners = (
+            np.array(
+                [[b[i, 0], b[j, 1], b[k, 2]] for b in boxes for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+            )
+            + shift
+        )
         h = rot.T @ (human - centre) - shift
         local = obstacles - shift
         if ((centre + corners @ rot.T - s_point) @ s_normal).min() < CONFIG.support_margin:
@@ -287,8 +292,11 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
     # taller long walls flush with it (docs: limitations).
     assert np.all(off < 0.02)
     assert np.all(result.opening[from_above] < draw.thickness + 2 * CONFIG.gripper_max_clearance + 0.02)
-    narrow = plan_grasps(target.points, support(target), dataclasses.replace(
-        configs.preplanner, gripper_max_clearance=CONFIG.gripper_clearance))
+    narrow = plan_grasps(
+        target.points,
+        support(target),
+        dataclasses.replace(configs.preplanner, gripper_max_clearance=CONFIG.gripper_clearance),
+    )
     assert len(narrow) < len(result), "the wider openings add candidates"
 
 
@@ -311,11 +319,19 @@ def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
 
     rng = np.random.default_rng(0)
     face_pts = np.column_stack([rng.uniform(-0.15, 0.15, (900, 2)), np.zeros(900)])
-    behind = np.column_stack([rng.uniform(-0.15, 0.15, 200), np.full(200, 0.15),
-                              -rng.uniform(0.10, 0.20, 200)])  # at the +y border, 10-20 cm deep
+    behind = np.column_stack(
+        [rng.uniform(-0.15, 0.15, 200), np.full(200, 0.15), -rng.uniform(0.10, 0.20, 200)]
+    )  # at the +y border, 10-20 cm deep
     pts = np.vstack([face_pts, behind]).T
-    face = Face(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.eye(3)[:2], np.array([0.3, 0.3]), 1.0, 0.001,
-                np.arange(900))
+    face = Face(
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.eye(3)[:2],
+        np.array([0.3, 0.3]),
+        1.0,
+        0.001,
+        np.arange(900),
+    )
     assert edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG) == []
 
 

@@ -30,8 +30,9 @@ CONFIG = HumanGraspConfig()
 
 
 def voxelise(points: np.ndarray, voxel: float = 0.01) -> np.ndarray:
-    _, inverse, counts = np.unique(np.floor(points / voxel).astype(np.int64), axis=0, return_inverse=True,
-                                   return_counts=True)
+    _, inverse, counts = np.unique(
+        np.floor(points / voxel).astype(np.int64), axis=0, return_inverse=True, return_counts=True
+    )
     sums = np.zeros((len(counts), 3))
     np.add.at(sums, inverse.ravel(), points)
     return sums / counts[:, None]
@@ -39,13 +40,13 @@ def voxelise(points: np.ndarray, voxel: float = 0.01) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class Sequence:
-    clouds: tuple          # per frame, (N, 3) target points, camera frame [m]
-    planes: tuple          # per frame, (point, up normal) found by the chain, camera frame
-    cog: np.ndarray        # true CoG, camera frame
-    normal: np.ndarray     # true support normal, camera frame
-    grasp: np.ndarray      # true grasp point, camera frame
-    touch: int             # first frame with the hand on the object
-    exact: np.ndarray      # the object alone without noise (N, 3)
+    clouds: tuple  # per frame, (N, 3) target points, camera frame [m]
+    planes: tuple  # per frame, (point, up normal) found by the chain, camera frame
+    cog: np.ndarray  # true CoG, camera frame
+    normal: np.ndarray  # true support normal, camera frame
+    grasp: np.ndarray  # true grasp point, camera frame
+    touch: int  # first frame with the hand on the object
+    exact: np.ndarray  # the object alone without noise (N, 3)
 
 
 @functools.cache
@@ -65,9 +66,15 @@ def simulated(name: str, seed: int = 0, alone: int = 12, approach: int = 4, hold
     targets = [extract_target(frame.xyz, chain, seed=k) for k, frame in enumerate(frames)]
     exact = render(model, [scene.floor.mesh(), *(p.mesh() for p in scene.parts)], scene.world_T_camera, None)
     ids = exact.part_ids.ravel()
-    return Sequence(tuple(t.points for t in targets), tuple((t.foot, t.plane[:3]) for t in targets),
-                    to_camera(scene.cog), rot.T @ np.array([0.0, 0.0, 1.0]), to_camera(scene.grasp_point),
-                    scene.layout.touch, exact.xyz.reshape(-1, 3)[ids > 0].astype(float))
+    return Sequence(
+        tuple(t.points for t in targets),
+        tuple((t.foot, t.plane[:3]) for t in targets),
+        to_camera(scene.cog),
+        rot.T @ np.array([0.0, 0.0, 1.0]),
+        to_camera(scene.grasp_point),
+        scene.layout.touch,
+        exact.xyz.reshape(-1, 3)[ids > 0].astype(float),
+    )
 
 
 def run(seq: Sequence, config: HumanGraspConfig = CONFIG):
@@ -88,7 +95,7 @@ def test_simulated_grasp_is_reported_after_touch_within_tolerance(name):
     reported = [i for i, u in enumerate(updates) if u.grasp is not None]
     assert reported, "no grasp reported"
     assert seq.touch <= reported[0] <= seq.touch + 4  # within 5 frames of the touch, never before
-    assert all(u.new_points < CONFIG.min_new_points for u in updates[:seq.touch])
+    assert all(u.new_points < CONFIG.min_new_points for u in updates[: seq.touch])
     for i in reported:
         assert np.linalg.norm(updates[i].grasp - seq.grasp) <= 0.03
     # The hand never leaks into the latched CoG.
@@ -169,9 +176,13 @@ def test_near_index_answers_as_the_tree(distance):
     side; and with points spanning too many cells for the keys, the tree alone."""
     rng = np.random.default_rng(3)
     reference = np.c_[rng.uniform(-0.2, 0.2, (3000, 2)), rng.normal(1.0, 0.002, 3000)]
-    queries = np.concatenate([reference + rng.normal(0, distance / 2, reference.shape),
-                              rng.uniform(-0.4, 0.4, (2000, 3)) + [0, 0, 1.0],
-                              rng.uniform(-1e3, 1e3, (200, 3))])
+    queries = np.concatenate(
+        [
+            reference + rng.normal(0, distance / 2, reference.shape),
+            rng.uniform(-0.4, 0.4, (2000, 3)) + [0, 0, 1.0],
+            rng.uniform(-1e3, 1e3, (200, 3)),
+        ]
+    )
     expected = np.isfinite(cKDTree(reference).query(queries, distance_upper_bound=distance)[0])
     index = NearIndex.of(reference, distance)
     assert len(index.keys) > 100 and 0.2 < expected.mean() < 0.9
@@ -182,8 +193,9 @@ def test_near_index_answers_as_the_tree(distance):
     spread = np.concatenate([reference, [[-900.0, 0, 0], [900.0, 0, 0]]])  # 3.6 M cells of 0.5 mm
     wide = NearIndex.of(spread, 0.001)
     assert len(wide.keys) == 0
-    np.testing.assert_array_equal(wide.near(queries), np.isfinite(
-        cKDTree(spread).query(queries, distance_upper_bound=0.001)[0]))
+    np.testing.assert_array_equal(
+        wide.near(queries), np.isfinite(cKDTree(spread).query(queries, distance_upper_bound=0.001)[0])
+    )
 
 
 def test_first_per_cell_is_uniques():
@@ -197,15 +209,21 @@ def test_first_per_cell_is_uniques():
 
 def test_bad_input_raises_and_keeps_state():
     state = DetectorState()
-    for bad, match in [(np.full((5, 3), np.nan), "no finite"), (np.zeros((0, 3)), "no finite"),
-                       (np.full((5, 3), 1e30), "no finite"), (np.full((5, 3), np.inf), "no finite"),
-                       (np.zeros((5, 2)), "shape")]:
+    for bad, match in [
+        (np.full((5, 3), np.nan), "no finite"),
+        (np.zeros((0, 3)), "no finite"),
+        (np.full((5, 3), 1e30), "no finite"),
+        (np.full((5, 3), np.inf), "no finite"),
+        (np.zeros((5, 2)), "shape"),
+    ]:
         with pytest.raises(GraspInputError, match=match):
             step(state, bad, None, CONFIG)
 
 
-@pytest.mark.parametrize("field, value", [("reference_frames", 0), ("change_distance", -0.01),
-                                          ("k_nearest", 0), ("cog_method", "obb")])
+@pytest.mark.parametrize(
+    "field, value",
+    [("reference_frames", 0), ("change_distance", -0.01), ("k_nearest", 0), ("cog_method", "obb")],
+)
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ValueError):
         HumanGraspConfig(**{field: value})

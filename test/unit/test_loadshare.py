@@ -37,13 +37,20 @@ def test_symmetric_grasps_share_a_lift_equally_without_torque():
 
 def test_epsilon_below_one_shifts_load_to_the_robot():
     human, cands = [[0.3, 0.0, 0.0]], [[-0.3, 0.0, 0.0], [-0.1, 0.05, 0.0], [0.0, 0.2, 0.0]]
-    shares = [rank(human, cands, lift_wrench(1.0), [HUMAN], dataclasses.replace(ROBOT, effort=e))
-              .robot_share for e in (2.0, 1.0, 0.5, 0.25)]
+    shares = [
+        rank(human, cands, lift_wrench(1.0), [HUMAN], dataclasses.replace(ROBOT, effort=e)).robot_share
+        for e in (2.0, 1.0, 0.5, 0.25)
+    ]
     assert np.all(np.diff(np.array(shares), axis=0) > 0)
     # Co-located grasps and no torque lever: the robot carries 1 / (1 + epsilon^2).
     for e in (0.5, 1.0, 2.0):
-        r = rank([[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]], lift_wrench(1.0), [HUMAN],
-                 dataclasses.replace(ROBOT, effort=e))
+        r = rank(
+            [[0.0, 0.0, 0.0]],
+            [[0.0, 0.0, 0.0]],
+            lift_wrench(1.0),
+            [HUMAN],
+            dataclasses.replace(ROBOT, effort=e),
+        )
         assert r.robot_share[0] == pytest.approx(1 / (1 + e**2), rel=1e-12)
 
 
@@ -61,8 +68,9 @@ def test_equilibrium_residuals_and_closed_form_against_the_dense_kkt():
         assert np.max(np.abs(residual)) < 1e-9
         cost = sum(dense_optimum(positions, [Agent(1.0, 3.0), robot], w)[0] for w in wrenches)
         assert r.costs[j] == pytest.approx(cost, rel=1e-10)
-        np.testing.assert_allclose(x, dense_optimum(positions, [Agent(1.0, 3.0), robot],
-                                                    wrenches[0])[1], atol=1e-10)
+        np.testing.assert_allclose(
+            x, dense_optimum(positions, [Agent(1.0, 3.0), robot], wrenches[0])[1], atol=1e-10
+        )
 
 
 def test_closed_form_agrees_with_osqp_on_1000_random_instances():
@@ -122,8 +130,7 @@ def test_expected_cost_under_cog_noise_agrees_with_monte_carlo():
     # Monte Carlo the other way round: move the true CoG, i.e. every grasp position by -delta.
     deltas = rng.normal(scale=sigma, size=(4000, 3))
     for j in range(len(cands)):
-        costs = [rank(human - d, cands[j] - d, lift_wrench(1.0), [HUMAN], ROBOT).costs[0]
-                 for d in deltas]
+        costs = [rank(human - d, cands[j] - d, lift_wrench(1.0), [HUMAN], ROBOT).costs[0] for d in deltas]
         assert np.mean(costs) == pytest.approx(expected[j], rel=0.02)
     nominal = rank(human, cands, lift_wrench(1.0), [HUMAN], ROBOT).costs
     assert np.all(expected > nominal)
@@ -137,11 +144,17 @@ def constrained_reference(positions, agents, wrench):
     for i, a in enumerate(agents):
         for col, lim in ((6 * i, a.max_force), (6 * i + 3, a.max_torque)):
             if lim > 0:
-                cons.append(NonlinearConstraint(lambda x, c=col: x[c:c + 3] @ x[c:c + 3], 0, lim**2))
+                cons.append(NonlinearConstraint(lambda x, c=col: x[c : c + 3] @ x[c : c + 3], 0, lim**2))
     x0 = dense_optimum(positions, agents, wrench)[1]
-    res = minimize(lambda x: x @ q @ x, x0, jac=lambda x: 2 * q @ x, hess=lambda x: 2 * q,
-                   constraints=cons, method="trust-constr", options={"gtol": 1e-10, "xtol": 1e-12,
-                                                                     "maxiter": 3000})
+    res = minimize(
+        lambda x: x @ q @ x,
+        x0,
+        jac=lambda x: 2 * q @ x,
+        hess=lambda x: 2 * q,
+        constraints=cons,
+        method="trust-constr",
+        options={"gtol": 1e-10, "xtol": 1e-12, "maxiter": 3000},
+    )
     return res.fun
 
 
@@ -173,8 +186,7 @@ def test_candidates_that_cannot_meet_the_limits_are_dropped_and_counted():
 
 
 def test_clearance_drops_candidates_near_the_human():
-    r = rank([[0.3, 0, 0]], [[0.25, 0, 0], [-0.3, 0, 0]], lift_wrench(1.0), [HUMAN], ROBOT,
-             clearance=0.1)
+    r = rank([[0.3, 0, 0]], [[0.25, 0, 0], [-0.3, 0, 0]], lift_wrench(1.0), [HUMAN], ROBOT, clearance=0.1)
     assert r.too_close.tolist() == [True, False] and r.order.tolist() == [1]
 
 
@@ -188,11 +200,14 @@ def test_osqp_solver_ranks_like_the_closed_form():
     np.testing.assert_allclose(generic.costs, closed.costs, rtol=1e-8)
 
 
-@pytest.mark.parametrize("bad", [
-    dict(human=[np.nan, 0, 0]),
-    dict(cands=[[0, np.inf, 0]]),
-    dict(wrenches=np.zeros((0, 6))),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(human=[np.nan, 0, 0]),
+        dict(cands=[[0, np.inf, 0]]),
+        dict(wrenches=np.zeros((0, 6))),
+    ],
+)
 def test_bad_inputs_raise_a_typed_error(bad):
     args = dict(human=[0.3, 0, 0], cands=[[-0.3, 0, 0]], wrenches=lift_wrench(1.0)) | bad
     with pytest.raises(RankingError):
@@ -203,16 +218,27 @@ def test_bad_inputs_raise_a_typed_error(bad):
 def test_coordinates_beyond_max_coordinate_raise_a_typed_error(where):
     """Finite but no measurement (1e300: its squares overflow): the costs and wrenches came out NaN
     and were published."""
-    args = dict(origin=np.zeros(3), human=np.array([0.3, 0.0, 0.0]),
-                candidates=np.array([[-0.3, 0.0, 0.0], [0.0, 0.2, 0.0]]))
+    args = dict(
+        origin=np.zeros(3),
+        human=np.array([0.3, 0.0, 0.0]),
+        candidates=np.array([[-0.3, 0.0, 0.0], [0.0, 0.2, 0.0]]),
+    )
     args[where] = np.full_like(args[where], 1e300)
     with pytest.raises(RankingError, match="MAX_COORDINATE"):
         rank_about(PostPlannerConfig(), args["origin"], np.eye(3), args["human"], args["candidates"])
 
 
-@pytest.mark.parametrize("field,value", [("epsilon", -1.0), ("epsilon", 0.0), ("mass", -2.0),
-                                         ("task", "dance"), ("solver", "magic"),
-                                         ("omega_robot", float("nan"))])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("epsilon", -1.0),
+        ("epsilon", 0.0),
+        ("mass", -2.0),
+        ("task", "dance"),
+        ("solver", "magic"),
+        ("omega_robot", float("nan")),
+    ],
+)
 def test_config_rejects_invalid_values(field, value):
     with pytest.raises(ValueError, match=field.split("_")[0]):
         PostPlannerConfig(**{field: value})

@@ -53,8 +53,12 @@ def test_population_scenes_latch_without_a_hand_and_never_see_one_alone(verdicts
 def test_population_perception_and_ranking_hold_their_measured_rates(verdicts):
     """Regression guards at what this release measures on these 20 scenes (the targets and the
     full population's figures: docs/benchmarks.md, bench/bench_population.py)."""
-    assert share(verdicts, lambda d, dec, v: "cog_error" in v.figures
-                 and ("detector", "cog_off") not in v.failures) >= 0.85
+    assert (
+        share(
+            verdicts, lambda d, dec, v: "cog_error" in v.figures and ("detector", "cog_off") not in v.failures
+        )
+        >= 0.85
+    )
     assert share(verdicts, lambda d, dec, v: v.figures.get("grasp_error", 1.0) <= 0.03) >= 0.85
     ranked = [v for v in verdicts if "top_cost_ratio" in v[2].figures]
     assert len(ranked) >= 12
@@ -64,8 +68,13 @@ def test_population_perception_and_ranking_hold_their_measured_rates(verdicts):
 def test_population_decisions_hold_their_measured_rate(verdicts):
     # this release: 17 of the 20 decided, 11 of them within 10% of the best candidate's cost
     assert share(verdicts, lambda d, dec, v: dec.selected is not None) >= 0.8
-    assert share(verdicts, lambda d, dec, v: dec.selected is not None
-                 and ("executor", "selected_off") not in v.failures) >= 0.5
+    assert (
+        share(
+            verdicts,
+            lambda d, dec, v: dec.selected is not None and ("executor", "selected_off") not in v.failures,
+        )
+        >= 0.5
+    )
 
 
 def test_surface_distance_of_a_box_and_a_cylinder():
@@ -75,14 +84,32 @@ def test_surface_distance_of_a_box_and_a_cylinder():
     from loadshare_ros.core.frames import quat_to_matrix
 
     rot = quat_to_matrix(np.array(part["quaternion"]))
-    local = np.array([[half[0], 0.0, 0.0], [half[0] + 0.02, 0.0, 0.0], [0.0, 0.0, 0.0],
-                      [half[0] + 0.03, half[1] + 0.04, 0.0]])
-    np.testing.assert_allclose(surface_distance(truth, centre + local @ rot.T),
-                               [0.0, 0.02, half.min(), 0.05], atol=1e-6)
-    cylinder = {"object": {"parts": [{"center": [0, 0, 0], "quaternion": [0, 0, 0, 1],
-                                      "size": [0.2, 0.2, 0.4], "shape": "cylinder"}]}}
-    np.testing.assert_allclose(surface_distance(cylinder, [[0.13, 0, 0], [0, 0, 0.25], [0.05, 0, 0]]),
-                               [0.03, 0.05, 0.05], atol=1e-9)
+    local = np.array(
+        [
+            [half[0], 0.0, 0.0],
+            [half[0] + 0.02, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [half[0] + 0.03, half[1] + 0.04, 0.0],
+        ]
+    )
+    np.testing.assert_allclose(
+        surface_distance(truth, centre + local @ rot.T), [0.0, 0.02, half.min(), 0.05], atol=1e-6
+    )
+    cylinder = {
+        "object": {
+            "parts": [
+                {
+                    "center": [0, 0, 0],
+                    "quaternion": [0, 0, 0, 1],
+                    "size": [0.2, 0.2, 0.4],
+                    "shape": "cylinder",
+                }
+            ]
+        }
+    }
+    np.testing.assert_allclose(
+        surface_distance(cylinder, [[0.13, 0, 0], [0, 0, 0.25], [0.05, 0, 0]]), [0.03, 0.05, 0.05], atol=1e-9
+    )
 
 
 def test_true_costs_put_the_truth_optimum_first():
@@ -97,7 +124,10 @@ def test_judge_names_the_first_failing_stage():
     truth = ground_truth(make_scene("box"), KINECT, 0)
     assert judge(Decision(targets=["plane"] * 10), truth).first == ("cloud_filter", "no_target_plane")
     assert judge(Decision(targets=[100] * 10), truth).first == ("detector", "never_latched")
-    late = Decision(targets=[100] * 30, latched_frame=truth["frames"]["touch"],
-                    cog=np.array(truth["object"]["cog"]),
-                    plane=(np.zeros(3), np.array(truth["support_plane"]["normal"])))
+    late = Decision(
+        targets=[100] * 30,
+        latched_frame=truth["frames"]["touch"],
+        cog=np.array(truth["object"]["cog"]),
+        plane=(np.zeros(3), np.array(truth["support_plane"]["normal"])),
+    )
     assert judge(late, truth).first == ("detector", "latched_with_hand")

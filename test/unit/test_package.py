@@ -9,12 +9,21 @@ import xml.etree.ElementTree as ET
 from conftest import ROOT
 
 # import name -> rosdep key (ROS packages are their own key)
-KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
-        "matplotlib": "python3-matplotlib", "pinocchio": "pinocchio", "coal": "coal",
-        "example_robot_data": "example-robot-data", "osqp": "python3-osqp-pip",
-        "rosbags": "python3-rosbags-pip", "open3d": "python3-open3d-pip",
-        # rosbags' compression backends, installed with it
-        "backports": "python3-rosbags-pip", "lz4": "python3-rosbags-pip"}
+KEYS = {
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
+    "pinocchio": "pinocchio",
+    "coal": "coal",
+    "example_robot_data": "example-robot-data",
+    "osqp": "python3-osqp-pip",
+    "rosbags": "python3-rosbags-pip",
+    "open3d": "python3-open3d-pip",
+    # rosbags' compression backends, installed with it
+    "backports": "python3-rosbags-pip",
+    "lz4": "python3-rosbags-pip",
+}
 TEST_ONLY = {"open3d"}  # the simulator and the benchmarks
 
 

@@ -66,8 +66,14 @@ def test_the_noise_argument_sets_only_the_noise():
 def test_every_kind_and_style_appears():
     assert {d.kind for d in DRAWS} == set(objects.KINDS)
     styles = {(d.kind, d.style) for d in DRAWS}
-    assert styles >= {("round_table", "pedestal"), ("round_table", "legs"), ("bench", "slabs"),
-                      ("bench", "legs"), ("stool", "square"), ("stool", "round")}
+    assert styles >= {
+        ("round_table", "pedestal"),
+        ("round_table", "legs"),
+        ("bench", "slabs"),
+        ("bench", "legs"),
+        ("stool", "square"),
+        ("stool", "round"),
+    }
     assert {d.leg_count for d in DRAWS if d.kind == "stool"} == {3, 4}
 
 
@@ -78,8 +84,18 @@ def within(value: float, bounds: tuple[float, float]) -> bool:
 def test_every_drawn_dimension_is_in_its_range():
     for d, scene in zip(DRAWS, SCENES):
         r = P.RANGES[d.kind]
-        for field in ("length", "width", "height", "thickness", "leg_inset", "density", "leg_density",
-                      "back_height", "back_thickness", "handle_drop"):
+        for field in (
+            "length",
+            "width",
+            "height",
+            "thickness",
+            "leg_inset",
+            "density",
+            "leg_density",
+            "back_height",
+            "back_thickness",
+            "handle_drop",
+        ):
             if field in r and not (field == "leg_inset" and d.style == "pedestal"):
                 assert within(getattr(d, field), r[field]), (d.seed, field)
         leg_range = r.get("leg", r.get(f"leg_{d.style}"))
@@ -87,9 +103,15 @@ def test_every_drawn_dimension_is_in_its_range():
             assert within(d.leg, leg_range), d.seed
         if d.kind == "box":
             assert within(scene.mass, r["mass"]) and d.density <= P.BOX_MAX_DENSITY
-        legs = {"box": {0}, "crate": {0}, "table": {4}, "chair": {4},
-                "bench": {2} if d.style == "slabs" else {4}, "stool": {4} if d.style == "square" else {3, 4},
-                "round_table": {1} if d.style == "pedestal" else {3, 4}}[d.kind]
+        legs = {
+            "box": {0},
+            "crate": {0},
+            "table": {4},
+            "chair": {4},
+            "bench": {2} if d.style == "slabs" else {4},
+            "stool": {4} if d.style == "square" else {3, 4},
+            "round_table": {1} if d.style == "pedestal" else {3, 4},
+        }[d.kind]
         assert d.leg_count in legs, d.seed
         if d.kind != "crate" and d.style != "pedestal":  # top or seat (+ backrest) + the legs
             assert len(scene.parts) == 1 + (d.kind == "chair") + d.leg_count, d.seed
@@ -165,7 +187,8 @@ def test_human_side_faces_across_the_camera_and_grasp_is_on_a_top_edge():
         assert np.degrees(np.arcsin(forearm.pose[2, 2])) == pytest.approx(d.forearm_deg, abs=1e-9)
         first = scene.hand(scene.layout.alone)[0].center - palm.center
         assert np.degrees(np.arctan2(first[2], first @ scene.grasp_normal)) == pytest.approx(
-            d.approach_elevation_deg, abs=1e-9)
+            d.approach_elevation_deg, abs=1e-9
+        )
 
 
 def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
@@ -195,8 +218,9 @@ def test_hand_defaults_reproduce_the_recorded_approach():
     assert APPROACH_ELEVATION == pytest.approx(53.130102, abs=1e-6) and FOREARM_ANGLE == 35.0
     legacy = hand_parts(point, normal, 0.2)
     palm = legacy[0].center
-    np.testing.assert_array_equal(palm - point, 0.2 * (0.6 * normal + 0.8 * np.array([0, 0, 1.0]))
-                                  + np.array([0, 0, 0.0015 + 0.0125]))
+    np.testing.assert_array_equal(
+        palm - point, 0.2 * (0.6 * normal + 0.8 * np.array([0, 0, 1.0])) + np.array([0, 0, 0.0015 + 0.0125])
+    )
     np.testing.assert_array_equal(legacy[2].pose[:3, 2], 0.819 * normal + 0.574 * np.array([0, 0, 1.0]))
     assert make_scene("box").approach_elevation == APPROACH_ELEVATION
 
@@ -272,14 +296,30 @@ def test_one_rendered_frame_shows_the_object_and_its_cog(kind):
     u, v = model.project(np.array(truth["object"]["cog"]))[0]
     assert 0 <= u < model.width and 0 <= v < model.height
     assert truth["population"]["kind"] == kind and truth["population"]["cell"]["base_pose"] == pytest.approx(
-        cell.cell_base_pose(scene), abs=1e-6)
+        cell.cell_base_pose(scene), abs=1e-6
+    )
     assert truth["camera"]["noise_persistence"] == d.noise_persistence
 
 
 def test_cli_random_scenes(tmp_path, capsys):
     out = tmp_path / "population"
-    code = make_scene_bag(["--random", "2", "--seed", "5", str(out), "--alone", "1", "--approach", "1",
-                           "--hold", "1", "--noise", "independent"])
+    code = make_scene_bag(
+        [
+            "--random",
+            "2",
+            "--seed",
+            "5",
+            str(out),
+            "--alone",
+            "1",
+            "--approach",
+            "1",
+            "--hold",
+            "1",
+            "--noise",
+            "independent",
+        ]
+    )
     assert code == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 2

@@ -54,8 +54,9 @@ def write(path, frames, storage="mcap", compress=True, rate=30.0):
 
 def view_of(msg, require=("x", "y", "z")) -> np.ndarray:
     fields = [Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    return cloud_view(fields, msg.point_step, msg.row_step, msg.height, msg.width, msg.is_bigendian,
-                      msg.data, require)
+    return cloud_view(
+        fields, msg.point_step, msg.row_step, msg.height, msg.width, msg.is_bigendian, msg.data, require
+    )
 
 
 def points_of(data: bytes) -> tuple[np.ndarray, int]:
@@ -65,8 +66,9 @@ def points_of(data: bytes) -> tuple[np.ndarray, int]:
     return np.stack([view[c] for c in "xyz"], -1), stamp
 
 
-@pytest.mark.parametrize("storage,compress", [("mcap", True), ("mcap", False), ("sqlite3", True),
-                                              ("sqlite3", False)])
+@pytest.mark.parametrize(
+    "storage,compress", [("mcap", True), ("mcap", False), ("sqlite3", True), ("sqlite3", False)]
+)
 def test_round_trip(tmp_path, storage, compress):
     frames = clouds(5)
     stamps = write(tmp_path / "bag", frames, storage, compress)
@@ -95,7 +97,11 @@ def test_metadata_has_what_ros2_bag_info_needs(tmp_path):
     assert tm["type_description_hash"] == JAZZY_POINTCLOUD2_HASH
     (qos,) = tm["offered_qos_profiles"]
     assert (qos["reliability"], qos["durability"], qos["history"], qos["depth"]) == (
-        "best_effort", "volatile", "keep_last", 5)
+        "best_effort",
+        "volatile",
+        "keep_last",
+        5,
+    )
     assert meta["duration"]["nanoseconds"] == 66666667
 
 
@@ -103,8 +109,15 @@ def test_recorded_qos_read_back(tmp_path):
     with BagWriter(tmp_path / "bag") as bag:
         latched = QosSpec("reliable", "transient_local", "keep_last", 1)
         bag.add_topic("/latched", "std_msgs/msg/String", latched)
-        bag.write("/latched", 5, bytes(rosbag.typestore().serialize_cdr(
-            rosbag.typestore().types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String")))
+        bag.write(
+            "/latched",
+            5,
+            bytes(
+                rosbag.typestore().serialize_cdr(
+                    rosbag.typestore().types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"
+                )
+            ),
+        )
     reader = BagReader(tmp_path / "bag")
     assert reader.info.topic("/latched").qos == (QosSpec("reliable", "transient_local", "keep_last", 1),)
 
@@ -122,9 +135,15 @@ def test_missing_and_non_bag_paths(tmp_path):
         BagReader(tmp_path)
 
 
-@pytest.mark.parametrize("text", [
-    "rosbag2_bagfile_information: [unclosed", "just: a map\n", "\x00\x01garbage",
-    "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [x.mcap]\n"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "rosbag2_bagfile_information: [unclosed",
+        "just: a map\n",
+        "\x00\x01garbage",
+        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths: [x.mcap]\n",
+    ],
+)
 def test_corrupt_metadata(tmp_path, text):
     write(tmp_path / "bag", clouds(2))
     (tmp_path / "bag" / "metadata.yaml").write_text(text)
@@ -156,7 +175,7 @@ def test_corrupt_chunk_is_skipped_and_the_rest_played(tmp_path, monkeypatch):
     mcap = tmp_path / "bag" / "bag.mcap"
     raw = bytearray(mcap.read_bytes())
     mid = len(raw) // 3  # inside the compressed records of an early chunk
-    raw[mid:mid + 16] = bytes(16)
+    raw[mid : mid + 16] = bytes(16)
     mcap.write_bytes(bytes(raw))
     reader = BagReader(tmp_path / "bag")
     msgs = list(reader.messages())

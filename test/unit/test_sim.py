@@ -20,13 +20,15 @@ SHORT = FrameLayout(alone=1, approach=1, hold=1)
 
 def wall(z: float, half: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
     """A plane facing the camera at depth z (camera frame = world frame)."""
-    return Part("wall", "box", (2 * half, 2 * half, 0.01), transform(np.eye(3), np.array([0, 0, z + 0.005])),
-                0.0).mesh()
+    return Part(
+        "wall", "box", (2 * half, 2 * half, 0.01), transform(np.eye(3), np.array([0, 0, z + 0.005])), 0.0
+    ).mesh()
 
 
 def box_at(x: float, z: float, size: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
-    return Part("box", "box", (size, size, size), transform(np.eye(3), np.array([x, 0, z + size / 2])),
-                0.0).mesh()
+    return Part(
+        "box", "box", (size, size, size), transform(np.eye(3), np.array([x, 0, z + size / 2])), 0.0
+    ).mesh()
 
 
 def static(seed: int = 0) -> np.ndarray:
@@ -105,7 +107,7 @@ def test_shadow_beside_left_edge_with_the_baseline_width():
     expected = MODEL.fx * MODEL.baseline * (1 / z_box - 1 / z_wall)  # 19.7 px
     assert shadow_cols.size == pytest.approx(expected, abs=2)
     assert shadow_cols.max() < left and shadow_cols.min() > left - expected - 3  # just left of the box
-    assert not frame.shadow[240, right + 1:].any()
+    assert not frame.shadow[240, right + 1 :].any()
     assert np.isnan(frame.xyz[240, shadow_cols, 2]).all()
 
 
@@ -169,11 +171,18 @@ def test_ground_truth_of_the_box():
     np.testing.assert_allclose(cam_rot, scene.world_T_camera[:3, :3], atol=1e-5)
     np.testing.assert_allclose(np.array(truth["camera"]["world_T_camera"]), scene.world_T_camera, atol=1e-6)
     (part,) = truth["object"]["parts"]
-    np.testing.assert_allclose(cam_rot @ quat_to_matrix(np.array(part["quaternion"])),
-                               scene.parts[0].pose[:3, :3], atol=1e-5)  # camera-frame orientation
+    np.testing.assert_allclose(
+        cam_rot @ quat_to_matrix(np.array(part["quaternion"])), scene.parts[0].pose[:3, :3], atol=1e-5
+    )  # camera-frame orientation
     frames = {k: v for k, v in truth["frames"].items() if k != "first_stamp_ns"}
-    assert frames == {"count": 3, "rate_hz": 30.0, "alone": [0, 0], "approach": [1, 1], "touch": 2,
-                      "hold": [2, 2]}
+    assert frames == {
+        "count": 3,
+        "rate_hz": 30.0,
+        "alone": [0, 0],
+        "approach": [1, 1],
+        "touch": 2,
+        "hold": [2, 2],
+    }
 
 
 def test_table_cog_comes_from_volumes_and_densities():

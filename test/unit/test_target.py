@@ -61,15 +61,29 @@ def test_config_validation():
 
 def test_crop_cells_edges_and_bad_values():
     lo, hi = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
-    pts = np.array([[0.5, 0.5, 0.5], [-0.004, 0.5, 0.5], [0.0, 0.0, 0.0], [0.999, 0.5, 0.5],
-                    [1.0, 0.5, 0.5], [np.nan, 0.5, 0.5], [np.inf, 0.5, 0.5], [0.5, -np.inf, 0.5],
-                    [1e30, 0.5, 0.5], [-1e30, 0.5, 0.5], [0.5, 0.5, 3e9]], np.float32)
+    pts = np.array(
+        [
+            [0.5, 0.5, 0.5],
+            [-0.004, 0.5, 0.5],
+            [0.0, 0.0, 0.0],
+            [0.999, 0.5, 0.5],
+            [1.0, 0.5, 0.5],
+            [np.nan, 0.5, 0.5],
+            [np.inf, 0.5, 0.5],
+            [0.5, -np.inf, 0.5],
+            [1e30, 0.5, 0.5],
+            [-1e30, 0.5, 0.5],
+            [0.5, 0.5, 3e9],
+        ],
+        np.float32,
+    )
     key, count = crop_cells(columns(pts), lo, hi, 0.01)
     assert count == 3
     np.testing.assert_array_equal(key >= 0, [True, False, True, True] + [False] * 7)
     # keys identify voxels: two points 2 mm apart in one voxel share a key, 1 cm apart do not
-    key, _ = crop_cells(columns(np.array([[0.501, 0.5, 0.5], [0.503, 0.5, 0.5], [0.513, 0.5, 0.5]],
-                                         np.float32)), lo, hi, 0.01)
+    key, _ = crop_cells(
+        columns(np.array([[0.501, 0.5, 0.5], [0.503, 0.5, 0.5], [0.513, 0.5, 0.5]], np.float32)), lo, hi, 0.01
+    )
     assert key[0] == key[1] != key[2]
 
 
@@ -126,8 +140,11 @@ def test_organized_voxel_grid_matches_open3d(clouds):
     ours = voxel_centroids(cols, key)
     pts = xyz.reshape(-1, 3)[key >= 0]
     assert count == len(pts) == 241407
-    ref = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
-                     .voxel_down_sample(CONFIG.voxel_size).points)
+    ref = np.asarray(
+        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+        .voxel_down_sample(CONFIG.voxel_size)
+        .points
+    )
     # the same grid; but the Kinect's depth is quantized (1 mm steps here), so many points sit
     # exactly on a voxel boundary, and float32 (ours) and float64 (Open3D) rounding send some
     # of them to either side: a few percent of the centroids move, by less than half a voxel
@@ -144,12 +161,17 @@ def _scene(n_floor=6000, n_wall=9000, n_box=4000, noise=0.003):
     up = np.array([0.0, -np.cos(pitch), -np.sin(pitch)])  # world up in the optical frame
     ahead = np.array([0.0, -np.sin(pitch), np.cos(pitch)])  # horizontal, forward
     right = np.array([1.0, 0.0, 0.0])
-    floor = (-1.0 * up + rng.uniform(-1, 1, (n_floor, 1)) * right
-             + rng.uniform(1.0, 2.5, (n_floor, 1)) * ahead)
-    wall = (2.6 * ahead + rng.uniform(-1.5, 1.5, (n_wall, 1)) * right
-            + rng.uniform(-1.0, 1.5, (n_wall, 1)) * up)
-    box = (-1.0 * up + 1.6 * ahead + rng.uniform(-0.1, 0.1, (n_box, 1)) * right
-           + rng.uniform(0.0, 0.2, (n_box, 1)) * up + rng.uniform(-0.1, 0.1, (n_box, 1)) * ahead)
+    floor = -1.0 * up + rng.uniform(-1, 1, (n_floor, 1)) * right + rng.uniform(1.0, 2.5, (n_floor, 1)) * ahead
+    wall = (
+        2.6 * ahead + rng.uniform(-1.5, 1.5, (n_wall, 1)) * right + rng.uniform(-1.0, 1.5, (n_wall, 1)) * up
+    )
+    box = (
+        -1.0 * up
+        + 1.6 * ahead
+        + rng.uniform(-0.1, 0.1, (n_box, 1)) * right
+        + rng.uniform(0.0, 0.2, (n_box, 1)) * up
+        + rng.uniform(-0.1, 0.1, (n_box, 1)) * ahead
+    )
     pts = np.vstack([floor, wall, box]) + rng.normal(0, noise, (n_floor + n_wall + n_box, 3))
     return pts.astype(np.float32), up, ahead
 
@@ -287,8 +309,9 @@ def test_neighbour_sums_are_the_adjacency_matrix_product():
 def test_mean_knn_distance_beyond_the_graphs_neighbours_is_the_trees():
     pts = RNG.normal(0, 0.02, (600, 3)).astype(np.float32)
     full = np.sort(np.linalg.norm(pts[:, None].astype(float) - pts[None], axis=2), axis=1)
-    np.testing.assert_allclose(mean_knn_distance(radius_graph(pts, 0.02), 100), full[:, :100].mean(axis=1),
-                               atol=1e-7)
+    np.testing.assert_allclose(
+        mean_knn_distance(radius_graph(pts, 0.02), 100), full[:, :100].mean(axis=1), atol=1e-7
+    )
 
 
 def test_outlier_mask_is_open3d_statistical_outlier_removal():
@@ -311,8 +334,11 @@ def test_mean_knn_distance_from_the_graph_and_from_the_tree():
     degree = np.bincount(radius_graph(pts, 0.02).pairs.reshape(-1), minlength=len(pts))
     assert (degree >= 9).sum() > 500 and (degree < 9).sum() > 50  # both paths ran
     few = pts[:4]  # k larger than the cloud: the mean over all of it
-    np.testing.assert_allclose(mean_knn_distance(radius_graph(few, 1.0), 10),
-                               np.linalg.norm(few[:, None] - few[None], axis=2).mean(axis=1), atol=1e-7)
+    np.testing.assert_allclose(
+        mean_knn_distance(radius_graph(few, 1.0), 10),
+        np.linalg.norm(few[:, None] - few[None], axis=2).mean(axis=1),
+        atol=1e-7,
+    )
 
 
 def test_open3d_outlier_removal_agrees():
@@ -401,8 +427,13 @@ def test_extract_target_errors():
 
 # office1 is left out: 1.8-5.4 m deep, its floor and desk lie beyond the crop box of a Kinect
 # working at 1-3 m (test/data/real/README.md).
-REAL = ["frame_20121214T142256.332395.pcd", "milk_cartoon_all_small_clorox.pcd", "mosd_test5.pcd",
-        "mosd_test35.pcd", "table_scene_mug_stereo_textured.pcd"]
+REAL = [
+    "frame_20121214T142256.332395.pcd",
+    "milk_cartoon_all_small_clorox.pcd",
+    "mosd_test5.pcd",
+    "mosd_test35.pcd",
+    "table_scene_mug_stereo_textured.pcd",
+]
 
 
 @pytest.mark.parametrize("name", REAL)
@@ -433,8 +464,12 @@ def test_voxels_above_are_exact_for_centroids_at_the_cut_far_away(range_m):
     plane = np.append(normal, -normal @ on_plane)
     across = np.cross(normal, [1.0, 0.0, 0.0])
     offsets = rng.uniform(-0.3, 0.3, (n, 2))
-    xyz = (on_plane + offsets[:, :1] * [1.0, 0.0, 0.0] + offsets[:, 1:] * across
-           + (distance + rng.uniform(-1e-6, 1e-6, (n, 1))) * normal).astype(np.float32)
+    xyz = (
+        on_plane
+        + offsets[:, :1] * [1.0, 0.0, 0.0]
+        + offsets[:, 1:] * across
+        + (distance + rng.uniform(-1e-6, 1e-6, (n, 1))) * normal
+    ).astype(np.float32)
     lo, hi = (-1.0, -60.0, 0.3), (1.0, 60.0, 100.0)
     cols = columns(xyz)
     inside = in_box(cols, lo, hi)
@@ -504,19 +539,25 @@ def test_mosd_test35_target_with_the_defaults_is_the_stack(clouds):
     # the can and the jar together reach within 2 cm of the tin's outline, so unstack keeps it too
     cloud = clouds["mosd_test35.pcd"]
     target = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3), CONFIG)
-    unstacked = extract_target(cloud.xyz(finite=False).reshape(480, 640, 3),
-                               dataclasses.replace(CONFIG, cluster_unstack=True))
+    unstacked = extract_target(
+        cloud.xyz(finite=False).reshape(480, 640, 3), dataclasses.replace(CONFIG, cluster_unstack=True)
+    )
     np.testing.assert_array_equal(unstacked.points, target.points)
     objects = _labels_of(cloud, target.points) // 10
     assert np.isin(objects, [2, 3, 4]).mean() > 0.98 and len(np.unique(objects)) == 3
 
 
-SMALL = from_params(CloudFilterConfig, yaml.safe_load((ROOT / "config" / "small_objects.params.yaml")
-                                                      .read_text())["/**/cloud_filter"]["ros__parameters"])
+SMALL = from_params(
+    CloudFilterConfig,
+    yaml.safe_load((ROOT / "config" / "small_objects.params.yaml").read_text())["/**/cloud_filter"][
+        "ros__parameters"
+    ],
+)
 
 
-@pytest.mark.parametrize(("name", "label", "unstacked"), [("mosd_test5.pcd", 2, False),
-                                                          ("mosd_test35.pcd", 2, True)])
+@pytest.mark.parametrize(
+    ("name", "label", "unstacked"), [("mosd_test5.pcd", 2, False), ("mosd_test35.pcd", 2, True)]
+)
 def test_mosd_target_with_the_small_objects_cell_is_one_object(clouds, name, label, unstacked):
     """config/small_objects.params.yaml: the target is >= 90% one object (the acceptance's
     threshold), on mosd_test35 the tin under the can (unstacked), and the plane is the table."""
@@ -540,8 +581,10 @@ def _cylinder(radius: float, bottom: float, top: float, centre=(0.0, 0.0), step:
     """The side and the top of an upright cylinder, as points ``step`` apart (z up) [m]."""
     angles = np.arange(0, 2 * np.pi, step / radius)
     z = np.arange(bottom, top, step)
-    side = np.stack(np.broadcast_arrays(radius * np.cos(angles)[:, None], radius * np.sin(angles)[:, None],
-                                        z[None, :]), axis=-1).reshape(-1, 3)
+    side = np.stack(
+        np.broadcast_arrays(radius * np.cos(angles)[:, None], radius * np.sin(angles)[:, None], z[None, :]),
+        axis=-1,
+    ).reshape(-1, 3)
     u, v = np.meshgrid(np.arange(-radius, radius, step), np.arange(-radius, radius, step))
     inside = u * u + v * v < radius * radius
     cap = np.stack([u[inside], v[inside], np.full(inside.sum(), top)], axis=1)
@@ -663,8 +706,9 @@ def test_voxels_above_equal_the_whole_grid_above_the_plane(clouds, name):
         normal = found[:3] + tilt * np.array([1.0, 0.0, 0.0])
         normal /= np.linalg.norm(normal)
         plane = np.append(normal, found[3])
-        above, band, voxels = voxels_above(cols, inside, heights(cols, plane), plane, grid,
-                                           config.plane_distance)
+        above, band, voxels = voxels_above(
+            cols, inside, heights(cols, plane), plane, grid, config.plane_distance
+        )
         expected = every[every @ plane[:3].astype(np.float32) + np.float32(plane[3]) >= config.plane_distance]
         assert len(above) == len(expected) > 100
         np.testing.assert_allclose(np.unique(above, axis=0), np.unique(expected, axis=0), atol=1e-6)
@@ -718,8 +762,9 @@ def test_tiny_and_degenerate_clouds_raise_target_errors_only():
     for trial in range(300):
         above = rng.uniform([-0.3, 0.5, 1.2], [0.3, 0.78, 1.8], (rng.integers(0, 6), 3))
         pts = np.vstack([floor, above]).astype(np.float32)
-        config = dataclasses.replace(CONFIG, cluster_min_points=int(rng.integers(1, 4)),
-                                     outlier_neighbors=int(rng.integers(2, 6)))
+        config = dataclasses.replace(
+            CONFIG, cluster_min_points=int(rng.integers(1, 4)), outlier_neighbors=int(rng.integers(2, 6))
+        )
         try:
             extract_target(pts, config, seed=trial)
         except TargetError:
@@ -754,8 +799,11 @@ def slab(lo, hi, spacing: float = 0.01) -> np.ndarray:
 def test_beneath_takes_legs_under_the_top_not_what_stands_beside_or_above():
     # world z up = the support normal; a 0.6 x 0.4 top at 0.5 m, legs inset and cut from it
     top = slab((-0.3, -0.2, 0.49), (0.3, 0.2, 0.5))
-    legs = [slab((sx * 0.24 - 0.02, sy * 0.14 - 0.02, 0.0), (sx * 0.24 + 0.02, sy * 0.14 + 0.02, 0.44))
-            for sx in (-1, 1) for sy in (-1, 1)]
+    legs = [
+        slab((sx * 0.24 - 0.02, sy * 0.14 - 0.02, 0.0), (sx * 0.24 + 0.02, sy * 0.14 + 0.02, 0.44))
+        for sx in (-1, 1)
+        for sy in (-1, 1)
+    ]
     beside = slab((0.45, -0.1, 0.0), (0.6, 0.1, 0.3))  # a box standing next to the table
     above = slab((-0.05, -0.05, 0.56), (0.05, 0.05, 0.62))  # floating above the top
     parts = [top, *legs, beside, above]
@@ -777,8 +825,9 @@ def test_a_far_table_keeps_its_legs_in_every_frame():
     model = dataclasses.replace(KINECT, noise_persistence=0.0)
     truth = ground_truth(scene, model, 1)
     frames = [f.xyz for f in simulate(scene, model, 1, range(3))]
-    textbook = dataclasses.replace(CONFIG, cluster_depth_step=0.0, cluster_beneath=False,
-                                   cluster_join_distance=0.0)
+    textbook = dataclasses.replace(
+        CONFIG, cluster_depth_step=0.0, cluster_beneath=False, cluster_join_distance=0.0
+    )
     for config, spread in ((CONFIG, 0.02), (textbook, None)):
         sizes = np.array([len(extract_target(xyz, config).points) for xyz in frames])
         if spread is None:
@@ -815,8 +864,13 @@ def test_crop_box_and_up_in_the_arm_base_frame_give_the_same_target():
     base_pose = tuple(cell["/**/arm_executor"]["ros__parameters"]["base_pose"])
     xyz = next(simulate(make_scene("box"), KINECT, 0, range(1))).xyz
     camera = extract_target(xyz, CloudFilterConfig())
-    base = CloudFilterConfig(crop_frame="base", base_pose=base_pose, plane_up=(0.0, 0.0, 1.0),
-                             crop_min=(-2.0, -2.0, -0.2), crop_max=(2.0, 2.0, 1.5))
+    base = CloudFilterConfig(
+        crop_frame="base",
+        base_pose=base_pose,
+        plane_up=(0.0, 0.0, 1.0),
+        crop_min=(-2.0, -2.0, -0.2),
+        crop_max=(2.0, 2.0, 1.5),
+    )
     target = extract_target(xyz, base)
     assert abs(len(target.points) - len(camera.points)) <= 0.02 * len(camera.points)
     np.testing.assert_allclose(target.points.mean(axis=0), camera.points.mean(axis=0), atol=0.005)

@@ -22,8 +22,9 @@ class ArmModel(RobotModel):
     Reuses its Pinocchio Data objects: one instance per thread.
     """
 
-    def __init__(self, config: ArmConfig | None = None, hand_urdf: Path | None = None,
-                 visual: bool = False) -> None:
+    def __init__(
+        self, config: ArmConfig | None = None, hand_urdf: Path | None = None, visual: bool = False
+    ) -> None:
         super().__init__(hand_urdf, visual)
         config = config or ArmConfig()
         self.ik = IkSolver(self, config)
@@ -39,8 +40,9 @@ class ArmModel(RobotModel):
     def config(self, config: ArmConfig) -> None:
         self.ik.config = self.planner.config = config
 
-    def solve_ik(self, target: np.ndarray, seeds: Sequence[np.ndarray], table_seeds: int = 0,
-                 limits: bool = True) -> IkResult:
+    def solve_ik(
+        self, target: np.ndarray, seeds: Sequence[np.ndarray], table_seeds: int = 0, limits: bool = True
+    ) -> IkResult:
         """IkSolver.solve: the grasp frame on ``target`` (4, 4, base frame)."""
         return self.ik.solve(target, seeds, table_seeds, limits)
 
@@ -64,7 +66,12 @@ class ArmModel(RobotModel):
         """Planner.plan: the motion to one grasp pose (cloud frame), or GraspRejected."""
         return self.planner.plan(index, grasp, start)
 
-    def select(self, grasps: np.ndarray, scene: Scene, max_candidates: int | None = None,
-               start: np.ndarray | None = None) -> tuple[MotionPlan | None, list[Rejection]]:
+    def select(
+        self,
+        grasps: np.ndarray,
+        scene: Scene,
+        max_candidates: int | None = None,
+        start: np.ndarray | None = None,
+    ) -> tuple[MotionPlan | None, list[Rejection]]:
         """Planner.select: the plan of the first feasible grasp of the ranking, and the rejections."""
         return self.planner.select(grasps, scene, max_candidates, start)

@@ -12,9 +12,9 @@ from loadshare_ros.core.params import check_ranges, param
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 HAND_JOINTS = ("bh_j11_joint", "bh_j12_joint", "bh_j22_joint", "bh_j32_joint")  # actuated; the rest mimic
-HAND_HALF_OPENING = 0.18   # [m] half the distance of opposing straight fingers' inner faces (URDF)
-FINGER_LENGTH = 0.126      # [m] proximal 0.07 + distal 0.056
-PALM_HALF_WIDTH = 0.045    # [m] half the palm across the closing direction
+HAND_HALF_OPENING = 0.18  # [m] half the distance of opposing straight fingers' inner faces (URDF)
+FINGER_LENGTH = 0.126  # [m] proximal 0.07 + distal 0.056
+PALM_HALF_WIDTH = 0.045  # [m] half the palm across the closing direction
 REASONS = ("unreachable", "joint_limits", "collision", "discontinuity")
 PANDA_READY = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
 # The default home: the hand raised over the base (grasp frame 0.08 m ahead of it, 0.82 m up,
@@ -51,37 +51,72 @@ class ArmConfig:
 
     base_pose: tuple = base_pose_param()
     base_frame: str = base_frame_param()
-    lift_height: float = param(0.05, "lift_height", "lift up the support normal after grasping "
-                               "[m]", 0.0, 0.5)
-    pregrasp_distance: float = param(0.15, "pregrasp_distance", "pre-grasp stand-off back along "
-                                     "the approach direction [m]; more than the fingers' 0.126 m "
-                                     "reach", 0.0, 0.5)
-    ik_max_iterations: int = param(60, "ik.max_iterations", "damped least-squares iterations per "
-                                   "IK seed", 1, 10000)
-    ik_tolerance: float = param(1e-3, "ik.tolerance", "IK success: largest position error of the "
-                                "grasp frame [m]", 1e-6, 0.01)
-    ik_angular_tolerance: float = param(0.0087266, "ik.angular_tolerance", "IK success: largest "
-                                        "orientation error of the grasp frame [rad] (0.5 deg)",
-                                        1e-6, 0.1)
-    ik_seeds: int = param(12, "ik.seeds", "IK seeds per grasp pose: the current (home) "
-                          "configuration, then the nearest configurations of a seeded random "
-                          "table", 1, 1000)
-    ik_damping: float = param(0.05, "ik.damping", "Levenberg-Marquardt damping, times the squared "
-                              "error norm", 0.0, 10.0)
-    ik_random_seed: int = param(0, "ik.random_seed", "seed of the random IK restarts (results are "
-                                "reproducible)", 0, 2**31 - 1)
-    home: tuple = param(HOME_RAISED, "home", "home configuration of the 7 arm joints, start of "
-                        "every trajectory [rad]; the default raises the hand over the base")
-    continuity_path_step: float = param(0.01, "continuity.path_step", "spacing of the IK "
-                                        "solutions along the straight approach and lift [m]",
-                                        1e-3, 0.1)
-    continuity_max_joint_step: float = param(0.25, "continuity.max_joint_step", "largest joint "
-                                             "motion between neighbouring solutions on the approach "
-                                             "and lift (more is a flip) [rad]", 0.01, 6.3)
-    check_step: float = param(0.05, "check.step", "largest joint motion between collision-checked "
-                              "samples [rad]", 1e-3, 1.0)
-    velocity_scale: float = param(0.5, "velocity_scale", "fraction of the joint velocity and "
-                                  "acceleration limits the trajectory may use", 0.01, 1.0)
+    lift_height: float = param(0.05, "lift_height", "lift up the support normal after grasping [m]", 0.0, 0.5)
+    pregrasp_distance: float = param(
+        0.15,
+        "pregrasp_distance",
+        "pre-grasp stand-off back along the approach direction [m]; more than the fingers' 0.126 m reach",
+        0.0,
+        0.5,
+    )
+    ik_max_iterations: int = param(
+        60, "ik.max_iterations", "damped least-squares iterations per IK seed", 1, 10000
+    )
+    ik_tolerance: float = param(
+        1e-3, "ik.tolerance", "IK success: largest position error of the grasp frame [m]", 1e-6, 0.01
+    )
+    ik_angular_tolerance: float = param(
+        0.0087266,
+        "ik.angular_tolerance",
+        "IK success: largest orientation error of the grasp frame [rad] (0.5 deg)",
+        1e-6,
+        0.1,
+    )
+    ik_seeds: int = param(
+        12,
+        "ik.seeds",
+        "IK seeds per grasp pose: the current (home) "
+        "configuration, then the nearest configurations of a seeded random "
+        "table",
+        1,
+        1000,
+    )
+    ik_damping: float = param(
+        0.05, "ik.damping", "Levenberg-Marquardt damping, times the squared error norm", 0.0, 10.0
+    )
+    ik_random_seed: int = param(
+        0, "ik.random_seed", "seed of the random IK restarts (results are reproducible)", 0, 2**31 - 1
+    )
+    home: tuple = param(
+        HOME_RAISED,
+        "home",
+        "home configuration of the 7 arm joints, start of "
+        "every trajectory [rad]; the default raises the hand over the base",
+    )
+    continuity_path_step: float = param(
+        0.01,
+        "continuity.path_step",
+        "spacing of the IK solutions along the straight approach and lift [m]",
+        1e-3,
+        0.1,
+    )
+    continuity_max_joint_step: float = param(
+        0.25,
+        "continuity.max_joint_step",
+        "largest joint motion between neighbouring solutions on the approach and lift (more is a flip) [rad]",
+        0.01,
+        6.3,
+    )
+    check_step: float = param(
+        0.05, "check.step", "largest joint motion between collision-checked samples [rad]", 1e-3, 1.0
+    )
+    velocity_scale: float = param(
+        0.5,
+        "velocity_scale",
+        "fraction of the joint velocity and acceleration limits the trajectory may use",
+        0.01,
+        1.0,
+    )
 
     def __post_init__(self) -> None:
         check_ranges(self)

@@ -14,9 +14,9 @@ from scipy.linalg.lapack import dposv
 from loadshare_ros.core.arm.config import ArmConfig, ArmError
 from loadshare_ros.core.arm.model import RobotModel
 
-SEED_TABLE_SIZE = 4000     # random configurations whose grasp frames seed the IK
-STALL_ITERATIONS = 5       # IK iterations without a 10% better error before the next seed
-MAX_IK_STEP = 0.5          # [rad] largest joint change per IK iteration
+SEED_TABLE_SIZE = 4000  # random configurations whose grasp frames seed the IK
+STALL_ITERATIONS = 5  # IK iterations without a 10% better error before the next seed
+MAX_IK_STEP = 0.5  # [rad] largest joint change per IK iteration
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,8 +45,9 @@ class IkSolver:
         self._seed_p = poses[:, :3, 3].copy()
         self._seed_r = poses[:, :3, :3].reshape(table_size, 9).copy()
 
-    def solve(self, target: np.ndarray, seeds: Sequence[np.ndarray], table_seeds: int = 0,
-              limits: bool = True) -> IkResult:
+    def solve(
+        self, target: np.ndarray, seeds: Sequence[np.ndarray], table_seeds: int = 0, limits: bool = True
+    ) -> IkResult:
         """6-D IK of the grasp frame by damped least squares (Levenberg-Marquardt).
 
         Each seed is iterated up to ``ik.max_iterations`` times (stopped early when the error
@@ -84,8 +85,14 @@ class IkSolver:
             raise ArmError("IK needs at least one seed")
         return dataclasses.replace(best, iterations=iterations)
 
-    def _starts(self, target: np.ndarray, seeds: Sequence[np.ndarray], table_seeds: int,
-                lo: np.ndarray, hi: np.ndarray) -> Iterator[np.ndarray]:
+    def _starts(
+        self,
+        target: np.ndarray,
+        seeds: Sequence[np.ndarray],
+        table_seeds: int,
+        lo: np.ndarray,
+        hi: np.ndarray,
+    ) -> Iterator[np.ndarray]:
         """The given seeds clamped to [lo, hi], then the table's nearest configurations."""
         for seed in seeds:
             yield np.clip(np.asarray(seed, dtype=float), lo, hi)
@@ -101,8 +108,9 @@ class IkSolver:
         nearest = np.argpartition(d, k - 1)[:k]
         return nearest[np.argsort(d[nearest])]
 
-    def _dls(self, q: np.ndarray, r_t: np.ndarray, p_t: np.ndarray, lo: np.ndarray,
-             hi: np.ndarray) -> tuple[np.ndarray, float, float, int]:
+    def _dls(
+        self, q: np.ndarray, r_t: np.ndarray, p_t: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, float, float, int]:
         """Iterate one seed; returns (q, position error [m], angle error [rad], iterations)."""
         model, data, fid = self.robot.ik_model, self.robot.ik_data, self.robot.tcp_frame
         tol_p, tol_a = self.config.ik_tolerance, self.config.ik_angular_tolerance

@@ -73,13 +73,18 @@ def find_hand_urdf() -> Path:
 def panda_urdf_without_hand() -> tuple[str, list[str]]:
     """The Panda URDF of example-robot-data as a string, its hand and fingers removed, and the
     package directories its meshes resolve against."""
-    urdf = Path(example_robot_data.getModelPath("panda_description/urdf/panda.urdf")) / \
-        "panda_description" / "urdf" / "panda.urdf"
+    urdf = (
+        Path(example_robot_data.getModelPath("panda_description/urdf/panda.urdf"))
+        / "panda_description"
+        / "urdf"
+        / "panda.urdf"
+    )
     root = ET.parse(urdf).getroot()
     for element in list(root):
         child = element.find("child")
-        if (element.tag == "link" and element.get("name") in PANDA_HAND_LINKS) or \
-                (element.tag == "joint" and child is not None and child.get("link") in PANDA_HAND_LINKS):
+        if (element.tag == "link" and element.get("name") in PANDA_HAND_LINKS) or (
+            element.tag == "joint" and child is not None and child.get("link") in PANDA_HAND_LINKS
+        ):
             root.remove(element)
     # package://example-robot-data/robots/... resolves against the directory holding the package
     package_dir = str(urdf.parents[3].parent)
@@ -126,8 +131,9 @@ class RobotModel:
         hand = pin.buildModelFromUrdf(hand_path, mimic=True)
         hand_geom = pin.buildGeomFromUrdf(hand, hand_path, pin.COLLISION)
         flange = arm.getFrameId(FLANGE)
-        self.model, self.collision_model = pin.appendModel(arm, hand, arm_geom, hand_geom, flange,
-                                                           FLANGE_TO_HAND)
+        self.model, self.collision_model = pin.appendModel(
+            arm, hand, arm_geom, hand_geom, flange, FLANGE_TO_HAND
+        )
         self.visual_model = None
         if visual:
             arm_vis = pin.buildGeomFromUrdfString(arm, arm_xml, pin.VISUAL, package_dirs=package_dirs)
@@ -135,8 +141,9 @@ class RobotModel:
             _, self.visual_model = pin.appendModel(arm, hand, arm_vis, hand_vis, flange, FLANGE_TO_HAND)
         self.data = self.model.createData()
         self.joint_names = ARM_JOINTS + HAND_JOINTS
-        self._q_index = np.array([self.model.joints[self.model.getJointId(n)].idx_q
-                                  for n in self.joint_names])
+        self._q_index = np.array(
+            [self.model.joints[self.model.getJointId(n)].idx_q for n in self.joint_names]
+        )
         if self.model.nq != len(self.joint_names):
             raise RuntimeError(f"expected {len(self.joint_names)} joints, model has {self.model.nq}")
         self.lower = self.model.lowerPositionLimit[self._q_index].copy()
@@ -146,8 +153,11 @@ class RobotModel:
 
         self.ik_model = arm.copy()
         tcp = FLANGE_TO_HAND * pin.SE3(hand.frames[hand.getFrameId(TCP)].placement)
-        self.ik_model.addFrame(pin.Frame(TCP, arm.frames[flange].parentJoint, flange,
-                                         arm.frames[flange].placement * tcp, pin.OP_FRAME))
+        self.ik_model.addFrame(
+            pin.Frame(
+                TCP, arm.frames[flange].parentJoint, flange, arm.frames[flange].placement * tcp, pin.OP_FRAME
+            )
+        )
         self.ik_data = self.ik_model.createData()
         self.tcp_frame = self.ik_model.getFrameId(TCP)
         self._add_scene_geometry()
@@ -171,14 +181,19 @@ class RobotModel:
         for a, b in _collision_pairs(robot, hand, link_of):
             cm.addCollisionPair(pin.CollisionPair(cm.getGeometryId(a), cm.getGeometryId(b)))
         self.collision_data = cm.createData()
-        index = {(cm.collisionPairs[k].first, cm.collisionPairs[k].second): k
-                 for k in range(len(cm.collisionPairs))}
+        index = {
+            (cm.collisionPairs[k].first, cm.collisionPairs[k].second): k
+            for k in range(len(cm.collisionPairs))
+        }
         box_ids = [cm.getGeometryId(name) for name in BOX_NAMES]
         hand_ids = {cm.getGeometryId(g) for g in hand}
         # per object box: its pairs, and those with the hand
         self._box_pairs = [[k for (a, b), k in index.items() if i in (a, b)] for i in box_ids]
-        self._hand_box_pairs = [k for (a, b), k in index.items() if (a in box_ids or b in box_ids)
-                                and (a in hand_ids or b in hand_ids)]
+        self._hand_box_pairs = [
+            k
+            for (a, b), k in index.items()
+            if (a in box_ids or b in box_ids) and (a in hand_ids or b in hand_ids)
+        ]
         self._slab_id, self._box_ids = cm.getGeometryId(SLAB), box_ids
         self._n_boxes = 0
 
@@ -216,13 +231,17 @@ class RobotModel:
 
     def in_collision(self, q: np.ndarray) -> bool:
         """Whether the full configuration q (11,) collides (with the active pairs)."""
-        return bool(pin.computeCollisions(self.model, self.data, self.collision_model,
-                                          self.collision_data, self.full(q), True))
+        return bool(
+            pin.computeCollisions(
+                self.model, self.data, self.collision_model, self.collision_data, self.full(q), True
+            )
+        )
 
     def colliding_pair(self, q: np.ndarray) -> tuple[str, str] | None:
         """Names of the first colliding pair at q (11,), None when collision-free."""
-        pin.computeCollisions(self.model, self.data, self.collision_model, self.collision_data,
-                              self.full(q), True)
+        pin.computeCollisions(
+            self.model, self.data, self.collision_model, self.collision_data, self.full(q), True
+        )
         for k, result in enumerate(self.collision_data.collisionResults):
             if self.collision_data.activeCollisionPairs[k] and result.isCollision():
                 pair = self.collision_model.collisionPairs[k]

@@ -28,14 +28,14 @@ from loadshare_ros.core.arm.model import RobotModel, hand_closed, hand_open
 from loadshare_ros.core.arm.scene import Scene, check_scene, object_width
 from loadshare_ros.core.arm.trajectory import Trajectory, time_parameterise
 
-ALTERNATIVE_SEEDS = 8     # more IK seeds tried when the grasp configuration collides
+ALTERNATIVE_SEEDS = 8  # more IK seeds tried when the grasp configuration collides
 # Panda joint 2 (shoulder) in the base frame, and an upper bound of the grasp frame's distance
 # from it: the sum of the link offsets |(0.0825, 0.316)| + |(0.0825, 0.384)| + |(0.088, 0.107)|
 # + the hand's 0.08 m = 0.938 m (triangle inequality).
 SHOULDER = np.array([0.0, 0.0, 0.333])
 MAX_REACH = 0.94
 OUT_OF_REACH = f"the arm reaches {MAX_REACH} m"
-VIA_HEIGHT = 0.25          # [m] above the pre-grasp, where the hand comes down from when needed
+VIA_HEIGHT = 0.25  # [m] above the pre-grasp, where the hand comes down from when needed
 START_LIMIT_TOLERANCE = 0.01  # [rad] a measured start may overshoot a joint limit by this much
 # A half turn about the grasp's z (approach) axis: swaps the hand's finger sides, same grasp.
 TURN_OVER = np.diag([-1.0, -1.0, 1.0, 1.0])
@@ -90,11 +90,21 @@ class Planner:
         """The polylines of full configurations (7 arm then 4 hand joints) [rad] timed within
         ``velocity_scale`` times the joints' velocity and acceleration limits (time_parameterise)."""
         scale = self.config.velocity_scale
-        return time_parameterise(segments, names, self.robot.joint_names, scale * self.robot.velocity_limit,
-                                 scale * self.robot.acceleration_limit)
+        return time_parameterise(
+            segments,
+            names,
+            self.robot.joint_names,
+            scale * self.robot.velocity_limit,
+            scale * self.robot.acceleration_limit,
+        )
 
-    def select(self, grasps: np.ndarray, scene: Scene, max_candidates: int | None = None,
-               start: np.ndarray | None = None) -> tuple[MotionPlan | None, list[Rejection]]:
+    def select(
+        self,
+        grasps: np.ndarray,
+        scene: Scene,
+        max_candidates: int | None = None,
+        start: np.ndarray | None = None,
+    ) -> tuple[MotionPlan | None, list[Rejection]]:
         """Walk the ranking and plan the first feasible grasp.
 
         Args:
@@ -118,8 +128,9 @@ class Planner:
             lo = self.robot.lower[:7] - START_LIMIT_TOLERANCE
             hi = self.robot.upper[:7] + START_LIMIT_TOLERANCE
             if np.any(start < lo) or np.any(start > hi):
-                raise ArmError(f"the start configuration {np.round(start, 3).tolist()} is outside the "
-                               "joint limits")
+                raise ArmError(
+                    f"the start configuration {np.round(start, 3).tolist()} is outside the joint limits"
+                )
         if grasps.ndim != 3 or grasps.shape[1:] != (4, 4) or not np.all(np.isfinite(grasps)):
             raise ArmError("grasp poses must be finite (N, 4, 4) transforms")
         check_scene(scene)
@@ -132,8 +143,9 @@ class Planner:
             rejections.append((i, outcome.reason, outcome.detail))
         return None, rejections
 
-    def _plan_either_way(self, index: int, grasp: np.ndarray,
-                         start: np.ndarray | None) -> MotionPlan | GraspRejected:
+    def _plan_either_way(
+        self, index: int, grasp: np.ndarray, start: np.ndarray | None
+    ) -> MotionPlan | GraspRejected:
         """The plan of the grasp, else of the grasp turned over (the hand is symmetric under a
         half turn about its approach axis), else the grasp's own rejection."""
         try:
@@ -172,8 +184,7 @@ class Planner:
 
         reach = float(np.linalg.norm(t_grasp[:3, 3] - SHOULDER))
         if reach > MAX_REACH:  # no IK needed to know
-            raise GraspRejected("unreachable", f"grasp pose {reach:.2f} m from the shoulder, "
-                                f"{OUT_OF_REACH}")
+            raise GraspRejected("unreachable", f"grasp pose {reach:.2f} m from the shoulder, {OUT_OF_REACH}")
         q_grasp = self._ik_or_reject("grasp", t_grasp, [home], cfg.ik_seeds - 1)
         opened, closed = hand_open(), hand_closed(object_width(scene, grasp))
         # one check at the grasp itself before walking the lines: rejects most colliding grasps
@@ -184,18 +195,30 @@ class Planner:
         lift = self._line("lift", t_grasp, cfg.lift_height * up, q_grasp)
 
         q_pre = approach[0]
-        grasping = [with_hand(approach, opened), np.array([at_grasp, np.concatenate([q_grasp, closed])]),
-                    with_hand(lift, closed)]
+        grasping = [
+            with_hand(approach, opened),
+            np.array([at_grasp, np.concatenate([q_grasp, closed])]),
+            with_hand(lift, closed),
+        ]
         begin = np.concatenate([home, opened])
         if self.robot.in_collision(begin):
             raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
         self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
         to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, q_pre, up)
-        return MotionPlan(index, grasp, False, q_pre, q_grasp, lift[-1], closed,
-                          self.trajectory(to_pregrasp + grasping, names + ("grasp", "closed", "lift")))
+        return MotionPlan(
+            index,
+            grasp,
+            False,
+            q_pre,
+            q_grasp,
+            lift[-1],
+            closed,
+            self.trajectory(to_pregrasp + grasping, names + ("grasp", "closed", "lift")),
+        )
 
-    def _to_pregrasp(self, begin: np.ndarray, opened: np.ndarray, t_grasp: np.ndarray, q_pre: np.ndarray,
-                     up: np.ndarray) -> tuple[list[np.ndarray], tuple[str, ...]]:
+    def _to_pregrasp(
+        self, begin: np.ndarray, opened: np.ndarray, t_grasp: np.ndarray, q_pre: np.ndarray, up: np.ndarray
+    ) -> tuple[list[np.ndarray], tuple[str, ...]]:
         """The collision-free segments from the start ``begin`` (11,) to the pre-grasp, the hand
         ``opened``, and their waypoint names: the straight joint motion, else down onto the
         pre-grasp from ``VIA_HEIGHT`` above it."""
@@ -219,9 +242,11 @@ class Planner:
         Raises:
             GraspRejected: collision, when every solution tried collides (q_grasp's pair).
         """
+
         def collision(q: np.ndarray) -> GraspRejected | None:
-            return self._first_collision([np.concatenate([q, opened])[None]], ("grasp",),
-                                         hand_touches_object=True)
+            return self._first_collision(
+                [np.concatenate([q, opened])[None]], ("grasp",), hand_touches_object=True
+            )
 
         first = collision(q_grasp)
         if first is None:
@@ -239,24 +264,26 @@ class Planner:
             if result.success:
                 yield result.q
 
-    def _first_collision(self, segments: Sequence[np.ndarray], names: tuple[str, ...],
-                         hand_touches_object: bool) -> GraspRejected | None:
+    def _first_collision(
+        self, segments: Sequence[np.ndarray], names: tuple[str, ...], hand_touches_object: bool
+    ) -> GraspRejected | None:
         """The rejection (collision) at the first colliding sample of the segments (each checked
         after its first configuration; a one-configuration segment is checked itself), None
         when every sample is free."""
         self.robot.set_pairs(hand_touches_object)
         try:
             for seg, path in enumerate(segments):
-                for q in dense(path, self.config.check_step)[1 if len(path) > 1 else 0:]:
+                for q in dense(path, self.config.check_step)[1 if len(path) > 1 else 0 :]:
                     if self.robot.in_collision(q):
-                        where = " -> ".join(names[seg:seg + 2])
+                        where = " -> ".join(names[seg : seg + 2])
                         return GraspRejected("collision", f"{where}: {self._pair_text(q)}")
             return None
         finally:
             self.robot.set_pairs(hand_touches_object=False)
 
-    def _check(self, segments: Sequence[np.ndarray], names: tuple[str, ...],
-               hand_touches_object: bool) -> None:
+    def _check(
+        self, segments: Sequence[np.ndarray], names: tuple[str, ...], hand_touches_object: bool
+    ) -> None:
         """Raise the first collision of the segments (_first_collision), if any."""
         rejection = self._first_collision(segments, names, hand_touches_object)
         if rejection is not None:
@@ -266,8 +293,9 @@ class Planner:
         pair = self.robot.colliding_pair(q)
         return f"{pair[0]} with {pair[1]}" if pair else "collision"
 
-    def _ik_or_reject(self, what: str, target: np.ndarray, seeds: list[np.ndarray],
-                      table_seeds: int) -> np.ndarray:
+    def _ik_or_reject(
+        self, what: str, target: np.ndarray, seeds: list[np.ndarray], table_seeds: int
+    ) -> np.ndarray:
         """The IK solution of target (seeds, then table seeds), or GraspRejected: joint_limits
         when only a solution outside the limits exists, else unreachable."""
         result = self.ik.solve(target, seeds, table_seeds)
@@ -281,9 +309,12 @@ class Planner:
             if np.all(wrapped <= hi):
                 return wrapped
             raise GraspRejected("joint_limits", f"{what} pose needs joints outside their limits")
-        raise GraspRejected("unreachable", f"{what} pose out of reach (best error "
-                            f"{result.position_error * 1e3:.1f} mm, "
-                            f"{math.degrees(result.angle_error):.1f} deg)")
+        raise GraspRejected(
+            "unreachable",
+            f"{what} pose out of reach (best error "
+            f"{result.position_error * 1e3:.1f} mm, "
+            f"{math.degrees(result.angle_error):.1f} deg)",
+        )
 
     def _line(self, what: str, start: np.ndarray, offset: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         """(K, 7) IK solutions along the straight line from pose ``start`` (solved: ``q_start``)
@@ -303,11 +334,14 @@ class Planner:
             result = self.ik.solve(target, [path[-1]])
             if not result.success:
                 self._ik_or_reject(what, target, [], cfg.ik_seeds)  # raises unless reachable elsewhere
-                raise GraspRejected("discontinuity", f"{what}: the straight line leaves the grasp's "
-                                    f"IK branch after {(k - 1) / n * 100:.0f}%")
+                raise GraspRejected(
+                    "discontinuity",
+                    f"{what}: the straight line leaves the grasp's IK branch after {(k - 1) / n * 100:.0f}%",
+                )
             jump = float(np.abs(result.q - path[-1]).max())
             if jump > cfg.continuity_max_joint_step:
-                raise GraspRejected("discontinuity", f"{what}: a joint jumps {jump:.2f} rad between "
-                                    "neighbouring poses")
+                raise GraspRejected(
+                    "discontinuity", f"{what}: a joint jumps {jump:.2f} rad between neighbouring poses"
+                )
             path.append(result.q)
         return np.array(path)

@@ -27,8 +27,9 @@ def grasp_transforms(positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
     return t
 
 
-def wrench_in_grasp_frame(force: np.ndarray, torque: np.ndarray, about: np.ndarray,
-                          grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def wrench_in_grasp_frame(
+    force: np.ndarray, torque: np.ndarray, about: np.ndarray, grasp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """A wrench (cloud-frame axes, torque about the point ``about``) at the grasp frame.
 
     The torque is moved to the grasp frame's origin (tau' = tau + (about - origin) x f, the same

@@ -11,11 +11,11 @@ from loadshare_ros.core.arm.config import HAND_HALF_OPENING, PALM_HALF_WIDTH, Ar
 from loadshare_ros.core.cog import CogError, footprint_yaw
 from loadshare_ros.core.pointcloud import measured_mask
 
-FACE_LAYER = 0.02          # [m] object points this close to the grasp plane make the grasped face
-MAX_BOX_GROUPS = 4         # height ranges of the object's boxes (object_boxes)
-MAX_OBJECT_BOXES = 12      # boxes in all: a range's parts side by side get one each
-BOX_LAYER = 0.05           # [m] height slices of the object points
-BOX_MERGE = 0.03           # [m] slices whose extents differ by less share a box
+FACE_LAYER = 0.02  # [m] object points this close to the grasp plane make the grasped face
+MAX_BOX_GROUPS = 4  # height ranges of the object's boxes (object_boxes)
+MAX_OBJECT_BOXES = 12  # boxes in all: a range's parts side by side get one each
+BOX_LAYER = 0.05  # [m] height slices of the object points
+BOX_MERGE = 0.03  # [m] slices whose extents differ by less share a box
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,8 +43,11 @@ class Scene:
         """(centres (K, 3), rotations (K, 3, 3), half extents (K, 3)), None when unknown."""
         if self.box_center is None or self.box_rotation is None or self.box_half is None:
             return None
-        return (np.asarray(self.box_center, dtype=float), np.asarray(self.box_rotation, dtype=float),
-                np.asarray(self.box_half, dtype=float))
+        return (
+            np.asarray(self.box_center, dtype=float),
+            np.asarray(self.box_rotation, dtype=float),
+            np.asarray(self.box_half, dtype=float),
+        )
 
 
 def check_scene(scene: Scene) -> None:
@@ -74,9 +77,14 @@ def scene_of(plane_point: np.ndarray, plane_rotation: np.ndarray, points: np.nda
     return Scene(plane_point, plane_rotation[:, 2], centers, axes, halves, points)
 
 
-def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np.ndarray,
-                 layer: float = BOX_LAYER, merge: float = BOX_MERGE,
-                 max_boxes: int = MAX_BOX_GROUPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def object_boxes(
+    points: np.ndarray,
+    plane_point: np.ndarray,
+    plane_rotation: np.ndarray,
+    layer: float = BOX_LAYER,
+    merge: float = BOX_MERGE,
+    max_boxes: int = MAX_BOX_GROUPS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bounding boxes of an object standing on the support plane, stacked by height.
 
     One bounding box is too coarse for a table or a chair (it fills the room above a seat and
@@ -125,8 +133,9 @@ def object_boxes(points: np.ndarray, plane_point: np.ndarray, plane_rotation: np
     return centers, np.tile(rotation, (len(boxes), 1, 1)), (hi3 - lo3) / 2
 
 
-def _height_groups(uv: np.ndarray, height: np.ndarray, layer: float, merge: float,
-                   max_boxes: int) -> list[list]:
+def _height_groups(
+    uv: np.ndarray, height: np.ndarray, layer: float, merge: float, max_boxes: int
+) -> list[list]:
     """[z_low, z_high, lo (2,), hi (2,)] of the slice groups (object_boxes), lowest first."""
     top = max(float(height.max()), 1e-3)
     slice_of = np.clip((height // layer).astype(int), 0, None)
@@ -140,8 +149,11 @@ def _height_groups(uv: np.ndarray, height: np.ndarray, layer: float, merge: floa
         else:
             groups.append([last[1] if last else 0.0, z_high, lo, hi])
     while len(groups) > max_boxes:
-        growth = [np.prod(np.maximum(a[3], b[3]) - np.minimum(a[2], b[2])) -
-                  max(np.prod(a[3] - a[2]), np.prod(b[3] - b[2])) for a, b in zip(groups[:-1], groups[1:])]
+        growth = [
+            np.prod(np.maximum(a[3], b[3]) - np.minimum(a[2], b[2]))
+            - max(np.prod(a[3] - a[2]), np.prod(b[3] - b[2]))
+            for a, b in zip(groups[:-1], groups[1:])
+        ]
         i = int(np.argmin(growth))
         a, b = groups[i], groups.pop(i + 1)
         a[1], a[2], a[3] = b[1], np.minimum(a[2], b[2]), np.maximum(a[3], b[3])
@@ -190,8 +202,11 @@ def object_width(scene: Scene, grasp: np.ndarray) -> float:
     """
     if scene.points is not None and len(scene.points):
         local = (np.asarray(scene.points, dtype=float) - grasp[:3, 3]) @ grasp[:3, :3]
-        inside = (np.abs(local[:, 0]) <= PALM_HALF_WIDTH) & (np.abs(local[:, 2]) <= FACE_LAYER) & \
-            (np.abs(local[:, 1]) <= HAND_HALF_OPENING)
+        inside = (
+            (np.abs(local[:, 0]) <= PALM_HALF_WIDTH)
+            & (np.abs(local[:, 2]) <= FACE_LAYER)
+            & (np.abs(local[:, 1]) <= HAND_HALF_OPENING)
+        )
         if inside.any():
             return float(2 * np.abs(local[inside, 1]).max())
     boxes = scene.boxes()

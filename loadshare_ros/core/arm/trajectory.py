@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-TRAJECTORY_DT = 0.05       # [s] time between trajectory samples
+TRAJECTORY_DT = 0.05  # [s] time between trajectory samples
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,9 +30,14 @@ class Trajectory:
     waypoints: dict[str, int]
 
 
-def time_parameterise(segments: Sequence[np.ndarray], names: Sequence[str], joint_names: tuple[str, ...],
-                      velocity_limit: np.ndarray, acceleration_limit: np.ndarray,
-                      dt: float = TRAJECTORY_DT) -> Trajectory:
+def time_parameterise(
+    segments: Sequence[np.ndarray],
+    names: Sequence[str],
+    joint_names: tuple[str, ...],
+    velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+    dt: float = TRAJECTORY_DT,
+) -> Trajectory:
     """Time-parameterise joint-space polylines, one after the other, stopping between them.
 
     Each segment (K, n) is a polyline q(sigma), sigma in [0, 1] proportional to the largest
@@ -64,13 +69,15 @@ def time_parameterise(segments: Sequence[np.ndarray], names: Sequence[str], join
         slope = steps / width[:, None]  # dq/dsigma on each piece (0 on repeated points)
         slope_max = np.abs(slope).max(axis=0)
         chord = np.abs(path[-1] - path[0])
-        duration = max(1.875 * float((slope_max / velocity_limit).max()),
-                       math.sqrt(5.7735 * float((np.maximum(chord, 1e-12) / acceleration_limit).max())),
-                       dt)
+        duration = max(
+            1.875 * float((slope_max / velocity_limit).max()),
+            math.sqrt(5.7735 * float((np.maximum(chord, 1e-12) / acceleration_limit).max())),
+            dt,
+        )
         n = math.ceil(duration / dt)
         tau = np.arange(1, n + 1) / n
-        s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
-        ds = 30 * tau ** 2 * (1 - tau) ** 2 / duration
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        ds = 30 * tau**2 * (1 - tau) ** 2 / duration
         piece = np.clip(np.searchsorted(sigma, s, side="right") - 1, 0, len(steps) - 1)
         frac = (s - sigma[piece]) / width[piece]
         times += list(t0 + tau * duration)

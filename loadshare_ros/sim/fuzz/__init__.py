@@ -12,7 +12,6 @@ state gives the same bytes). ``KINDS`` holds them by name with the message types
 The constructors (``header``, ``pose_stamped``, ``cloud``...) build the valid messages.
 """
 
-
 from loadshare_ros.sim.fuzz import cloud_kinds as _cloud_kinds  # noqa: F401  (registers its kinds)
 from loadshare_ros.sim.fuzz.kinds import KINDS, Kind, choice, kind, kinds_for, mutate
 from loadshare_ros.sim.fuzz.messages import (
@@ -38,7 +37,31 @@ from loadshare_ros.sim.fuzz.messages import (
     wrench_stamped,
 )
 
-__all__ = ["INPUT_TYPES", "JOINT_STATE", "KINDS", "POINTCLOUD2", "POINT_STAMPED", "POSE_ARRAY",
-           "POSE_STAMPED", "TF_MESSAGE", "WRENCH_STAMPED", "Kind", "choice", "cloud", "deserialize",
-           "header", "joint_state", "kind", "kinds_for", "mutate", "point_stamped", "pose_array",
-           "pose_stamped", "sample", "serialize", "tf_message", "transform_stamped", "wrench_stamped"]
+__all__ = [
+    "INPUT_TYPES",
+    "JOINT_STATE",
+    "KINDS",
+    "POINTCLOUD2",
+    "POINT_STAMPED",
+    "POSE_ARRAY",
+    "POSE_STAMPED",
+    "TF_MESSAGE",
+    "WRENCH_STAMPED",
+    "Kind",
+    "choice",
+    "cloud",
+    "deserialize",
+    "header",
+    "joint_state",
+    "kind",
+    "kinds_for",
+    "mutate",
+    "point_stamped",
+    "pose_array",
+    "pose_stamped",
+    "sample",
+    "serialize",
+    "tf_message",
+    "transform_stamped",
+    "wrench_stamped",
+]

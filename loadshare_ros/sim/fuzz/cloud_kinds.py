@@ -14,7 +14,7 @@ from loadshare_ros.sim.fuzz.messages import POINTCLOUD2, UINT32_MAX, serialize
 def truncated_data(msg, rng):
     """The point data cut by a byte up to all of it (the layout unchanged)."""
     n = len(msg.data)
-    msg.data = msg.data[:int(rng.integers(0, n))] if n else msg.data
+    msg.data = msg.data[: int(rng.integers(0, n))] if n else msg.data
     return serialize(msg)
 
 
@@ -59,7 +59,7 @@ def zero_size(msg, rng):
 def _repack(msg, points: np.ndarray, height: int, width: int, row_pad: int) -> None:
     row = points.reshape(height, width).view(np.uint8).reshape(height, -1)
     padded = np.zeros((height, row.shape[1] + row_pad), np.uint8)
-    padded[:, :row.shape[1]] = row
+    padded[:, : row.shape[1]] = row
     msg.height, msg.width, msg.row_step = height, width, padded.shape[1]
     msg.data = padded.reshape(-1)
 
@@ -78,11 +78,11 @@ def odd_size(msg, rng):
     elif shape == "row_padding":
         width = max(1, min(len(points), msg.width))
         height = len(points) // width
-        _repack(msg, points[:height * width], height, width, 3)
+        _repack(msg, points[: height * width], height, width, 3)
     else:  # one more byte per point: float32 fields no longer 4-byte aligned
         step = msg.point_step + 1
         data = np.zeros((len(points), step), np.uint8)
-        data[:, :msg.point_step] = points.view(np.uint8).reshape(len(points), -1)
+        data[:, : msg.point_step] = points.view(np.uint8).reshape(len(points), -1)
         msg.height, msg.width, msg.point_step, msg.row_step = 1, len(points), step, step * len(points)
         msg.data = data.reshape(-1)
     return serialize(msg)

@@ -51,9 +51,11 @@ KINDS: dict[str, Kind] = {}
 
 def kind(*types: str) -> Callable[[Mutation], Mutation]:
     """Register a kind under its function's name, for ``types`` (none: every type)."""
+
     def register(fn: Mutation) -> Mutation:
         KINDS[fn.__name__] = Kind(fn.__name__, (fn.__doc__ or "").strip().splitlines()[0], types, fn)
         return fn
+
     return register
 
 
@@ -77,8 +79,8 @@ def _headers(msg) -> list:
     return [msg.header]
 
 
-
 # -- PointCloud2 helpers (for cloud_kinds, and the cloud's values here)
+
 
 def cloud_fields(msg) -> list[Field]:
     return [Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
@@ -94,8 +96,8 @@ def cloud_points(msg, rows: np.ndarray | None = None) -> np.ndarray:
     return np.ascontiguousarray(raw).view(dtype).reshape(-1)
 
 
-
 # -- any type: the bytes themselves
+
 
 # Never zero bytes: Fast DDS's reader never acknowledges an empty sample, so the writer's reliable
 # stream stalls behind it; a fault of the sender that no node sees (a new writer gets through).
@@ -111,7 +113,7 @@ def random_bytes(msg, rng):
 def truncated(msg, rng):
     """The valid bytes cut short (by a byte at least): inside the header, a length or the data."""
     data = serialize(msg)
-    return data[:int(rng.integers(1, len(data)))]
+    return data[: int(rng.integers(1, len(data)))]
 
 
 @kind()
@@ -129,13 +131,26 @@ def cdr_big_endian(msg, rng):
 
 # -- the header
 
+
 @kind()
 def wrong_frame(msg, rng):
     """frame_id empty, another frame, with a slash, very long, non-ASCII or with a NUL inside."""
     for h in _headers(msg):
         frame = h.frame_id
-        h.frame_id = str(choice(rng, ("", "other_frame", "/" + frame, frame + " ", "x" * 10_000,
-                                       "кадр_камеры", frame[:3] + "\x00" + frame[3:])))
+        h.frame_id = str(
+            choice(
+                rng,
+                (
+                    "",
+                    "other_frame",
+                    "/" + frame,
+                    frame + " ",
+                    "x" * 10_000,
+                    "кадр_камеры",
+                    frame[:3] + "\x00" + frame[3:],
+                ),
+            )
+        )
     return serialize(msg)
 
 
@@ -150,14 +165,14 @@ def bad_utf8_frame(msg, rng):
     hs[0].frame_id = placeholder
     data = bytearray(serialize(msg))
     at = data.index(placeholder.encode())  # the first header's frame_id comes before any data
-    data[at:at + len(bad)] = bad
+    data[at : at + len(bad)] = bad
     return bytes(data)
 
 
 def _shift(h, ns: int) -> None:
     total = h.stamp.sec * 1_000_000_000 + h.stamp.nanosec + ns
     sec, nanosec = divmod(total, 1_000_000_000)
-    h.stamp.sec, h.stamp.nanosec = int(np.clip(sec, -2**31, INT32_MAX)), int(nanosec)
+    h.stamp.sec, h.stamp.nanosec = int(np.clip(sec, -(2**31), INT32_MAX)), int(nanosec)
 
 
 @kind()
@@ -188,6 +203,7 @@ def bad_nanosec(msg, rng):
 
 # -- values
 
+
 def _float_slots(obj) -> list[tuple[object, str | int]]:
     """(container, key) of every float of a message but a PointCloud2's data and the headers."""
     slots = []
@@ -216,8 +232,11 @@ def _set_values(msg, rng, values: Sequence[float]) -> bytes:
     if not slots:
         return serialize(msg)
     share = choice(rng, (0.0, 0.5, 1.0))
-    picked = [slots[int(rng.integers(len(slots)))]] if share == 0.0 else \
-        [s for s in slots if share == 1.0 or rng.random() < share]
+    picked = (
+        [slots[int(rng.integers(len(slots)))]]
+        if share == 0.0
+        else [s for s in slots if share == 1.0 or rng.random() < share]
+    )
     for obj, key in picked:
         value = float(choice(rng, values))
         if isinstance(obj, np.ndarray):
@@ -273,14 +292,16 @@ def zero_quaternion(msg, rng):
     quats = _quaternions(msg)
     if quats and rng.random() < 0.5:
         quats = [quats[int(rng.integers(len(quats)))]]
-    value = choice(rng, ((0.0, 0.0, 0.0, 0.0), (1e-200, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1000.0),
-                          (0.5, 0.5, 0.0, 0.0)))
+    value = choice(
+        rng, ((0.0, 0.0, 0.0, 0.0), (1e-200, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1000.0), (0.5, 0.5, 0.0, 0.0))
+    )
     for q in quats:
         q.x, q.y, q.z, q.w = value
     return serialize(msg)
 
 
 # -- arrays
+
 
 @kind(POSE_ARRAY, JOINT_STATE, POINTCLOUD2, TF_MESSAGE)
 def empty(msg, rng):
@@ -313,7 +334,7 @@ def huge_array(msg, rng):
     elif kind_ == JOINT_STATE:
         n = 10_000
         msg.name = [f"{msg.name[i % len(msg.name)] if msg.name else 'j'}_{i}" for i in range(n)]
-        msg.name[n // 2:n // 2 + len(msg.name)] = list(msg.name)
+        msg.name[n // 2 : n // 2 + len(msg.name)] = list(msg.name)
         msg.position = rng.normal(size=n)
     elif kind_ == TF_MESSAGE and msg.transforms:
         msg.transforms = [copy.deepcopy(msg.transforms[0]) for _ in range(2000)]
@@ -333,8 +354,11 @@ def mismatched_lengths(msg, rng):
     """Joint names and positions of different lengths; a cloud's width x height not its data's."""
     if msg.__msgtype__ == JOINT_STATE:
         n = len(msg.name)
-        msg.position = msg.position[:int(rng.integers(0, max(n, 1)))] if rng.random() < 0.5 else \
-            np.concatenate([msg.position, rng.normal(size=3)])
+        msg.position = (
+            msg.position[: int(rng.integers(0, max(n, 1)))]
+            if rng.random() < 0.5
+            else np.concatenate([msg.position, rng.normal(size=3)])
+        )
         if rng.random() < 0.5:
             msg.velocity = np.zeros(n + 2)
         return serialize(msg)
@@ -374,8 +398,10 @@ def wrong_names(msg, rng):
     """Joints of another robot or prefixed names; fields renamed (X, ' x', x_)."""
     if msg.__msgtype__ == JOINT_STATE:
         style = choice(rng, ("prefix", "upper", "other"))
-        msg.name = [f"robot2/{n}" if style == "prefix" else n.upper() if style == "upper" else f"joint_{i}"
-                    for i, n in enumerate(msg.name)]
+        msg.name = [
+            f"robot2/{n}" if style == "prefix" else n.upper() if style == "upper" else f"joint_{i}"
+            for i, n in enumerate(msg.name)
+        ]
     elif msg.fields:
         f = msg.fields[int(rng.integers(len(msg.fields)))]
         f.name = str(choice(rng, (f.name.upper(), " " + f.name, f.name + "_", "")))

@@ -17,8 +17,7 @@ POSE_ARRAY = "geometry_msgs/msg/PoseArray"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
-INPUT_TYPES = (POINTCLOUD2, POINT_STAMPED, POSE_STAMPED, POSE_ARRAY, WRENCH_STAMPED, JOINT_STATE,
-               TF_MESSAGE)
+INPUT_TYPES = (POINTCLOUD2, POINT_STAMPED, POSE_STAMPED, POSE_ARRAY, WRENCH_STAMPED, JOINT_STATE, TF_MESSAGE)
 WITH_QUATERNIONS = (POSE_STAMPED, POSE_ARRAY, TF_MESSAGE)
 INT32_MAX = 2**31 - 1
 UINT32_MAX = 2**32 - 1
@@ -30,6 +29,7 @@ def type_of(name: str):
 
 
 # ---- constructors ------------------------------------------------------------------------------
+
 
 def header(frame_id: str, stamp_ns: int):
     """A std_msgs/Header; ``stamp_ns`` [ns since the epoch]."""
@@ -47,8 +47,9 @@ def _quaternion(q):
 
 
 def pose(position, quat):
-    return type_of("geometry_msgs/msg/Pose")(position=_vector(position, "geometry_msgs/msg/Point"),
-                                             orientation=_quaternion(quat))
+    return type_of("geometry_msgs/msg/Pose")(
+        position=_vector(position, "geometry_msgs/msg/Point"), orientation=_quaternion(quat)
+    )
 
 
 def point_stamped(hdr, xyz):
@@ -70,8 +71,13 @@ def wrench_stamped(hdr, force, torque):
 
 def joint_state(hdr, names: Sequence[str], positions):
     empty = np.zeros(0)
-    return type_of(JOINT_STATE)(header=hdr, name=list(names), position=np.asarray(positions, dtype=float),
-                                velocity=empty, effort=empty)
+    return type_of(JOINT_STATE)(
+        header=hdr,
+        name=list(names),
+        position=np.asarray(positions, dtype=float),
+        velocity=empty,
+        effort=empty,
+    )
 
 
 def transform_stamped(hdr, child: str, position, quat):
@@ -87,10 +93,17 @@ def cloud(hdr, buf: CloudBuffer):
     """A sensor_msgs/PointCloud2 holding ``buf`` (``core.pointcloud``)."""
     pf = type_of("sensor_msgs/msg/PointField")
     fields = [pf(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in buf.fields]
-    return type_of(POINTCLOUD2)(header=hdr, height=buf.height, width=buf.width, fields=fields,
-                                is_bigendian=buf.is_bigendian, point_step=buf.point_step,
-                                row_step=buf.row_step, data=np.frombuffer(buf.data, dtype=np.uint8),
-                                is_dense=buf.is_dense)
+    return type_of(POINTCLOUD2)(
+        header=hdr,
+        height=buf.height,
+        width=buf.width,
+        fields=fields,
+        is_bigendian=buf.is_bigendian,
+        point_step=buf.point_step,
+        row_step=buf.row_step,
+        data=np.frombuffer(buf.data, dtype=np.uint8),
+        is_dense=buf.is_dense,
+    )
 
 
 def serialize(msg, little_endian: bool = True) -> bytes:
