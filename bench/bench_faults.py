@@ -1,14 +1,15 @@
 """Fault benchmark: the whole graph decides through faults injected mid-lift.
 
-Population scenes (boxes, stools, benches with per-frame noise; 2.7 s of the object alone, then 5 s
-held) stream into ``loadshare_graph --respawn`` at 30 Hz with the live QoS and fresh stamps. Each
-fault of ``sim.faults.FAULTS`` runs once per scene: kill -9 of each node in turn (respawned; the
-detector resumes from its state file), a camera that stalls for 3 s, a planner that stalls for
-3 s. A run passes when the decision is within the bounds of the population benchmark (CoG, human
-grasp, the selected grasp's true cost within 10% of the best), no output carries a stamp its inputs
-did not, and no process outlives the graph. Baseline: the same scenes without a fault. Printed:
-one row per fault (passed, time until the faulty part's next output, its median and worst), the
-failures and the ratio of faulty runs decided within the bounds to the baseline's.
+Population scenes (boxes, stools, benches with per-frame noise; 2.7 s of the object alone, then
+``--hold`` frames held, 5 s by default) stream into ``loadshare_graph --respawn`` at 30 Hz with
+the live QoS and fresh stamps. Each fault of ``sim.faults.FAULTS`` runs once per scene: kill -9 of
+each node in turn (respawned; the detector resumes from its state file), a camera that stalls for
+3 s, a planner that stalls for 3 s. A run passes when the decision is within the bounds of the
+population benchmark (CoG, human grasp, the selected grasp's true cost within 10% of the best), no
+output carries a stamp its inputs did not, and no process outlives the graph. Baseline: the same
+scenes without a fault. Printed: one row per fault (passed, time until the faulty part's next
+output, its median and worst), the failures and the ratio of faulty runs decided within the bounds
+to the baseline's.
 
 The scenes are test_live_population.py's: ones the live graph decides without a fault every time
 (stool 507, decided at 1.005-1.106 x the best without one, would count the fault for its own
@@ -35,10 +36,10 @@ from loadshare_ros.sim import faults  # noqa: E402
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E402
 from loadshare_ros.sim.offline import judge_snapshot  # noqa: E402
 
-HOLD = 150  # [frames]
+HOLD = 150  # [frames] held by default (a respawned detector took 4.9 s to take a cloud again)
 
 
-def scene_bag(seed: int, folder: Path) -> tuple[Path, dict]:
+def scene_bag(seed: int, folder: Path, hold: int = HOLD) -> tuple[Path, dict]:
     out = folder / str(seed)
     out.mkdir()
     assert (
@@ -55,7 +56,7 @@ def scene_bag(seed: int, folder: Path) -> tuple[Path, dict]:
                 "--approach",
                 "6",
                 "--hold",
-                str(HOLD),
+                str(hold),
                 str(out),
             ]
         )
@@ -86,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         help="population scenes (bench_population.py seeds)",
     )
     parser.add_argument("--faults", nargs="+", default=list(faults.FAULTS), help="faults to inject")
+    parser.add_argument("--hold", type=int, default=HOLD, help="frames held after the touch")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault(
@@ -96,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: dict[str | None, list[tuple[int, list[str], float | None]]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:
         for seed in args.seeds:
-            bag, truth = scene_bag(seed, Path(tmp))
+            bag, truth = scene_bag(seed, Path(tmp), args.hold)
             for fault in [None, *args.faults]:
                 run = faults.run(bag, fault, bag.parent)
                 failures = verdict(run, truth)
