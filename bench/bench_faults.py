@@ -12,8 +12,7 @@ output, its median and worst), the failures and the ratio of faulty runs decided
 to the baseline's.
 
 The scenes are test_live_population.py's: ones the live graph decides without a fault every time
-(stool 507, decided at 1.005-1.106 x the best without one, would count the fault for its own
-spread).
+(a scene whose decision spreads without a fault would count the fault for its own spread).
 
     python bench/bench_faults.py [--seeds 519 508 515] [--faults kill:arm_executor ...]
 """
@@ -36,7 +35,7 @@ from loadshare_ros.sim import faults  # noqa: E402
 from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E402
 from loadshare_ros.sim.offline import judge_snapshot  # noqa: E402
 
-HOLD = 150  # [frames] held by default (a respawned detector took 4.9 s to take a cloud again)
+HOLD = 150  # [frames] held by default; a respawned node needs seconds to take a cloud again
 
 
 def scene_bag(seed: int, folder: Path, hold: int = HOLD) -> tuple[Path, dict]:

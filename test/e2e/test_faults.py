@@ -16,7 +16,7 @@ from loadshare_ros.sim.offline import judge_snapshot
 
 SEED = 515  # a box that the live graph decides (test_live_population.py)
 HOLD = 300  # [frames] 10 s held: a respawned node is back with the hand still on the object,
-# also on a loaded machine (a respawn took over 5 s at load 7)
+# also on a loaded machine (docs/benchmarks.md#faults-mid-lift)
 BACK_WITHIN = 15.0  # [s] from the fault to the faulty part's next output (a planner restarts idle)
 
 

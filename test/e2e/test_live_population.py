@@ -17,8 +17,8 @@ from loadshare_ros.sim.offline import judge_snapshot
 # A stool, a bench and a box with per-frame noise, whose top-ranked grasp the executor takes in
 # the offline chain. Not every scene the offline chain decides is decided live: the live graph
 # latches other frames, so other candidates. On table 503 all of them failed the executor; on
-# stool 507 (offline: rank 2, 1.007 x the best) the live runs selected ranks 2-27, 1.005-1.106 x
-# the best, as the top ones' approaches failed (docs/benchmarks.md, the population benchmark).
+# stool 507, whose top-ranked approaches fail, the grasp executed varies from run to run
+# (docs/limitations.md, live runs).
 SEEDS = (519, 508, 515)
 
 

@@ -250,7 +250,7 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     def restart() -> object:
         """Start the node again, and wait until its own cloud subscription and diagnostics
         publisher are discovered: the killed node's stay discovered for a while, and a warning
-        the node gives once is lost before (a loaded machine took over 10 s)."""
+        the node gives once is lost before that."""
         before = endpoints()
         proc = start_node("human_grasp_detector", *arg)
         assert spin_until(ros_node, lambda: len(endpoints() - before) >= 2, 60)
