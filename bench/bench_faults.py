@@ -20,7 +20,6 @@ The scenes are test_live_population.py's: ones the live graph decides without a 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -32,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from loadshare_ros.sim import faults  # noqa: E402
-from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E402
+from loadshare_ros.sim.make_scene_bag import record_random_scene  # noqa: E402
 from loadshare_ros.sim.offline import judge_snapshot  # noqa: E402
 
 HOLD = 150  # [frames] held by default; a respawned node needs seconds to take a cloud again
@@ -41,28 +40,7 @@ HOLD = 150  # [frames] held by default; a respawned node needs seconds to take a
 def scene_bag(seed: int, folder: Path, hold: int = HOLD) -> tuple[Path, dict]:
     out = folder / str(seed)
     out.mkdir()
-    assert (
-        make_scene_bag(
-            [
-                "--random",
-                "1",
-                "--seed",
-                str(seed),
-                "--noise",
-                "independent",
-                "--alone",
-                "80",
-                "--approach",
-                "6",
-                "--hold",
-                str(hold),
-                str(out),
-            ]
-        )
-        == 0
-    )
-    bag = next(p for p in out.iterdir() if p.is_dir())
-    return bag, json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
+    return record_random_scene(seed, out, alone=80, hold=hold)
 
 
 def verdict(run: faults.FaultRun, truth: dict) -> list[str]:

@@ -41,7 +41,7 @@ from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES  # noqa: E40
 from loadshare_ros.nodes.common import LATCHED_QOS, SENSOR_QOS  # noqa: E402
 from loadshare_ros.nodes.conversions import cdr_stamp_ns  # noqa: E402
 from loadshare_ros.processes import Processes  # noqa: E402
-from loadshare_ros.sim.make_scene_bag import main as make_scene_bag  # noqa: E402
+from loadshare_ros.sim.make_scene_bag import record_random_scene  # noqa: E402
 
 RATE = 30.0  # [Hz]
 RESET = ("human_grasp_detector", "ega_preplanner", "qp_postplanner", "arm_executor")
@@ -57,30 +57,7 @@ STAGES = {
 
 def scene_frames(seed: int, folder: Path) -> tuple[Path, list[bytes], list[bytes]]:
     """A population scene's recording: (bag, serialized frames of the object alone, with the hand)."""
-    import json
-
-    assert (
-        make_scene_bag(
-            [
-                "--random",
-                "1",
-                "--seed",
-                str(seed),
-                "--noise",
-                "independent",
-                "--alone",
-                "30",
-                "--approach",
-                "6",
-                "--hold",
-                "30",
-                str(folder),
-            ]
-        )
-        == 0
-    )
-    bag = next(p for p in folder.iterdir() if p.is_dir())
-    truth = json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
+    bag, truth = record_random_scene(seed, folder, alone=30, hold=30)
     frames = [data for _, _, data in BagReader(bag).messages([CAMERA_TOPIC])]
     return bag, frames[: truth["frames"]["alone"][1]], frames[truth["frames"]["touch"] :]
 

@@ -13,6 +13,7 @@ ROS 2 parameter file ``<bag>.params.yaml``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -120,6 +121,24 @@ def main_random(argv: list[str]) -> int:
         print(f"make_scene_bag: error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def record_random_scene(
+    seed: int, folder: Path, alone: int, hold: int, approach: int = 6, noise: str = "independent"
+) -> tuple[Path, dict]:
+    """Record population scene ``seed`` into the empty ``folder``, as ``--random 1`` does: ``alone``
+    frames of the object alone, ``approach`` of the hand closing in, ``hold`` held. Returns the bag
+    and its ground truth.
+
+    Raises:
+        RuntimeError: the recording failed (the reason is printed).
+    """
+    argv = ["--random", "1", "--seed", str(seed), "--noise", noise, "--alone", str(alone)]
+    argv += ["--approach", str(approach), "--hold", str(hold), str(folder)]
+    if main_random(argv) != 0:
+        raise RuntimeError(f"make_scene_bag {' '.join(argv)} failed")
+    bag = next(p for p in Path(folder).iterdir() if p.is_dir())
+    return bag, json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
 
 
 def main(argv: list[str] | None = None) -> int:

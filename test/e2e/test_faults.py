@@ -6,12 +6,10 @@ looped bag, is test_looped_bag.py.)"""
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
 from loadshare_ros.sim import faults
-from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
+from loadshare_ros.sim.make_scene_bag import record_random_scene
 from loadshare_ros.sim.offline import judge_snapshot
 
 SEED = 515  # a box that the live graph decides (test_live_population.py)
@@ -23,28 +21,7 @@ BACK_WITHIN = 15.0  # [s] from the fault to the faulty part's next output (a pla
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     folder = tmp_path_factory.mktemp("faults")
-    assert (
-        make_scene_bag(
-            [
-                "--random",
-                "1",
-                "--seed",
-                str(SEED),
-                "--noise",
-                "independent",
-                "--alone",
-                "80",
-                "--approach",
-                "6",
-                "--hold",
-                str(HOLD),
-                str(folder),
-            ]
-        )
-        == 0
-    )
-    bag = next(p for p in folder.iterdir() if p.is_dir())
-    return bag, json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
+    return record_random_scene(SEED, folder, alone=80, hold=HOLD)
 
 
 @pytest.mark.parametrize("fault", [None, *faults.FAULTS])

@@ -11,7 +11,7 @@ import sys
 import pytest
 from conftest import ROOT
 
-from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
+from loadshare_ros.sim.make_scene_bag import record_random_scene
 from loadshare_ros.sim.offline import judge_snapshot
 
 # A stool, a bench and a box with per-frame noise, whose top-ranked grasp the executor takes in
@@ -24,27 +24,7 @@ SEEDS = (519, 508, 515)
 
 def run_live(seed: int, folder) -> tuple[dict, dict, str]:
     """Record population scene ``seed`` (2.7 s of the object alone) and play it into the graph."""
-    assert (
-        make_scene_bag(
-            [
-                "--random",
-                "1",
-                "--seed",
-                str(seed),
-                "--noise",
-                "independent",
-                "--alone",
-                "80",
-                "--approach",
-                "6",
-                "--hold",
-                "24",
-                str(folder),
-            ]
-        )
-        == 0
-    )
-    bag = next(p for p in folder.iterdir() if p.is_dir())
+    bag, truth = record_random_scene(seed, folder, alone=80, hold=24)
     # 30 Hz, the live camera's QoS and fresh stamps: what a Kinect driver gives the graph
     live = ["--rate", "1.0", "--live-qos", "--restamp", "--timeout", "90"]
     proc = subprocess.run(
@@ -64,7 +44,6 @@ def run_live(seed: int, folder) -> tuple[dict, dict, str]:
         timeout=200,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    truth = json.loads(bag.with_name(bag.name + ".ground_truth.json").read_text())
     return json.loads((folder / "decision.json").read_text()), truth, proc.stdout
 
 

@@ -10,30 +10,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 
 from loadshare_ros.nodes.common import LATCHED_QOS
-from loadshare_ros.sim.make_scene_bag import main as make_scene_bag
+from loadshare_ros.sim.make_scene_bag import record_random_scene
 
 
 def test_a_looped_bag_latches_the_object_on_every_pass(start_node, ros_node, tmp_path):
     # population box 515: 54 frames, 1.8 s from the first stamp to the last, touched at frame 30
-    assert (
-        make_scene_bag(
-            [
-                "--random",
-                "1",
-                "--seed",
-                "515",
-                "--alone",
-                "24",
-                "--approach",
-                "6",
-                "--hold",
-                "24",
-                str(tmp_path),
-            ]
-        )
-        == 0
-    )
-    bag = next(p for p in tmp_path.iterdir() if p.is_dir())
+    bag, _ = record_random_scene(515, tmp_path, alone=24, hold=24, noise="mixed")
     cell = bag.with_name(bag.name + ".params.yaml")
     cogs, grasps, jumps = [], [], [0]
     ros_node.create_subscription(PointStamped, "/loadshare/object_cog", cogs.append, LATCHED_QOS)
