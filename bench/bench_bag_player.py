@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 
 from loadshare_ros.core.bag_writer import BagWriter, stamps_ns  # noqa: E402
 from loadshare_ros.core.rosbag import CLOUD_TOPIC, POINTCLOUD2, read_all  # noqa: E402
+from loadshare_ros.graph import player_command  # noqa: E402
 
 KINECT_HZ = 30.0
 SHIPPED = ROOT / "bags" / "box"
@@ -67,22 +68,7 @@ def run_once(node, bag: Path, expected: list[bytes], reliable: bool) -> tuple[fl
         raw=True,
     )
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "loadshare_ros.nodes.bag_player",
-            "--ros-args",
-            "-p",
-            f"bag:={bag}",
-            "-p",
-            "rate:=100.0",
-            "-p",
-            "wait_subscribers:=1",
-            "-p",
-            f"reliable:={str(reliable).lower()}",
-            "-p",
-            "progress:=false",
-        ],
+        player_command(bag, 100.0, reliable, restamp=False),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
