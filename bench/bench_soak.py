@@ -6,9 +6,10 @@ effort, stamped when published). Every lift starts with ``~/reset`` of the detec
 planners, then half a lift of the object alone (cycled frames: the detector latches it), then
 half a lift held (the hand's frames). Per window of the run: frames sent and dropped (no
 target_cloud came back), cloud -> target_cloud latency p50 and p99, lifts decided (a
-selected_grasp arrived while the object was held) of lifts started, and each node's RSS at the
-window's end. Targets: every lift decided, RSS within 5% of the first window's afterwards, no
-frame dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
+selected_grasp arrived while the object was held) of lifts started, each node's RSS at the
+window's end, and the share of the machine's CPU the hypervisor stole (steal time). Targets:
+every lift decided, RSS within 5% of the first window's afterwards, no frame dropped
+(bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
 
     python bench/bench_soak.py [--minutes 30] [--window 5] [--lift 20] [--seed 515]
 """
@@ -16,6 +17,7 @@ frame dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the dr
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import threading
@@ -28,7 +30,7 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rclpy  # noqa: E402
-from bench_graph import ROOT, wait_idle, wait_until  # noqa: E402 (it sets the DDS env)
+from bench_graph import ROOT, steal_seconds, wait_idle, wait_until  # noqa: E402 (it sets the DDS env)
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
@@ -157,6 +159,7 @@ def _stream_lifts(
     sent: list[tuple[int, float, int]] = []  # (stamp, sent at, window)
     lifts: list[tuple[int, float, float, float]] = []  # (window, reset, held from, ended) [perf_counter]
     rss: dict[int, dict[str, float]] = {}  # window -> its latest sample
+    steal: dict[int, list[tuple[float, float]]] = {}  # window -> (time, CPU stolen so far [s])
     start = time.perf_counter()
 
     last = max(0, int(np.ceil(minutes / window)) - 1)
@@ -179,13 +182,14 @@ def _stream_lifts(
             k += 1
             if now >= sample_at:  # every 10 s
                 rss[window_of(now)] = stream.rss_mb()
+                steal.setdefault(window_of(now), []).append((now, steal_seconds()))
                 sample_at = now + 10.0
         lifts.append((window_of(hand_at), reset_at, hand_at, time.perf_counter()))
     time.sleep(1.0)  # the last targets and decision on their way
-    return _windows(sent, lifts, rss, stream)
+    return _windows(sent, lifts, rss, steal, stream)
 
 
-def _windows(sent, lifts, rss, stream: Streamer) -> list[dict]:
+def _windows(sent, lifts, rss, steal, stream: Streamer) -> list[dict]:
     out = []
     for w in range(max(s[2] for s in sent) + 1):
         mine = [(stamp, t) for stamp, t, win in sent if win == w]
@@ -213,9 +217,19 @@ def _windows(sent, lifts, rss, stream: Streamer) -> list[dict]:
                 "decision_s": [d for d in delays if d is not None],
                 "missing": missing,
                 "rss_mb": rss.get(w, {}),
+                "stolen": _stolen(steal.get(w, [])),
             }
         )
     return out
+
+
+def _stolen(samples: list[tuple[float, float]]) -> float:
+    """The share of the machine's CPU (all its cores) the hypervisor took between a window's first
+    and last samples."""
+    if len(samples) < 2:
+        return float("nan")
+    (t0, s0), (t1, s1) = samples[0], samples[-1]
+    return (s1 - s0) / (t1 - t0) / (os.cpu_count() or 1)
 
 
 def _first_missing(outputs: dict[str, list[float]], since: float, until: float) -> str:
@@ -248,14 +262,13 @@ def main(argv: list[str] | None = None) -> int:
     names = list(windows[0]["rss_mb"])
     print(f"{args.minutes:g} min at {RATE:.0f} Hz, a lift every {args.lift:g} s, seed {args.seed}")
     print(
-        f"{'window':>6s} {'sent':>6s} {'dropped':>7s} {'p50 ms':>7s} {'p99 ms':>7s} {'decided':>8s}  "
-        + " ".join(f"{n[:12]:>12s}" for n in names)
-        + "  (RSS MB)"
+        f"{'window':>6s} {'sent':>6s} {'dropped':>7s} {'p50 ms':>7s} {'p99 ms':>7s} {'decided':>8s} "
+        f"{'stolen':>6s}  " + " ".join(f"{n[:12]:>12s}" for n in names) + "  (RSS MB)"
     )
     for w in windows:
         print(
             f"{w['window']:>6d} {w['sent']:>6d} {w['dropped']:>7d} {w['p50_ms']:>7.1f} {w['p99_ms']:>7.1f} "
-            f"{w['decided']:>3d}/{w['lifts']:<4d}  "
+            f"{w['decided']:>3d}/{w['lifts']:<4d} {w['stolen']:>6.1%}  "
             + " ".join(f"{w['rss_mb'].get(n, float('nan')):>12.0f}" for n in names)
         )
     delays = [d for w in windows for d in w["decision_s"]]
