@@ -7,9 +7,9 @@ planners, then half a lift of the object alone (cycled frames: the detector latc
 half a lift held (the hand's frames). Per window of the run: frames sent and dropped (no
 target_cloud came back), cloud -> target_cloud latency p50 and p99, lifts decided (a
 selected_grasp arrived while the object was held) of lifts started, each node's RSS at the
-window's end, and the share of the machine's CPU the hypervisor stole (steal time). Targets:
-every lift decided, RSS within 5% of the first window's afterwards, no frame dropped
-(bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
+window's end, each process's CPU per frame, and the share of the machine's CPU the hypervisor
+stole (steal time). Targets: every lift decided, RSS within 5% of the first window's
+afterwards, no frame dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
 
     python bench/bench_soak.py [--minutes 30] [--window 5] [--lift 20] [--seed 515]
 """
@@ -17,6 +17,7 @@ every lift decided, RSS within 5% of the first window's afterwards, no frame dro
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -30,7 +31,7 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rclpy  # noqa: E402
-from bench_graph import ROOT, steal_seconds, wait_idle, wait_until  # noqa: E402 (it sets the DDS env)
+from bench_graph import ROOT, cpu_seconds, steal_seconds, wait_idle, wait_until  # noqa: E402 (sets DDS env)
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
@@ -159,7 +160,7 @@ def _stream_lifts(
     sent: list[tuple[int, float, int]] = []  # (stamp, sent at, window)
     lifts: list[tuple[int, float, float, float]] = []  # (window, reset, held from, ended) [perf_counter]
     rss: dict[int, dict[str, float]] = {}  # window -> its latest sample
-    steal: dict[int, list[tuple[float, float]]] = {}  # window -> (time, CPU stolen so far [s])
+    usage: dict[int, list[Usage]] = {}  # window -> its samples
     start = time.perf_counter()
 
     last = max(0, int(np.ceil(minutes / window)) - 1)
@@ -182,14 +183,14 @@ def _stream_lifts(
             k += 1
             if now >= sample_at:  # every 10 s
                 rss[window_of(now)] = stream.rss_mb()
-                steal.setdefault(window_of(now), []).append((now, steal_seconds()))
+                usage.setdefault(window_of(now), []).append(Usage.sample(now, k, stream))
                 sample_at = now + 10.0
         lifts.append((window_of(hand_at), reset_at, hand_at, time.perf_counter()))
     time.sleep(1.0)  # the last targets and decision on their way
-    return _windows(sent, lifts, rss, steal, stream)
+    return _windows(sent, lifts, rss, usage, stream)
 
 
-def _windows(sent, lifts, rss, steal, stream: Streamer) -> list[dict]:
+def _windows(sent, lifts, rss, usage, stream: Streamer) -> list[dict]:
     out = []
     for w in range(max(s[2] for s in sent) + 1):
         mine = [(stamp, t) for stamp, t, win in sent if win == w]
@@ -217,19 +218,39 @@ def _windows(sent, lifts, rss, steal, stream: Streamer) -> list[dict]:
                 "decision_s": [d for d in delays if d is not None],
                 "missing": missing,
                 "rss_mb": rss.get(w, {}),
-                "stolen": _stolen(steal.get(w, [])),
+                **Usage.between(usage.get(w, [])),
             }
         )
     return out
 
 
-def _stolen(samples: list[tuple[float, float]]) -> float:
-    """The share of the machine's CPU (all its cores) the hypervisor took between a window's first
-    and last samples."""
-    if len(samples) < 2:
-        return float("nan")
-    (t0, s0), (t1, s1) = samples[0], samples[-1]
-    return (s1 - s0) / (t1 - t0) / (os.cpu_count() or 1)
+@dataclasses.dataclass(frozen=True)
+class Usage:
+    """CPU used so far, sampled while streaming: per node process and this one [s], the
+    hypervisor's steal time [s], at a time [perf_counter] and a count of frames sent."""
+
+    time: float
+    frames: int
+    cpu: dict[str, float]
+    steal: float
+
+    @classmethod
+    def sample(cls, now: float, frames: int, stream: Streamer) -> Usage:
+        cpu = {**cpu_seconds(stream.procs), "(this)": sum(psutil.Process().cpu_times()[:2])}
+        return cls(now, frames, cpu, steal_seconds())
+
+    @staticmethod
+    def between(samples: list[Usage]) -> dict:
+        """Between a window's first and last samples: CPU per frame sent [ms] per process
+        (``cpu_ms``), and the share of the machine's CPU (all its cores) stolen (``stolen``)."""
+        if len(samples) < 2 or samples[-1].frames == samples[0].frames:
+            return {"cpu_ms": {}, "stolen": float("nan")}
+        a, b = samples[0], samples[-1]
+        frames = b.frames - a.frames
+        return {
+            "cpu_ms": {n: 1e3 * (b.cpu[n] - a.cpu[n]) / frames for n in a.cpu},
+            "stolen": (b.steal - a.steal) / (b.time - a.time) / (os.cpu_count() or 1),
+        }
 
 
 def _first_missing(outputs: dict[str, list[float]], since: float, until: float) -> str:
@@ -270,6 +291,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{w['window']:>6d} {w['sent']:>6d} {w['dropped']:>7d} {w['p50_ms']:>7.1f} {w['p99_ms']:>7.1f} "
             f"{w['decided']:>3d}/{w['lifts']:<4d} {w['stolen']:>6.1%}  "
             + " ".join(f"{w['rss_mb'].get(n, float('nan')):>12.0f}" for n in names)
+        )
+    cpu_names = list(windows[0]["cpu_ms"])
+    print(f"{'window':>6s}  " + " ".join(f"{n[:12]:>12s}" for n in cpu_names) + "  (CPU ms per frame)")
+    for w in windows:
+        print(
+            f"{w['window']:>6d}  " + " ".join(f"{w['cpu_ms'].get(n, float('nan')):>12.1f}" for n in cpu_names)
         )
     delays = [d for w in windows for d in w["decision_s"]]
     if delays:
