@@ -227,30 +227,45 @@ def _windows(sent, lifts, rss, usage, stream: Streamer) -> list[dict]:
 @dataclasses.dataclass(frozen=True)
 class Usage:
     """CPU used so far, sampled while streaming: per node process and this one [s], the
-    hypervisor's steal time [s], at a time [perf_counter] and a count of frames sent."""
+    hypervisor's steal time [s], and this network namespace's UDP datagrams sent and receive
+    buffer overflows (clouds over shared memory send none: a run that falls back to UDP shows),
+    at a time [perf_counter] and a count of frames sent."""
 
     time: float
     frames: int
     cpu: dict[str, float]
     steal: float
+    udp: tuple[int, int]
 
     @classmethod
     def sample(cls, now: float, frames: int, stream: Streamer) -> Usage:
         cpu = {**cpu_seconds(stream.procs), "(this)": sum(psutil.Process().cpu_times()[:2])}
-        return cls(now, frames, cpu, steal_seconds())
+        return cls(now, frames, cpu, steal_seconds(), udp_counts())
 
     @staticmethod
     def between(samples: list[Usage]) -> dict:
         """Between a window's first and last samples: CPU per frame sent [ms] per process
-        (``cpu_ms``), and the share of the machine's CPU (all its cores) stolen (``stolen``)."""
+        (``cpu_ms``), the share of the machine's CPU (all its cores) stolen (``stolen``), UDP
+        datagrams sent and receive buffer overflows per frame (``udp``)."""
         if len(samples) < 2 or samples[-1].frames == samples[0].frames:
-            return {"cpu_ms": {}, "stolen": float("nan")}
+            return {"cpu_ms": {}, "stolen": float("nan"), "udp": (float("nan"), float("nan"))}
         a, b = samples[0], samples[-1]
         frames = b.frames - a.frames
         return {
             "cpu_ms": {n: 1e3 * (b.cpu[n] - a.cpu[n]) / frames for n in a.cpu},
             "stolen": (b.steal - a.steal) / (b.time - a.time) / (os.cpu_count() or 1),
+            "udp": tuple((y - x) / frames for x, y in zip(a.udp, b.udp)),
         }
+
+
+def udp_counts() -> tuple[int, int]:
+    """This network namespace's UDP OutDatagrams and RcvbufErrors so far (/proc/net/snmp)."""
+    try:
+        names, values = (line.split()[1:] for line in open("/proc/net/snmp") if line.startswith("Udp:"))
+        row = dict(zip(names, map(int, values)))
+        return row["OutDatagrams"], row["RcvbufErrors"]
+    except (OSError, ValueError, KeyError):
+        return 0, 0
 
 
 def _first_missing(outputs: dict[str, list[float]], since: float, until: float) -> str:
@@ -293,10 +308,16 @@ def main(argv: list[str] | None = None) -> int:
             + " ".join(f"{w['rss_mb'].get(n, float('nan')):>12.0f}" for n in names)
         )
     cpu_names = list(windows[0]["cpu_ms"])
-    print(f"{'window':>6s}  " + " ".join(f"{n[:12]:>12s}" for n in cpu_names) + "  (CPU ms per frame)")
+    print(
+        f"{'window':>6s}  "
+        + " ".join(f"{n[:12]:>12s}" for n in cpu_names)
+        + "  (CPU ms per frame)  UDP datagrams sent, receive overflows per frame"
+    )
     for w in windows:
         print(
-            f"{w['window']:>6d}  " + " ".join(f"{w['cpu_ms'].get(n, float('nan')):>12.1f}" for n in cpu_names)
+            f"{w['window']:>6d}  "
+            + " ".join(f"{w['cpu_ms'].get(n, float('nan')):>12.1f}" for n in cpu_names)
+            + f"  {w['udp'][0]:>8.1f} {w['udp'][1]:>8.2f}"
         )
     delays = [d for w in windows for d in w["decision_s"]]
     if delays:
