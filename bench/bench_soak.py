@@ -7,9 +7,10 @@ planners, then half a lift of the object alone (cycled frames: the detector latc
 half a lift held (the hand's frames). Per window of the run: frames sent and dropped (no
 target_cloud came back), cloud -> target_cloud latency p50 and p99, lifts decided (a
 selected_grasp arrived while the object was held) of lifts started, each node's RSS at the
-window's end, each process's CPU per frame, and the share of the machine's CPU the hypervisor
-stole (steal time). Targets: every lift decided, RSS within 5% of the first window's
-afterwards, no frame dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
+window's end, each process's CPU per frame, the share of the machine's CPU the hypervisor
+stole (steal time), and the UDP datagrams sent per frame (a few while the clouds go over shared
+memory). Targets: every lift decided, RSS within 5% of the first window's afterwards, no frame
+dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
 
     python bench/bench_soak.py [--minutes 30] [--window 5] [--lift 20] [--seed 515]
 """
@@ -228,8 +229,8 @@ def _windows(sent, lifts, rss, usage, stream: Streamer) -> list[dict]:
 class Usage:
     """CPU used so far, sampled while streaming: per node process and this one [s], the
     hypervisor's steal time [s], and this network namespace's UDP datagrams sent and receive
-    buffer overflows (clouds over shared memory send none: a run that falls back to UDP shows),
-    at a time [perf_counter] and a count of frames sent."""
+    buffer overflows (a VGA cloud over UDP is some 75 datagrams: a run whose clouds left shared
+    memory shows), at a time [perf_counter] and a count of frames sent."""
 
     time: float
     frames: int
@@ -261,7 +262,8 @@ class Usage:
 def udp_counts() -> tuple[int, int]:
     """This network namespace's UDP OutDatagrams and RcvbufErrors so far (/proc/net/snmp)."""
     try:
-        names, values = (line.split()[1:] for line in open("/proc/net/snmp") if line.startswith("Udp:"))
+        lines = Path("/proc/net/snmp").read_text().splitlines()
+        names, values = (line.split()[1:] for line in lines if line.startswith("Udp:"))
         row = dict(zip(names, map(int, values)))
         return row["OutDatagrams"], row["RcvbufErrors"]
     except (OSError, ValueError, KeyError):
