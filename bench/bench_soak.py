@@ -160,7 +160,6 @@ def _stream_lifts(
     per_lift, period = round(lift * RATE), 1.0 / RATE
     sent: list[tuple[int, float, int]] = []  # (stamp, sent at, window)
     lifts: list[tuple[int, float, float, float]] = []  # (window, reset, held from, ended) [perf_counter]
-    rss: dict[int, dict[str, float]] = {}  # window -> its latest sample
     usage: dict[int, list[Usage]] = {}  # window -> its samples
     start = time.perf_counter()
 
@@ -183,15 +182,14 @@ def _stream_lifts(
             sent.append((stamp, now, window_of(now)))
             k += 1
             if now >= sample_at:  # every 10 s
-                rss[window_of(now)] = stream.rss_mb()
                 usage.setdefault(window_of(now), []).append(Usage.sample(now, k, stream))
                 sample_at = now + 10.0
         lifts.append((window_of(hand_at), reset_at, hand_at, time.perf_counter()))
     time.sleep(1.0)  # the last targets and decision on their way
-    return _windows(sent, lifts, rss, usage, stream)
+    return _windows(sent, lifts, usage, stream)
 
 
-def _windows(sent, lifts, rss, usage, stream: Streamer) -> list[dict]:
+def _windows(sent, lifts, usage, stream: Streamer) -> list[dict]:
     out = []
     for w in range(max(s[2] for s in sent) + 1):
         mine = [(stamp, t) for stamp, t, win in sent if win == w]
@@ -218,7 +216,6 @@ def _windows(sent, lifts, rss, usage, stream: Streamer) -> list[dict]:
                 "decided": sum(d is not None for d in delays),
                 "decision_s": [d for d in delays if d is not None],
                 "missing": missing,
-                "rss_mb": rss.get(w, {}),
                 **Usage.between(usage.get(w, [])),
             }
         )
@@ -227,13 +224,14 @@ def _windows(sent, lifts, rss, usage, stream: Streamer) -> list[dict]:
 
 @dataclasses.dataclass(frozen=True)
 class Usage:
-    """CPU used so far, sampled while streaming: per node process and this one [s], the
-    hypervisor's steal time [s], and this network namespace's UDP datagrams sent and receive
-    buffer overflows (a VGA cloud over UDP is some 75 datagrams: a run whose clouds left shared
-    memory shows), at a time [perf_counter] and a count of frames sent."""
+    """Sampled while streaming: each node's RSS [MB]; CPU used so far per node process and this
+    one [s], the hypervisor's steal time [s], and this network namespace's UDP datagrams sent
+    and receive buffer overflows (a VGA cloud over UDP is some 75 datagrams: a run whose clouds
+    left shared memory shows), at a time [perf_counter] and a count of frames sent."""
 
     time: float
     frames: int
+    rss_mb: dict[str, float]
     cpu: dict[str, float]
     steal: float
     udp: tuple[int, int]
@@ -241,18 +239,21 @@ class Usage:
     @classmethod
     def sample(cls, now: float, frames: int, stream: Streamer) -> Usage:
         cpu = {**cpu_seconds(stream.procs), "(this)": sum(psutil.Process().cpu_times()[:2])}
-        return cls(now, frames, cpu, steal_seconds(), udp_counts())
+        return cls(now, frames, stream.rss_mb(), cpu, steal_seconds(), udp_counts())
 
     @staticmethod
     def between(samples: list[Usage]) -> dict:
-        """Between a window's first and last samples: CPU per frame sent [ms] per process
-        (``cpu_ms``), the share of the machine's CPU (all its cores) stolen (``stolen``), UDP
-        datagrams sent and receive buffer overflows per frame (``udp``)."""
+        """A window's RSS per node at its last sample (``rss_mb``), and between its first and
+        last samples: CPU per frame sent [ms] per process (``cpu_ms``), the share of the
+        machine's CPU (all its cores) stolen (``stolen``), UDP datagrams sent and receive buffer
+        overflows per frame (``udp``)."""
+        rss = {"rss_mb": samples[-1].rss_mb if samples else {}}
         if len(samples) < 2 or samples[-1].frames == samples[0].frames:
-            return {"cpu_ms": {}, "stolen": float("nan"), "udp": (float("nan"), float("nan"))}
+            return {**rss, "cpu_ms": {}, "stolen": float("nan"), "udp": (float("nan"), float("nan"))}
         a, b = samples[0], samples[-1]
         frames = b.frames - a.frames
         return {
+            **rss,
             "cpu_ms": {n: 1e3 * (b.cpu[n] - a.cpu[n]) / frames for n in a.cpu},
             "stolen": (b.steal - a.steal) / (b.time - a.time) / (os.cpu_count() or 1),
             "udp": tuple((y - x) / frames for x, y in zip(a.udp, b.udp)),
