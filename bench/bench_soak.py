@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rclpy  # noqa: E402
 from bench_graph import ROOT, cpu_seconds, steal_seconds, wait_idle, wait_until  # noqa: E402 (sets DDS env)
+from bench_two_hosts import udp_counters  # noqa: E402
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
@@ -239,7 +240,10 @@ class Usage:
     @classmethod
     def sample(cls, now: float, frames: int, stream: Streamer) -> Usage:
         cpu = {**cpu_seconds(stream.procs), "(this)": sum(psutil.Process().cpu_times()[:2])}
-        return cls(now, frames, stream.rss_mb(), cpu, steal_seconds(), udp_counts())
+        udp = udp_counters()
+        return cls(
+            now, frames, stream.rss_mb(), cpu, steal_seconds(), (udp["OutDatagrams"], udp["RcvbufErrors"])
+        )
 
     @staticmethod
     def between(samples: list[Usage]) -> dict:
@@ -258,17 +262,6 @@ class Usage:
             "stolen": (b.steal - a.steal) / (b.time - a.time) / (os.cpu_count() or 1),
             "udp": tuple((y - x) / frames for x, y in zip(a.udp, b.udp)),
         }
-
-
-def udp_counts() -> tuple[int, int]:
-    """This network namespace's UDP OutDatagrams and RcvbufErrors so far (/proc/net/snmp)."""
-    try:
-        lines = Path("/proc/net/snmp").read_text().splitlines()
-        names, values = (line.split()[1:] for line in lines if line.startswith("Udp:"))
-        row = dict(zip(names, map(int, values)))
-        return row["OutDatagrams"], row["RcvbufErrors"]
-    except (OSError, ValueError, KeyError):
-        return 0, 0
 
 
 def _first_missing(outputs: dict[str, list[float]], since: float, until: float) -> str:
