@@ -261,6 +261,27 @@ def test_top_ranked_grasp_out_of_reach_selects_the_next_feasible_one(arm):
     assert np.all(hand[traj.waypoints["closed"] :, 1:] > 0.1)
 
 
+def test_a_pre_grasp_out_of_reach_is_tried_at_shorter_stand_offs():
+    # approached sideways at the arm's reach: 0.15 m back along +y is beyond it, 0.06 m is not
+    grasp = to_cloud(pose([0.45, -0.36, 0.4], [-1, 0, 0], [0, 0, 1], [0, 1, 0]))
+    floor = Scene(CLOUD_T_WORLD[:3, 3], CLOUD_T_WORLD[:3, 2])
+    longest_only = ArmModel(ArmConfig(base_pose=BASE_POSE, pregrasp_min_distance=0.15))
+    plan, rejections = longest_only.select(grasp[None], floor)
+    assert plan is None and rejections[0][1] == "unreachable" and "pre-grasp" in rejections[0][2]
+
+    arm = ArmModel(ArmConfig(base_pose=BASE_POSE))
+    np.testing.assert_allclose(arm.planner.standoffs(), [0.15, 0.12, 0.09, 0.06])
+    plan, rejections = arm.select(grasp[None], floor)
+    assert plan is not None and rejections == []
+    traj = plan.trajectory
+    at_grasp = arm.tcp_pose(traj.positions[traj.waypoints["grasp"], :7])
+    pre = arm.tcp_pose(traj.positions[traj.waypoints["pregrasp"], :7])
+    back = at_grasp[:3, 3] - pre[:3, 3]  # along the approach z, by a stand-off tried
+    np.testing.assert_allclose(np.cross(back, at_grasp[:3, 2]), 0.0, atol=1e-3)
+    assert 0.06 - 1e-3 <= back @ at_grasp[:3, 2] < 0.15 - 1e-3
+    check_trajectory(arm, plan, floor)
+
+
 def test_the_independent_trajectory_check_can_fail(arm):
     scene = box_scene()
     plan, _ = arm.select(np.array([to_cloud(TOP_GRASP)]), scene)

@@ -59,6 +59,15 @@ class ArmConfig:
         0.0,
         0.5,
     )
+    pregrasp_min_distance: float = param(
+        0.06,
+        "pregrasp_min_distance",
+        "shortest pre-grasp stand-off [m]: where the approach from pregrasp_distance is out of "
+        "reach, flips or collides, stand-offs at most 0.03 m shorter are tried down to this one "
+        "(none at or above pregrasp_distance)",
+        0.0,
+        0.5,
+    )
     ik_max_iterations: int = param(
         60, "ik.max_iterations", "damped least-squares iterations per IK seed", 1, 10000
     )

@@ -11,6 +11,8 @@ no joint moves more than ``continuity.max_joint_step`` between neighbours (no fl
 collision-free: self-collision, a slab under the support plane, the object's bounding boxes (the
 hand may touch the object from the pre-grasp on). When the straight joint motion from home to
 the pre-grasp collides, the hand comes down onto the pre-grasp from ``VIA_HEIGHT`` above it.
+Where the approach from ``pregrasp_distance`` is infeasible, shorter stand-offs are tried down to
+``pregrasp_min_distance``: beside the arm, a sideways approach reaches its pre-grasp only close in.
 Poses in the cloud frame are mapped to the arm's base frame through the configured ``base_pose``.
 """
 
@@ -35,6 +37,7 @@ ALTERNATIVE_SEEDS = 8  # more IK seeds tried when the grasp configuration collid
 SHOULDER = np.array([0.0, 0.0, 0.333])
 MAX_REACH = 0.94
 OUT_OF_REACH = f"the arm reaches {MAX_REACH} m"
+STANDOFF_STEP = 0.03  # [m] between the pre-grasp stand-offs tried (Planner.standoffs)
 VIA_HEIGHT = 0.25  # [m] above the pre-grasp, where the hand comes down from when needed
 START_LIMIT_TOLERANCE = 0.01  # [rad] a measured start may overshoot a joint limit by this much
 # A half turn about the grasp's z (approach) axis: swaps the hand's finger sides, same grasp.
@@ -191,20 +194,25 @@ class Planner:
         # at a fraction of the cost
         q_grasp = self._free_grasp(q_grasp, t_grasp, opened)
         at_grasp = np.concatenate([q_grasp, opened])
-        approach = self._line("pre-grasp", t_grasp, -cfg.pregrasp_distance * t_grasp[:3, 2], q_grasp)[::-1]
         lift = self._line("lift", t_grasp, cfg.lift_height * up, q_grasp)
-
-        q_pre = approach[0]
-        grasping = [
-            with_hand(approach, opened),
-            np.array([at_grasp, np.concatenate([q_grasp, closed])]),
-            with_hand(lift, closed),
-        ]
         begin = np.concatenate([home, opened])
         if self.robot.in_collision(begin):
             raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
-        self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
-        to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, q_pre, up)
+        closing = [np.array([at_grasp, np.concatenate([q_grasp, closed])]), with_hand(lift, closed)]
+        first: GraspRejected | None = None
+        for standoff in self.standoffs():
+            try:
+                approach = self._line("pre-grasp", t_grasp, -standoff * t_grasp[:3, 2], q_grasp)[::-1]
+                grasping = [with_hand(approach, opened), *closing]
+                self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
+                to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, approach[0], up, standoff)
+                break
+            except GraspRejected as exc:
+                first = first or exc
+        else:
+            assert first is not None  # standoffs() is never empty
+            raise first
+        q_pre = approach[0]
         return MotionPlan(
             index,
             grasp,
@@ -216,18 +224,32 @@ class Planner:
             self.trajectory(to_pregrasp + grasping, names + ("grasp", "closed", "lift")),
         )
 
+    def standoffs(self) -> np.ndarray:
+        """The pre-grasp stand-offs tried in turn [m]: ``pregrasp_distance``, then shorter ones
+        at most ``STANDOFF_STEP`` apart down to ``pregrasp_min_distance``."""
+        longest, shortest = self.config.pregrasp_distance, self.config.pregrasp_min_distance
+        if shortest >= longest:
+            return np.array([longest])
+        return np.linspace(longest, shortest, 1 + math.ceil((longest - shortest) / STANDOFF_STEP - 1e-9))
+
     def _to_pregrasp(
-        self, begin: np.ndarray, opened: np.ndarray, t_grasp: np.ndarray, q_pre: np.ndarray, up: np.ndarray
+        self,
+        begin: np.ndarray,
+        opened: np.ndarray,
+        t_grasp: np.ndarray,
+        q_pre: np.ndarray,
+        up: np.ndarray,
+        standoff: float,
     ) -> tuple[list[np.ndarray], tuple[str, ...]]:
-        """The collision-free segments from the start ``begin`` (11,) to the pre-grasp, the hand
-        ``opened``, and their waypoint names: the straight joint motion, else down onto the
-        pre-grasp from ``VIA_HEIGHT`` above it."""
+        """The collision-free segments from the start ``begin`` (11,) to the pre-grasp ``standoff``
+        back from the grasp, the hand ``opened``, and their waypoint names: the straight joint
+        motion, else down onto the pre-grasp from ``VIA_HEIGHT`` above it."""
         direct = [np.array([begin, np.concatenate([q_pre, opened])])]
         names: tuple[str, ...] = ("home", "pregrasp")
         if self._first_collision(direct, names, hand_touches_object=False) is None:
             return direct, names
         t_pre = t_grasp.copy()
-        t_pre[:3, 3] -= self.config.pregrasp_distance * t_grasp[:3, 2]
+        t_pre[:3, 3] -= standoff * t_grasp[:3, 2]
         down = self._line("above pre-grasp", t_pre, VIA_HEIGHT * up, q_pre)[::-1]
         to_pregrasp = [np.array([begin, np.concatenate([down[0], opened])]), with_hand(down, opened)]
         names = ("home", "above_pregrasp", "pregrasp")
