@@ -2,7 +2,8 @@
 
 A table top's or a seat's 2-3 cm edge holds two or three rows of voxels that RANSAC
 (``core.faces``) cannot fit well; it is read instead from the points just behind each border of
-the top (``edge_faces``): its thickness is what the hand closes across.
+the top (``edge_faces``): its thickness is what the hand closes across. A round top's rim is
+read the same way along chords tangent to its circle (``rim_faces``).
 """
 
 from __future__ import annotations
@@ -10,12 +11,19 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from loadshare_ros.core.faces import Face
 from loadshare_ros.core.frames import cross
 
 if TYPE_CHECKING:  # grasps imports this module
     from loadshare_ros.core.grasps import PrePlannerConfig
+
+SLOT = 0.02  # [m] along a border: the thickness is read per slot
+ROUND_RESIDUAL = 0.03  # RMS of a round border's hull perimeter off its circle, times the radius
+ROUND_SAMPLES = 64  # points along the hull's perimeter that the circle is fitted to
+ROUND_COVER = 0.6  # share of them on the circle (within 3 ROUND_RESIDUAL) for a round border
+ROUND_REFITS = 3  # fits, each to the last one's inliers
 
 
 def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
@@ -38,7 +46,8 @@ def edge_faces(
     open crate behind its near wall's rim, is not the rim), and the median over the slots (so
     that a leg flush with the edge does not count).
     A side gives a face when that thickness is at most ``thin``, the slots along the side are
-    filled (``face.min_fill``) and no face is already there.
+    filled (``face.min_fill``) and no face is already there. A round face's border is a circle
+    (``rim_faces``), not the sides of its rectangle.
 
     Returns:
         The new faces (``indices``: the band's points down to the thickness, so they are not
@@ -47,41 +56,147 @@ def edge_faces(
     c, d = config, config.face_plane_distance
     depth = -loc[2]
     behind = (depth > d / 2) & (depth <= c.gripper_max_opening)
+    circle = round_border(loc, d)
+    if circle is not None:
+        return rim_faces(face, loc, behind, circle, known, thin, config)
     found: list[Face] = []
     for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
         a = 1 - b
         along = np.abs(loc[a]) <= face.lengths[a] / 2
         for sign in (-1.0, 1.0):
             band = np.flatnonzero(behind & along & (np.abs(loc[b] - sign * face.lengths[b] / 2) <= 2 * d))
-            if len(band) < max(c.face_min_points // 2, 3):
-                continue
-            slot = np.floor((loc[a, band] + face.lengths[a] / 2) / 0.02).astype(np.int64)
-            deepest = _attached_depth(slot, depth[band], 2 * d)
-            filled = np.sort(deepest[deepest > 0])
-            if not len(filled):  # nothing behind the border is attached to the face
-                continue
-            thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
-            fill = np.count_nonzero(deepest > 0) / len(deepest)
-            if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
-                continue
             normal = sign * face.axes[b]
-            axes = np.vstack([face.axes[a], cross(normal, face.axes[a])])
-            lengths = np.array([face.lengths[a], thickness])
-            if lengths[1] > lengths[0]:
-                axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
-            region = band[depth[band] <= thickness + d]  # deeper points (a flush leg) stay obstacles
-            edge = Face(
-                face.centre + normal * face.lengths[b] / 2 - face.normal * thickness / 2,
-                normal,
-                axes,
-                lengths,
-                fill,
-                0.0,
-                region,
-            )
-            if not any(same_place(edge, f, d) for f in known + found):
+            border = face.centre + normal * face.lengths[b] / 2
+            slot = np.floor((loc[a, band] + face.lengths[a] / 2) / SLOT).astype(np.int64)
+            edge = _edge(face, band, slot, depth, border, normal, face.axes[a], face.lengths[a], thin, c)
+            if edge is not None and not any(same_place(edge, f, d) for f in known + found):
                 found.append(edge)
     return found
+
+
+def round_border(loc: np.ndarray, distance: float) -> tuple[np.ndarray, float] | None:
+    """The circle of a round face's border: (centre (2,) along the face's axes, radius) [m], or
+    None when the border is not a circle.
+
+    The circle is fitted (algebraically, Kasa) to points spread evenly along the perimeter of
+    the convex hull of the points within ``distance`` of the face's plane (far off, depth steps
+    split a round top into several faces), then refitted to those near it: a disk's stay within
+    ``ROUND_RESIDUAL`` of it, but for a chord where something cut the view (``ROUND_COVER``);
+    a rectangle's sides and corners stray by about a tenth of its size.
+
+    Args:
+        loc: (3, N) the object's points in the face's frame (``Face.local_rows``).
+    """
+    uv = loc[:2, np.abs(loc[2]) <= distance].T
+    if len(uv) < 8:
+        return None
+    try:
+        hull = uv[ConvexHull(uv).vertices]
+    except QhullError:
+        return None
+    ring = np.vstack([hull, hull[:1]])
+    run = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(ring, axis=0), axis=1))]
+    at = np.linspace(0.0, run[-1], ROUND_SAMPLES, endpoint=False)
+    border = np.column_stack([np.interp(at, run, ring[:, 0]), np.interp(at, run, ring[:, 1])])
+    inliers = np.ones(len(border), dtype=bool)
+    for _ in range(ROUND_REFITS):  # a chord that a nearer part or the view cuts off lies inside
+        centre, radius = _circle(border[inliers])
+        residual = np.linalg.norm(border - centre, axis=1) - radius
+        inliers = np.abs(residual) <= 3 * ROUND_RESIDUAL * radius
+        if np.count_nonzero(inliers) < ROUND_COVER * len(border):
+            return None
+    if np.sqrt(np.mean(residual[inliers] ** 2)) > ROUND_RESIDUAL * radius:
+        return None
+    return centre, radius
+
+
+def _circle(p: np.ndarray) -> tuple[np.ndarray, float]:
+    """The least-squares circle through 2-D points (Kasa): (centre (2,), radius)."""
+    # |p|^2 = 2 p . c + (r^2 - |c|^2): linear in c and the constant
+    a = np.column_stack([2.0 * p, np.ones(len(p))])
+    sol = np.linalg.lstsq(a, (p**2).sum(axis=1), rcond=None)[0]
+    return sol[:2], float(np.sqrt(max(sol[2] + sol[:2] @ sol[:2], 0.0)))
+
+
+def rim_faces(
+    face: Face,
+    loc: np.ndarray,
+    behind: np.ndarray,
+    circle: tuple[np.ndarray, float],
+    known: list[Face],
+    thin: float,
+    config: PrePlannerConfig,
+) -> list[Face]:
+    """Thin faces along a round face's rim (a round table's edge): one per chord a palm wide,
+    tangent to the circle, its thickness read as ``edge_faces`` reads a straight edge's.
+
+    Args:
+        behind: (N,) the points behind the face, within the hand's reach.
+        circle: the border's circle (``round_border``).
+    """
+    c, d = config, config.face_plane_distance
+    centre, radius = circle
+    u, v = loc[0] - centre[0], loc[1] - centre[1]
+    band = np.flatnonzero(behind & (np.abs(np.hypot(u, v) - radius) <= 2 * d))
+    arc = (np.arctan2(v[band], u[band]) + np.pi) * radius  # [m] along the rim
+    slot = np.floor(arc / SLOT).astype(np.int64)
+    per_chord = max(1, round(c.gripper_palm_width / SLOT))
+    chords = int(np.floor(2 * np.pi * radius / (per_chord * SLOT)))
+    length = 2 * radius * np.sin(per_chord * SLOT / radius / 2)  # of a chord
+    depth = -loc[2]
+    origin = face.centre + centre @ face.axes
+    found: list[Face] = []
+    for k in range(chords):
+        mine = (slot >= k * per_chord) & (slot < (k + 1) * per_chord)
+        angle = (k + 0.5) * per_chord * SLOT / radius - np.pi
+        normal = np.cos(angle) * face.axes[0] + np.sin(angle) * face.axes[1]
+        slots = slot[mine] - k * per_chord
+        rim, tangent = origin + radius * normal, cross(face.normal, normal)
+        edge = _edge(face, band[mine], slots, depth, rim, normal, tangent, length, thin, c, per_chord)
+        if edge is not None and not any(same_place(edge, f, d) for f in known + found):
+            found.append(edge)
+    return found
+
+
+def _edge(
+    face: Face,
+    band: np.ndarray,
+    slot: np.ndarray,
+    depth: np.ndarray,
+    border: np.ndarray,
+    normal: np.ndarray,
+    along: np.ndarray,
+    length: float,
+    thin: float,
+    config: PrePlannerConfig,
+    slots: int | None = None,
+) -> Face | None:
+    """The thin face on a border of ``face``, or None where the points behind it do not make one.
+
+    Args:
+        band: indices of the points near the border, behind the face; slot: (len(band),) their
+            ``SLOT``-long slots along it (>= 0); depth: (N,) every point's depth behind the face;
+            slots: how many slots the border has (None: up to the last one with a point).
+        border: (3,) the border's midpoint [m]; normal: its outward direction (in the face's
+            plane); along: (3,) its direction; length: its length [m].
+    """
+    c, d = config, config.face_plane_distance
+    if len(band) < max(c.face_min_points // 2, 3):
+        return None
+    deepest = _attached_depth(slot, depth[band], 2 * d)
+    filled = np.sort(deepest[deepest > 0])
+    if not len(filled):  # nothing behind the border is attached to the face
+        return None
+    thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
+    fill = np.count_nonzero(deepest > 0) / (slots or len(deepest))
+    if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
+        return None
+    axes = np.vstack([along, cross(normal, along)])
+    lengths = np.array([length, thickness])
+    if lengths[1] > lengths[0]:
+        axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
+    region = band[depth[band] <= thickness + d]  # deeper points (a flush leg) stay obstacles
+    return Face(border - face.normal * thickness / 2, normal, axes, lengths, fill, 0.0, region)
 
 
 def _attached_depth(slot: np.ndarray, depth: np.ndarray, gap: float) -> np.ndarray:

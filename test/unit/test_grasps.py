@@ -300,6 +300,60 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
     assert len(narrow) < len(result), "the wider openings add candidates"
 
 
+def test_a_round_border_is_told_from_a_rectangle():
+    from loadshare_ros.core.edge_faces import round_border
+
+    rng = np.random.default_rng(0)
+    uv = rng.uniform(-0.5, 0.5, (20000, 2))
+
+    def border(keep):
+        loc = np.vstack([uv[keep].T, rng.normal(0.0, 0.002, np.count_nonzero(keep))])
+        return round_border(loc, 0.01)
+
+    r = np.hypot(uv[:, 0] - 0.05, uv[:, 1])
+    centre, radius = border(r <= 0.35)
+    np.testing.assert_allclose(centre, [0.05, 0.0], atol=0.01)
+    assert abs(radius - 0.35) < 0.01
+    # a chord cut off (the view's edge, a nearer part) leaves the circle
+    centre, radius = border((r <= 0.35) & (uv[:, 1] < 0.25))
+    assert abs(radius - 0.35) < 0.01
+    assert border((np.abs(uv[:, 0]) <= 0.3) & (np.abs(uv[:, 1]) <= 0.3)) is None  # a square
+    assert border((np.abs(uv[:, 0]) <= 0.4) & (np.abs(uv[:, 1]) <= 0.2)) is None
+
+
+@pytest.mark.parametrize("seed", [21, 172])  # round tables 2.0 and 2.3 m away, legs and a pedestal
+def test_a_round_table_is_grasped_on_its_rim(seed):
+    """The rim has no straight side: its grasps lie on chords tangent to it, approached towards
+    the top's centre and closing across its thickness."""
+    from loadshare_ros.core.target import extract_target
+    from loadshare_ros.sim import population
+    from loadshare_ros.sim.cell import cell_params
+    from loadshare_ros.sim.offline import load_configs, surface_distance
+    from loadshare_ros.sim.sequence import ground_truth, simulate
+
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == "round_table"
+    configs = load_configs(cell_params(scene), executor=False)
+    model = dataclasses.replace(KINECT, noise_persistence=1.0)
+    frame = next(simulate(scene, model, seed, range(1)))
+    target = extract_target(frame.xyz, configs.cloud_filter)
+    result = plan_grasps(target.points, support(target), configs.preplanner)
+    rot, origin = scene.world_T_camera[:3, :3], scene.world_T_camera[:3, 3]
+    pos_w = result.positions @ rot.T + origin
+    approach_w = result.rotations[:, :, 2] @ rot.T
+    closing_w = result.rotations[:, :, 1] @ rot.T
+    on_rim = np.abs(pos_w[:, 2] - (draw.height - draw.thickness / 2)) < 0.01
+    assert np.count_nonzero(on_rim) >= 10, "candidates along the rim"
+    assert np.all(np.abs(closing_w[on_rim, 2]) > 0.95), "closing across the top's thickness"
+    inward = -pos_w[on_rim, :2] / np.linalg.norm(pos_w[on_rim, :2], axis=1, keepdims=True)
+    assert np.all(np.sum(approach_w[on_rim, :2] * inward, axis=1) > np.cos(np.radians(10)))
+    radius = np.linalg.norm(pos_w[on_rim, :2], axis=1)
+    np.testing.assert_allclose(radius, draw.length / 2, atol=0.01)
+    off = surface_distance(ground_truth(scene, model, seed), result.positions[on_rim])
+    assert np.all(off < 0.01)
+
+
 def test_attached_depth_stops_at_the_first_gap_and_skips_detached_slots():
     from loadshare_ros.core.edge_faces import _attached_depth
 
