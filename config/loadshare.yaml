@@ -38,7 +38,8 @@
     base_frame: ""                  # e.g. panda_link0: the base's pose from /tf_static instead
     lift_height: 0.05               # [m] up the support normal
     pregrasp_distance: 0.15         # [m] back along the approach (fingers reach 0.126 m)
-    pregrasp_min_distance: 0.06     # [m] shorter stand-offs tried down to this where 0.15 is out of reach
+    pregrasp_min_distance: 0.06     # [m] shorter and longer stand-offs are tried where 0.15 fails:
+    pregrasp_max_distance: 0.24     # [m] 0.12, 0.18, 0.09, 0.21, 0.06, 0.24
     ik.max_iterations: 60           # per seed
     ik.tolerance: 0.001             # [m] position error of the grasp frame
     ik.angular_tolerance: 0.0087266 # [rad] (0.5 deg)

@@ -63,8 +63,16 @@ class ArmConfig:
         0.06,
         "pregrasp_min_distance",
         "shortest pre-grasp stand-off [m]: where the approach from pregrasp_distance is out of "
-        "reach, flips or collides, stand-offs at most 0.03 m shorter are tried down to this one "
-        "(none at or above pregrasp_distance)",
+        "reach, flips or collides, stand-offs 0.03 m shorter and longer in turn are tried, "
+        "down to this one",
+        0.0,
+        0.5,
+    )
+    pregrasp_max_distance: float = param(
+        0.24,
+        "pregrasp_max_distance",
+        "longest pre-grasp stand-off tried [m] (see pregrasp_min_distance): the open fingers clear "
+        "an object's box from farther out",
         0.0,
         0.5,
     )

@@ -11,14 +11,17 @@ no joint moves more than ``continuity.max_joint_step`` between neighbours (no fl
 collision-free: self-collision, a slab under the support plane, the object's bounding boxes (the
 hand may touch the object from the pre-grasp on). When the straight joint motion from home to
 the pre-grasp collides, the hand comes down onto the pre-grasp from ``VIA_HEIGHT`` above it.
-Where the approach from ``pregrasp_distance`` is infeasible, shorter stand-offs are tried down to
-``pregrasp_min_distance``: beside the arm, a sideways approach reaches its pre-grasp only close in.
+Where the approach from ``pregrasp_distance`` is infeasible, shorter and longer stand-offs are tried
+(``pregrasp_min_distance``, ``pregrasp_max_distance``): beside the arm, a sideways approach reaches
+its pre-grasp only close in; above a crate's lower wall, the open fingers clear the taller walls'
+box only farther out.
 Poses in the cloud frame are mapped to the arm's base frame through the configured ``base_pose``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Iterator, Sequence
 
@@ -225,12 +228,20 @@ class Planner:
         )
 
     def standoffs(self) -> np.ndarray:
-        """The pre-grasp stand-offs tried in turn [m]: ``pregrasp_distance``, then shorter ones
-        at most ``STANDOFF_STEP`` apart down to ``pregrasp_min_distance``."""
-        longest, shortest = self.config.pregrasp_distance, self.config.pregrasp_min_distance
-        if shortest >= longest:
-            return np.array([longest])
-        return np.linspace(longest, shortest, 1 + math.ceil((longest - shortest) / STANDOFF_STEP - 1e-9))
+        """The pre-grasp stand-offs tried in turn [m]: ``pregrasp_distance``, then one step
+        shorter, one step longer and so on, steps at most ``STANDOFF_STEP``, within
+        ``pregrasp_min_distance`` .. ``pregrasp_max_distance``."""
+        cfg = self.config
+        preferred = cfg.pregrasp_distance
+
+        def steps(bound: float) -> np.ndarray:  # from the preferred to the bound, the preferred left out
+            n = math.ceil(abs(bound - preferred) / STANDOFF_STEP - 1e-9)
+            return np.linspace(preferred, bound, n + 1)[1:]
+
+        shorter = steps(min(cfg.pregrasp_min_distance, preferred))
+        longer = steps(max(cfg.pregrasp_max_distance, preferred))
+        both = [x for pair in itertools.zip_longest(shorter, longer) for x in pair if x is not None]
+        return np.array([preferred, *both])
 
     def _to_pregrasp(
         self,
