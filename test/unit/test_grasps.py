@@ -264,25 +264,41 @@ def test_collision_check_equals_a_per_candidate_check():
     assert set(expected) == {0, 1, 2, 3}, expected  # every branch exercised
 
 
+def population_plan(seed: int, kind: str):
+    """(draw, scene, Kinect model, configs, target, plan) of population scene ``seed`` with
+    static noise: the first frame's target and its candidates, the scene's own cell."""
+    from loadshare_ros.core.target import extract_target
+    from loadshare_ros.sim import population
+    from loadshare_ros.sim.cell import cell_params
+    from loadshare_ros.sim.offline import load_configs
+    from loadshare_ros.sim.sequence import simulate
+
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == kind
+    configs = load_configs(cell_params(scene), executor=False)
+    model = dataclasses.replace(KINECT, noise_persistence=1.0)
+    frame = next(simulate(scene, model, seed, range(1)))
+    target = extract_target(frame.xyz, configs.cloud_filter)
+    return (
+        draw,
+        scene,
+        model,
+        configs,
+        target,
+        plan_grasps(target.points, support(target), configs.preplanner),
+    )
+
+
 @pytest.mark.parametrize("seed", [15, 18])  # a crate 1.0 m and 2.4 m from the camera
 def test_a_crate_is_grasped_on_its_walls_rims(seed):
     """A crate's 12 mm wall: the rim's thickness is read from the points attached to the wall's
     face (not the far wall seen across the open crate), and where the wall's noisy face meets
     the closed-in finger the hand opens wider (``gripper.max_clearance``)."""
-    from loadshare_ros.core.target import extract_target
-    from loadshare_ros.sim import population
-    from loadshare_ros.sim.cell import cell_params
-    from loadshare_ros.sim.offline import load_configs, surface_distance
-    from loadshare_ros.sim.sequence import ground_truth, simulate
+    from loadshare_ros.sim.offline import surface_distance
+    from loadshare_ros.sim.sequence import ground_truth
 
-    draw = population.draw(seed, 1.0)
-    scene = population.build(draw)
-    assert draw.kind == "crate"
-    configs = load_configs(cell_params(scene), executor=False)
-    model = dataclasses.replace(KINECT, noise_persistence=1.0)
-    frame = next(simulate(scene, model, seed, range(1)))
-    target = extract_target(frame.xyz, configs.cloud_filter)
-    result = plan_grasps(target.points, support(target), configs.preplanner)
+    draw, scene, model, configs, target, result = population_plan(seed, "crate")
     rot = scene.world_T_camera[:3, :3]
     approach_w = result.rotations[:, :, 2] @ rot.T
     from_above = approach_w[:, 2] < -0.99
@@ -325,20 +341,10 @@ def test_a_round_border_is_told_from_a_rectangle():
 def test_a_round_table_is_grasped_on_its_rim(seed):
     """The rim has no straight side: its grasps lie on chords tangent to it, approached towards
     the top's centre and closing across its thickness."""
-    from loadshare_ros.core.target import extract_target
-    from loadshare_ros.sim import population
-    from loadshare_ros.sim.cell import cell_params
-    from loadshare_ros.sim.offline import load_configs, surface_distance
-    from loadshare_ros.sim.sequence import ground_truth, simulate
+    from loadshare_ros.sim.offline import surface_distance
+    from loadshare_ros.sim.sequence import ground_truth
 
-    draw = population.draw(seed, 1.0)
-    scene = population.build(draw)
-    assert draw.kind == "round_table"
-    configs = load_configs(cell_params(scene), executor=False)
-    model = dataclasses.replace(KINECT, noise_persistence=1.0)
-    frame = next(simulate(scene, model, seed, range(1)))
-    target = extract_target(frame.xyz, configs.cloud_filter)
-    result = plan_grasps(target.points, support(target), configs.preplanner)
+    draw, scene, model, _, _, result = population_plan(seed, "round_table")
     rot, origin = scene.world_T_camera[:3, :3], scene.world_T_camera[:3, 3]
     pos_w = result.positions @ rot.T + origin
     approach_w = result.rotations[:, :, 2] @ rot.T
