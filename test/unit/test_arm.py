@@ -64,6 +64,12 @@ def arm() -> ArmModel:
     return ArmModel(ArmConfig(base_pose=BASE_POSE))
 
 
+@pytest.fixture(scope="module")
+def one_standoff() -> ArmModel:
+    """The arm with pregrasp_distance as its only pre-grasp stand-off."""
+    return ArmModel(ArmConfig(base_pose=BASE_POSE, pregrasp_min_distance=0.15, pregrasp_max_distance=0.15))
+
+
 def box_scene() -> Scene:
     c = CLOUD_T_WORLD
     return Scene(
@@ -261,17 +267,13 @@ def test_top_ranked_grasp_out_of_reach_selects_the_next_feasible_one(arm):
     assert np.all(hand[traj.waypoints["closed"] :, 1:] > 0.1)
 
 
-def test_a_pre_grasp_out_of_reach_is_tried_at_shorter_stand_offs():
+def test_a_pre_grasp_out_of_reach_is_tried_at_shorter_stand_offs(arm, one_standoff):
     # approached sideways at the arm's reach: 0.15 m back along +y is beyond it, 0.06 m is not
     grasp = to_cloud(pose([0.45, -0.36, 0.4], [-1, 0, 0], [0, 0, 1], [0, 1, 0]))
     floor = Scene(CLOUD_T_WORLD[:3, 3], CLOUD_T_WORLD[:3, 2])
-    longest_only = ArmModel(
-        ArmConfig(base_pose=BASE_POSE, pregrasp_min_distance=0.15, pregrasp_max_distance=0.15)
-    )
-    plan, rejections = longest_only.select(grasp[None], floor)
+    plan, rejections = one_standoff.select(grasp[None], floor)
     assert plan is None and rejections[0][1] == "unreachable" and "pre-grasp" in rejections[0][2]
 
-    arm = ArmModel(ArmConfig(base_pose=BASE_POSE))
     np.testing.assert_allclose(arm.planner.standoffs(), [0.15, 0.12, 0.18, 0.09, 0.21, 0.06, 0.24])
     plan, rejections = arm.select(grasp[None], floor)
     assert plan is not None and rejections == []
@@ -284,7 +286,7 @@ def test_a_pre_grasp_out_of_reach_is_tried_at_shorter_stand_offs():
     check_trajectory(arm, plan, floor)
 
 
-def test_a_pre_grasp_in_the_object_box_is_tried_farther_out():
+def test_a_pre_grasp_in_the_object_box_is_tried_farther_out(arm, one_standoff):
     # a grasp from above on a lower part of an object (a crate's end wall): the object's box,
     # wider than the open hand, reaches 0.05 m higher, so the open fingers 0.15 m back are
     # still inside it, farther back they clear it
@@ -292,11 +294,9 @@ def test_a_pre_grasp_in_the_object_box_is_tried_farther_out():
     centre, half = BOX_CENTER + [0, 0, 0.025], np.array([0.15, 0.25, 0.125])
     taller = Scene(c[:3, 3], c[:3, 2], (c[:3, :3] @ centre + c[:3, 3])[None], c[:3, :3][None], half[None])
     grasp = to_cloud(TOP_GRASP)[None]
-    fixed = ArmModel(ArmConfig(base_pose=BASE_POSE, pregrasp_min_distance=0.15, pregrasp_max_distance=0.15))
-    plan, rejections = fixed.select(grasp, taller)
+    plan, rejections = one_standoff.select(grasp, taller)
     assert plan is None and rejections[0][1] == "collision" and "object_box_0" in rejections[0][2]
 
-    arm = ArmModel(ArmConfig(base_pose=BASE_POSE))
     plan, rejections = arm.select(grasp, taller)
     assert plan is not None and rejections == []
     traj = plan.trajectory
