@@ -244,12 +244,20 @@ class Verdict:
         return self.failures[0] if self.failures else None
 
 
+def cog_error(truth: dict, cog) -> tuple[float, bool]:
+    """The estimated ``cog``'s distance [m] from the true one in the support plane, and whether it
+    is within the object kind's bound."""
+    kind = truth.get("population", {}).get("kind", truth["scene"])
+    normal = np.array(truth["support_plane"]["normal"])
+    d = np.asarray(cog) - np.array(truth["object"]["cog"])
+    error = float(np.linalg.norm(d - (d @ normal) * normal))
+    return error, error <= COG_BOUND.get(kind, OTHER_COG_BOUND)
+
+
 def judge(decision: Decision, truth: dict) -> Verdict:
     """Check a decision against the ground truth (bounds at the top of this module)."""
     frames = truth["frames"]
     alone_end, touch = frames["alone"][1], frames["touch"]
-    kind = truth.get("population", {}).get("kind", truth["scene"])
-    normal = np.array(truth["support_plane"]["normal"])
     fig: dict = {}
     fail: list[tuple[str, str]] = []
     graspable = bool(truth.get("graspable", {}).get("any", True))
@@ -265,9 +273,8 @@ def judge(decision: Decision, truth: dict) -> Verdict:
         fail.append(("detector", "latched_with_hand"))
     elif decision.latched_frame >= LATCH_LATENCY:
         fail.append(("detector", "latched_late"))
-    d = decision.cog - np.array(truth["object"]["cog"])
-    fig["cog_error"] = float(np.linalg.norm(d - (d @ normal) * normal))
-    if fig["cog_error"] > COG_BOUND.get(kind, OTHER_COG_BOUND):
+    fig["cog_error"], cog_ok = cog_error(truth, decision.cog)
+    if not cog_ok:
         fail.append(("detector", "cog_off"))
     early = [k for k, _ in decision.grasp_reports if k <= alone_end]
     fig["grasp_reports_alone"] = len(early)
@@ -321,13 +328,11 @@ def judge_snapshot(snapshot: dict, truth: dict) -> tuple[dict, list[str]]:
     """Check the running graph's decision (``loadshare_graph --json``) against the ground truth:
     the CoG, the human grasp and the selected grasp's true cost against the best ranked one's.
     Returns (figures, failures); no failure is a decision within the bounds."""
-    kind = truth.get("population", {}).get("kind", truth["scene"])
     if not snapshot.get("joint_trajectory"):
         return {}, ["no decision (no joint_trajectory)"]
-    normal = np.array(truth["support_plane"]["normal"])
-    d = np.array(snapshot["object_cog"]) - np.array(truth["object"]["cog"])
+    error, cog_ok = cog_error(truth, snapshot["object_cog"])
     fig = {
-        "cog_error": float(np.linalg.norm(d - (d @ normal) * normal)),
+        "cog_error": error,
         "grasp_error": float(
             np.linalg.norm(np.array(snapshot["human_grasp"]) - np.array(truth["human_grasp"]["point"]))
         ),
@@ -336,7 +341,7 @@ def judge_snapshot(snapshot: dict, truth: dict) -> tuple[dict, list[str]]:
     costs = true_costs(truth, np.vstack([ranked, selected]))
     fig["selected_cost_ratio"] = float(costs[-1] / costs[:-1].min())
     failures = []
-    if fig["cog_error"] > COG_BOUND.get(kind, OTHER_COG_BOUND):
+    if not cog_ok:
         failures.append(f"CoG in-plane error {fig['cog_error']:.3f} m")
     if fig["grasp_error"] > GRASP_BOUND:
         failures.append(f"human grasp error {fig['grasp_error']:.3f} m")

@@ -111,9 +111,13 @@ def harness(start_node, ros_node):
 
 
 def latch(h: Harness, rng) -> None:
+    """Ten clouds of the box alone, and the object_cog and object_cloud they latch."""
+    cogs, clouds = len(h.received["object_cog"]), len(h.received["object_cloud"])
     for _ in range(10):  # reference_frames in config/loadshare.yaml
         h.send(cloud_from_points(h.header(), box_cloud(rng)))
-    assert spin_until(h.node, lambda: h.received["object_cog"] and h.received["object_cloud"])
+    assert spin_until(
+        h.node, lambda: len(h.received["object_cog"]) > cogs and len(h.received["object_cloud"]) > clouds
+    ), "not latched"
 
 
 def test_latches_cog_then_reports_grasp(harness):
@@ -259,7 +263,11 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     def kill(proc) -> None:
         os.kill(proc.proc.pid, signal.SIGKILL)
         proc.proc.wait(10)
-        h.diagnostics.clear()  # the next node counts its clouds from 0
+        # the next node counts its clouds from 0: the dead node's last diagnostics, still in
+        # this node's queue, are taken first; one taken after the clear would make send()
+        # count a cloud the new node never got
+        spin_until(ros_node, lambda: False, 0.5)
+        h.diagnostics.clear()
 
     state = tmp_path / "detector.npz"
     arg = ("-p", f"state_file:={state}")
