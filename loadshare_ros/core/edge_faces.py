@@ -55,20 +55,23 @@ def edge_faces(
     """
     c, d = config, config.face_plane_distance
     depth = -loc[2]
-    behind = (depth > d / 2) & (depth <= c.gripper_max_opening)
+    reach = (depth >= -d) & (depth <= c.gripper_max_opening)  # the face and behind it
     circle = round_border(loc, d)
     if circle is not None:
-        return rim_faces(face, loc, behind, circle, known, thin, config)
+        return rim_faces(face, loc, reach, circle, known, thin, config)
     found: list[Face] = []
     for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
         a = 1 - b
         along = np.abs(loc[a]) <= face.lengths[a] / 2
         for sign in (-1.0, 1.0):
-            band = np.flatnonzero(behind & along & (np.abs(loc[b] - sign * face.lengths[b] / 2) <= 2 * d))
+            band = np.flatnonzero(reach & along & (np.abs(loc[b] - sign * face.lengths[b] / 2) <= 2 * d))
             normal = sign * face.axes[b]
             border = face.centre + normal * face.lengths[b] / 2
+            beyond = sign * loc[b] - face.lengths[b] / 2
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / SLOT).astype(np.int64)
-            edge = _edge(face, band, slot, depth, border, normal, face.axes[a], face.lengths[a], thin, c)
+            edge = _edge(
+                face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a], thin, c
+            )
             if edge is not None and not any(same_place(edge, f, d) for f in known + found):
                 found.append(edge)
     return found
@@ -121,7 +124,7 @@ def _circle(p: np.ndarray) -> tuple[np.ndarray, float]:
 def rim_faces(
     face: Face,
     loc: np.ndarray,
-    behind: np.ndarray,
+    reach: np.ndarray,
     circle: tuple[np.ndarray, float],
     known: list[Face],
     thin: float,
@@ -131,19 +134,19 @@ def rim_faces(
     tangent to the circle, its thickness read as ``edge_faces`` reads a straight edge's.
 
     Args:
-        behind: (N,) the points behind the face, within the hand's reach.
+        reach: (N,) the points of the face and behind it, within the hand's reach.
         circle: the border's circle (``round_border``).
     """
     c, d = config, config.face_plane_distance
     centre, radius = circle
     u, v = loc[0] - centre[0], loc[1] - centre[1]
-    band = np.flatnonzero(behind & (np.abs(np.hypot(u, v) - radius) <= 2 * d))
+    band = np.flatnonzero(reach & (np.abs(np.hypot(u, v) - radius) <= 2 * d))
     arc = (np.arctan2(v[band], u[band]) + np.pi) * radius  # [m] along the rim
     slot = np.floor(arc / SLOT).astype(np.int64)
     per_chord = max(1, round(c.gripper_palm_width / SLOT))
     chords = int(np.floor(2 * np.pi * radius / (per_chord * SLOT)))
     length = 2 * radius * np.sin(per_chord * SLOT / radius / 2)  # of a chord
-    depth = -loc[2]
+    depth, beyond = -loc[2], np.hypot(u, v) - radius
     origin = face.centre + centre @ face.axes
     found: list[Face] = []
     for k in range(chords):
@@ -152,7 +155,7 @@ def rim_faces(
         normal = np.cos(angle) * face.axes[0] + np.sin(angle) * face.axes[1]
         slots = slot[mine] - k * per_chord
         rim, tangent = origin + radius * normal, cross(face.normal, normal)
-        edge = _edge(face, band[mine], slots, depth, rim, normal, tangent, length, thin, c, per_chord)
+        edge = _edge(face, band[mine], slots, depth, beyond, rim, normal, tangent, length, thin, c, per_chord)
         if edge is not None and not any(same_place(edge, f, d) for f in known + found):
             found.append(edge)
     return found
@@ -163,6 +166,7 @@ def _edge(
     band: np.ndarray,
     slot: np.ndarray,
     depth: np.ndarray,
+    beyond: np.ndarray,
     border: np.ndarray,
     normal: np.ndarray,
     along: np.ndarray,
@@ -174,16 +178,21 @@ def _edge(
     """The thin face on a border of ``face``, or None where the points behind it do not make one.
 
     Args:
-        band: indices of the points near the border, behind the face; slot: (len(band),) their
+        band: indices of the points near the border, on and behind the face; slot: (len(band),) their
             ``SLOT``-long slots along it (>= 0); depth: (N,) every point's depth behind the face;
             slots: how many slots the border has (None: up to the last one with a point).
+        beyond: (N,) every point's distance beyond the border, along ``normal`` [m].
         border: (3,) the border's midpoint [m]; normal: its outward direction (in the face's
             plane); along: (3,) its direction; length: its length [m].
+
+    The thin face lies where its own points are, the median of their ``beyond``: the large
+    face's rectangle spans its noisiest extreme points, 1-2 cm past the true border at 2 m.
     """
     c, d = config, config.face_plane_distance
-    if len(band) < max(c.face_min_points // 2, 3):
+    below = depth[band] > d / 2  # behind the face: the edge's own side
+    if np.count_nonzero(below) < max(c.face_min_points // 2, 3):
         return None
-    deepest = _attached_depth(slot, depth[band], 2 * d)
+    deepest = _attached_depth(slot[below], depth[band[below]], 2 * d)
     filled = np.sort(deepest[deepest > 0])
     if not len(filled):  # nothing behind the border is attached to the face
         return None
@@ -195,8 +204,14 @@ def _edge(
     lengths = np.array([length, thickness])
     if lengths[1] > lengths[0]:
         axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
-    region = band[depth[band] <= thickness + d]  # deeper points (a flush leg) stay obstacles
-    return Face(border - face.normal * thickness / 2, normal, axes, lengths, fill, 0.0, region)
+    # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
+    within = depth[band] <= thickness + d
+    region = band[within]
+    out = beyond[band[within & below]]
+    level = float(np.median(out))
+    rms = float(np.sqrt(np.mean((out - level) ** 2)))
+    side = border + normal * level
+    return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, rms, region)
 
 
 def _attached_depth(slot: np.ndarray, depth: np.ndarray, gap: float) -> np.ndarray:

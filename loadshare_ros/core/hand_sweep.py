@@ -68,6 +68,9 @@ def side_candidates(
         (``collisions``) of the first opening tried.
     """
     c = config
+    # the palm's contact: points within 3 sigma of the face's own noise in front of it are the
+    # surface it presses on (at 2 m an edge's points spread 1-2 cm about its median)
+    contact = max(c.face_plane_distance, 3 * face.rms)
     width, length = face.lengths[j], face.lengths[1 - j]
     y = face.axes[j]
     z = -face.normal
@@ -92,6 +95,7 @@ def side_candidates(
             human,
             c,
             margin,
+            contact,
         )
         first = reason if first is None else first  # the rejections counted are the first's
         opening[pending[reason == 0]] = width + 2 * clearance
@@ -123,6 +127,7 @@ def collisions(
     human: np.ndarray | None,
     config: PrePlannerConfig,
     margin: float,
+    contact: float,
 ) -> np.ndarray:
     """First failing check of each candidate of one face and closing side (0 = none).
 
@@ -138,13 +143,13 @@ def collisions(
         obstacles: (3, M) object points outside the grasped face's region, in the frame of
             ``rot`` at ``centre`` (rows x, y, z) [m].
         margin: the boxes grow by this much against the obstacle points [m].
+        contact: the palm stops this far in front of the contact against the obstacles: the
+            points nearer are the noise of the face and of the faces adjacent to it [m].
     Returns:
         (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``.
     """
     boxes = hand_boxes(config, opening, swept=config.approach_clearance)
-    # Palm contact: points of the adjacent faces within the face band's thickness of the face
-    # plane are its edge's noise, not obstacles.
-    boxes[0, 1, 2] = -config.face_plane_distance
+    boxes[0, 1, 2] = -contact
     reason = np.zeros(len(offsets), dtype=int)
     # Support: the lowest corner of every box (a box's height is linear in its corners).
     local = boxes[:, _CORNERS, [0, 1, 2]]  # (B, 8, 3)

@@ -235,10 +235,13 @@ def test_collision_check_equals_a_per_candidate_check():
     obstacles[0] = [offsets[9] + CONFIG.gripper_finger_width / 2 + margin / 2, -inner - 0.01, 0.0]
     obstacles[1] = [offsets[4], 0.0, -CONFIG.face_plane_distance + margin / 2]
     opening = width + 2 * CONFIG.gripper_clearance
-    reason = collisions(rot, centre, offsets, opening, obstacles.T, s_point, s_normal, human, CONFIG, margin)
+    contact = CONFIG.face_plane_distance
+    reason = collisions(
+        rot, centre, offsets, opening, obstacles.T, s_point, s_normal, human, CONFIG, margin, contact
+    )
 
     boxes = hand_boxes(CONFIG, opening, swept=CONFIG.approach_clearance)
-    boxes[0, 1, 2] = -CONFIG.face_plane_distance
+    boxes[0, 1, 2] = -contact
     grown = boxes + np.array([[-margin], [margin]])[None]
     grown[0, 1, 2] = boxes[0, 1, 2]
     expected = []
@@ -314,6 +317,23 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
         dataclasses.replace(configs.preplanner, gripper_max_clearance=CONFIG.gripper_clearance),
     )
     assert len(narrow) < len(result), "the wider openings add candidates"
+
+
+@pytest.mark.parametrize(
+    ("seed", "kind"), [(62, "bench"), (96, "chair"), (116, "table")]
+)  # 1.9, 2.3 and 2.4 m from the camera
+def test_a_thin_edge_lies_on_its_own_points(seed, kind):
+    """A seat's or a top's edge lies where the points behind its border are, not on the border
+    of the top's rectangle, which spans the noisiest extreme points: before, its grasps sat
+    1.1-1.7 cm (median) out from the true side, half of them more than 1 cm."""
+    from loadshare_ros.sim.offline import surface_distance
+    from loadshare_ros.sim.sequence import ground_truth
+
+    _, scene, model, _, _, result = population_plan(seed, kind)
+    edge = np.array([result.faces[f].lengths[1] < 0.05 for f in result.face])
+    assert np.count_nonzero(edge) >= 30
+    off = surface_distance(ground_truth(scene, model, seed), result.positions[edge])
+    assert np.median(off) < 0.008 and off.max() < 0.02, (np.median(off), off.max())
 
 
 def test_a_round_border_is_told_from_a_rectangle():

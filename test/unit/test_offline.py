@@ -66,14 +66,14 @@ def test_population_perception_and_ranking_hold_their_measured_rates(verdicts):
 
 
 def test_population_decisions_hold_their_measured_rate(verdicts):
-    # this release: 17 of the 20 decided, 11 of them within 10% of the best candidate's cost
-    assert share(verdicts, lambda d, dec, v: dec.selected is not None) >= 0.8
+    # this release: 19 of the 20 decided, 15 of them within 10% of the best candidate's cost
+    assert share(verdicts, lambda d, dec, v: dec.selected is not None) >= 0.9
     assert (
         share(
             verdicts,
             lambda d, dec, v: dec.selected is not None and ("executor", "selected_off") not in v.failures,
         )
-        >= 0.5
+        >= 0.7
     )
 
 
