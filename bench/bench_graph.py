@@ -21,6 +21,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Callable, Container
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +98,27 @@ def wait_idle(procs: Processes, timeout: float, window: float = 0.5, busy: float
     return time.monotonic() - start
 
 
+def warm_up(pub, frame: Callable[[int], bytes], received: Container[int]) -> int:
+    """Warm the camera -> target_cloud connection up; returns the frames it took.
+
+    The first frames of a new connection can be lost, to an idle listener as well, and the first
+    publication of a target can take 300 ms, while the transport sets up: a live camera has
+    streamed long before. ``frame(i)`` (i = 0, 1, ...) is published at 30 Hz until ``WARMUP``
+    frames in a row came back as targets (their stamps in ``received``), at most ``WARMUP_MAX``.
+    """
+    warm: list[int] = []
+    for i in range(WARMUP_MAX):
+        data = frame(i)
+        warm.append(cdr_stamp_ns(data))
+        pub.publish(data)
+        time.sleep(1.0 / 30.0)
+        # the newest frame's target is still on its way
+        if len(warm) > WARMUP and all(s in received for s in warm[-WARMUP - 1 : -1]):
+            break
+    wait_until(lambda: warm[-1] in received, 2.0, 0.01)  # the last one's target, then its diagnostic
+    return len(warm)
+
+
 def run_once(
     bag: Path,
     frames: list[bytes],
@@ -164,20 +186,11 @@ def run_once(
         if "human_grasp_detector" in wanted:
             reset.wait_for_service(timeout_sec=30)
         wait_idle(procs, timeout=60)  # every node up, matched and done starting
-        # the first frames of a new connection can be lost, to an idle listener as well, and the
-        # first publication of a target can take 300 ms, while the transport sets up: a live
-        # camera has streamed long before. Warm up with the first frame, stamped earlier (the
-        # object alone), until WARMUP frames in a row came back as targets.
-        warm = []
-        for i in range(WARMUP_MAX, 0, -1):
-            data = restamped(frames[0], cdr_stamp_ns(frames[0]) - round(i / 30.0 * 1e9))
-            warm.append(cdr_stamp_ns(data))
-            pub.publish(data)
-            time.sleep(1.0 / 30.0)
-            # the newest frame's target is still on its way
-            if len(warm) > WARMUP and all(s in received for s in warm[-WARMUP - 1 : -1]):
-                break
-        wait_until(lambda: warm[-1] in received, 2.0, 0.01)  # the last one's target, then its diagnostic
+        # the first frame, stamped before the bag's (the object alone)
+        first = cdr_stamp_ns(frames[0])
+        warm = warm_up(
+            pub, lambda i: restamped(frames[0], first - round((WARMUP_MAX - i) / 30.0 * 1e9)), received
+        )
         if "human_grasp_detector" in wanted:
             # a long warm-up would latch the object on copies of one frame: forget it, so that every
             # run latches it on the bag's own frames
@@ -219,7 +232,7 @@ def run_once(
             "missed": missed,
             "sent": len(sent),
             "cpu_ms": cpu_ms,
-            "warmup": len(warm),
+            "warmup": warm,
             "filter_clouds": filter_counts.get("count.clouds", 0) - clouds_before,
             "filter_ms": filter_ms,
             "late_ms": late_ms,

@@ -10,7 +10,8 @@ selected_grasp arrived while the object was held) of lifts started, each node's 
 window's end, each process's CPU per frame, the share of the machine's CPU the hypervisor
 stole (steal time), and the UDP datagrams sent per frame (a few while the clouds go over shared
 memory). Targets: every lift decided, RSS within 5% of the first window's afterwards, no frame
-dropped (bench_graph.py: 0 of 3,000). Last line: the RSS growth and the drop rate.
+dropped (bench_graph.py: 0 of 3,000, counted after the same warm-up). Last line: the RSS growth
+and the drop rate.
 
     python bench/bench_soak.py [--minutes 30] [--window 5] [--lift 20] [--seed 515]
 """
@@ -32,7 +33,14 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import rclpy  # noqa: E402
-from bench_graph import ROOT, cpu_seconds, steal_seconds, wait_idle, wait_until  # noqa: E402 (sets DDS env)
+from bench_graph import (  # noqa: E402 (sets DDS env)
+    ROOT,
+    cpu_seconds,
+    steal_seconds,
+    wait_idle,
+    wait_until,
+    warm_up,
+)
 from bench_two_hosts import udp_counters  # noqa: E402
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -144,13 +152,18 @@ class Streamer:
 
 
 def soak(minutes: float, window: float, lift: float, seed: int) -> list[dict]:
-    """Stream lifts for ``minutes``; one dict of figures per window of ``window`` minutes."""
+    """Stream lifts for ``minutes``; one dict of figures per window of ``window`` minutes. The
+    connection is warmed up first as bench_graph warms it up (those frames are not counted; the
+    first window's ``warmup`` says how many it took)."""
     with tempfile.TemporaryDirectory(prefix="bench_soak_") as tmp:
         bag, alone, held = scene_frames(seed, Path(tmp))
         stream = Streamer(bag)
         try:
             stream.wait_ready()
-            return _stream_lifts(stream, alone, held, minutes, window, lift)
+            warm = warm_up(stream.pub, lambda i: stamped_now(alone[i % len(alone)])[0], stream.received)
+            windows = _stream_lifts(stream, alone, held, minutes, window, lift)
+            windows[0]["warmup"] = warm
+            return windows
         finally:
             stream.close()
 
@@ -292,7 +305,10 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         rclpy.try_shutdown()
     names = list(windows[0]["rss_mb"])
-    print(f"{args.minutes:g} min at {RATE:.0f} Hz, a lift every {args.lift:g} s, seed {args.seed}")
+    print(
+        f"{args.minutes:g} min at {RATE:.0f} Hz, a lift every {args.lift:g} s, seed {args.seed}; "
+        f"connection warmed up in {windows[0]['warmup']} frames (not counted, as in bench_graph)"
+    )
     print(
         f"{'window':>6s} {'sent':>6s} {'dropped':>7s} {'p50 ms':>7s} {'p99 ms':>7s} {'decided':>8s} "
         f"{'stolen':>6s}  " + " ".join(f"{n[:12]:>12s}" for n in names) + "  (RSS MB)"
