@@ -18,6 +18,7 @@ from loadshare_ros.core.arm import (
     ArmConfig,
     ArmError,
     ArmModel,
+    GraspRejected,
     Scene,
     find_hand_urdf,
     grasp_transforms,
@@ -284,6 +285,41 @@ def test_a_pre_grasp_out_of_reach_is_tried_at_shorter_stand_offs(arm, one_stando
     np.testing.assert_allclose(np.cross(back, at_grasp[:3, 2]), 0.0, atol=1e-3)
     assert 0.06 - 1e-3 <= back @ at_grasp[:3, 2] < 0.15 - 1e-3
     check_trajectory(arm, plan, floor)
+
+
+def test_the_stand_offs_share_one_walk_back_from_the_grasp(arm, monkeypatch):
+    """A longer stand-off extends the shorter one's line instead of walking it again, and a
+    pose that failed fails every longer line without being solved again (before, each stand-off
+    walked its own line from the grasp: the executor's slowest scenes walked it seven times)."""
+    from loadshare_ros.core.arm.planner import StraightLine
+
+    solved = []
+    solve = arm.ik.solve
+    monkeypatch.setattr(arm.ik, "solve", lambda target, *a, **k: solved.append(1) or solve(target, *a, **k))
+    base_inv = np.linalg.inv(arm.config.base_transform())
+
+    def line(world_pose: np.ndarray) -> StraightLine:
+        t = base_inv @ to_cloud(world_pose)
+        q = arm.ik.solve(t, [np.asarray(arm.config.home)], arm.config.ik_seeds).q
+        return StraightLine(arm.planner, "pre-grasp", t, -t[:3, 2], q)
+
+    back = line(TOP_GRASP)
+    solved.clear()
+    short = back.to(0.15)
+    assert len(short) == 16 and len(solved) == 15  # every 0.01 m (continuity.path_step)
+    long = back.to(0.24)
+    assert len(solved) == 24 and len(long) == 25
+    np.testing.assert_array_equal(long[:16], short)
+    np.testing.assert_array_equal(back.to(0.12), short[:13])
+    assert len(solved) == 24
+    # sideways at the arm's reach: 0.15 m back is out of reach
+    back = line(pose([0.45, -0.36, 0.4], [-1, 0, 0], [0, 0, 1], [0, 1, 0]))
+    with pytest.raises(GraspRejected) as failed:
+        back.to(0.15)
+    solved.clear()
+    with pytest.raises(GraspRejected) as again:
+        back.to(0.24)
+    assert again.value is failed.value and not solved
 
 
 def test_a_pre_grasp_in_the_object_box_is_tried_farther_out(arm, one_standoff):

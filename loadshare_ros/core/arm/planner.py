@@ -197,15 +197,16 @@ class Planner:
         # at a fraction of the cost
         q_grasp = self._free_grasp(q_grasp, t_grasp, opened)
         at_grasp = np.concatenate([q_grasp, opened])
-        lift = self._line("lift", t_grasp, cfg.lift_height * up, q_grasp)
+        lift = StraightLine(self, "lift", t_grasp, up, q_grasp).to(cfg.lift_height)
         begin = np.concatenate([home, opened])
         if self.robot.in_collision(begin):
             raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
         closing = [np.array([at_grasp, np.concatenate([q_grasp, closed])]), with_hand(lift, closed)]
         first: GraspRejected | None = None
+        back = StraightLine(self, "pre-grasp", t_grasp, -t_grasp[:3, 2], q_grasp)  # one walk for all
         for standoff in self.standoffs():
             try:
-                approach = self._line("pre-grasp", t_grasp, -standoff * t_grasp[:3, 2], q_grasp)[::-1]
+                approach = back.to(standoff)[::-1]
                 grasping = [with_hand(approach, opened), *closing]
                 self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
                 to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, approach[0], up, standoff)
@@ -261,7 +262,7 @@ class Planner:
             return direct, names
         t_pre = t_grasp.copy()
         t_pre[:3, 3] -= standoff * t_grasp[:3, 2]
-        down = self._line("above pre-grasp", t_pre, VIA_HEIGHT * up, q_pre)[::-1]
+        down = StraightLine(self, "above pre-grasp", t_pre, up, q_pre).to(VIA_HEIGHT)[::-1]
         to_pregrasp = [np.array([begin, np.concatenate([down[0], opened])]), with_hand(down, opened)]
         names = ("home", "above_pregrasp", "pregrasp")
         self._check(to_pregrasp, names, hand_touches_object=False)
@@ -349,32 +350,63 @@ class Planner:
             f"{math.degrees(result.angle_error):.1f} deg)",
         )
 
-    def _line(self, what: str, start: np.ndarray, offset: np.ndarray, q_start: np.ndarray) -> np.ndarray:
-        """(K, 7) IK solutions along the straight line from pose ``start`` (solved: ``q_start``)
-        to ``start`` translated by ``offset`` (3,) [m], orientation fixed, continuation-seeded.
+
+class StraightLine:
+    """IK solutions along a straight line from a solved pose, its orientation fixed, each seeded
+    with its neighbour's solution: poses every ``continuity.path_step``, then the exact end.
+
+    The walk is extended on demand and kept, so the pre-grasp stand-offs tried in turn share one
+    (a shorter one's poses are a longer one's first ones), and once a pose has failed every
+    longer line fails with it, without solving again.
+    """
+
+    def __init__(
+        self, planner: Planner, what: str, start: np.ndarray, direction: np.ndarray, q_start: np.ndarray
+    ) -> None:
+        self._planner, self._what = planner, what
+        self._start, self._direction = start, np.asarray(direction, dtype=float)
+        self._path = [q_start]  # the solutions at 0, 1, 2... steps
+        self._failed: GraspRejected | None = None
+
+    def to(self, distance: float) -> np.ndarray:
+        """(K, 7) the solutions from the start to ``distance`` [m] along the line.
 
         Raises:
             GraspRejected: a pose on the line has no solution near its neighbour's
-                (discontinuity when the end pose is reachable from elsewhere), or a joint jumps
-                more than ``continuity.max_joint_step`` between neighbours (discontinuity).
+                (discontinuity when that pose is reachable from elsewhere, else unreachable or
+                joint_limits), or a joint jumps more than ``continuity.max_joint_step``
+                between neighbours (discontinuity).
         """
-        cfg = self.config
-        n = max(1, math.ceil(float(np.linalg.norm(offset)) / cfg.continuity_path_step))
-        path = [q_start]
-        target = start.copy()
-        for k in range(1, n + 1):
-            target[:3, 3] = start[:3, 3] + offset * (k / n)
-            result = self.ik.solve(target, [path[-1]])
-            if not result.success:
-                self._ik_or_reject(what, target, [], cfg.ik_seeds)  # raises unless reachable elsewhere
-                raise GraspRejected(
-                    "discontinuity",
-                    f"{what}: the straight line leaves the grasp's IK branch after {(k - 1) / n * 100:.0f}%",
-                )
-            jump = float(np.abs(result.q - path[-1]).max())
-            if jump > cfg.continuity_max_joint_step:
-                raise GraspRejected(
-                    "discontinuity", f"{what}: a joint jumps {jump:.2f} rad between neighbouring poses"
-                )
-            path.append(result.q)
-        return np.array(path)
+        step = self._planner.config.continuity_path_step
+        whole = math.floor(distance / step + 1e-9)
+        while len(self._path) <= whole:
+            if self._failed is not None:
+                raise self._failed
+            try:
+                self._path.append(self._solve(len(self._path) * step, self._path[-1]))
+            except GraspRejected as exc:
+                self._failed = exc
+                raise
+        path = self._path[: whole + 1]
+        if distance - whole * step > 1e-9:  # the end, less than a step on
+            path = [*path, self._solve(distance, path[-1])]
+        return np.array(path if len(path) > 1 else path * 2)  # a segment even at distance 0
+
+    def _solve(self, distance: float, seed: np.ndarray) -> np.ndarray:
+        planner = self._planner
+        target = self._start.copy()
+        target[:3, 3] = self._start[:3, 3] + distance * self._direction
+        result = planner.ik.solve(target, [seed])
+        if not result.success:
+            # raises unreachable or joint_limits unless the pose is reachable from elsewhere
+            planner._ik_or_reject(self._what, target, [], planner.config.ik_seeds)
+            raise GraspRejected(
+                "discontinuity",
+                f"{self._what}: the straight line leaves the grasp's IK branch {distance * 100:.0f} cm out",
+            )
+        jump = float(np.abs(result.q - seed).max())
+        if jump > planner.config.continuity_max_joint_step:
+            raise GraspRejected(
+                "discontinuity", f"{self._what}: a joint jumps {jump:.2f} rad between neighbouring poses"
+            )
+        return result.q
