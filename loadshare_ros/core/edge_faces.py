@@ -64,10 +64,10 @@ def edge_faces(
         a = 1 - b
         along = np.abs(loc[a]) <= face.lengths[a] / 2
         for sign in (-1.0, 1.0):
-            band = np.flatnonzero(reach & along & (np.abs(loc[b] - sign * face.lengths[b] / 2) <= 2 * d))
+            beyond = sign * loc[b] - face.lengths[b] / 2
+            band = np.flatnonzero(reach & along & (np.abs(beyond) <= 2 * d))
             normal = sign * face.axes[b]
             border = face.centre + normal * face.lengths[b] / 2
-            beyond = sign * loc[b] - face.lengths[b] / 2
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / SLOT).astype(np.int64)
             edge = _edge(
                 face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a], thin, c
@@ -140,13 +140,14 @@ def rim_faces(
     c, d = config, config.face_plane_distance
     centre, radius = circle
     u, v = loc[0] - centre[0], loc[1] - centre[1]
-    band = np.flatnonzero(reach & (np.abs(np.hypot(u, v) - radius) <= 2 * d))
+    beyond = np.hypot(u, v) - radius
+    band = np.flatnonzero(reach & (np.abs(beyond) <= 2 * d))
     arc = (np.arctan2(v[band], u[band]) + np.pi) * radius  # [m] along the rim
     slot = np.floor(arc / SLOT).astype(np.int64)
     per_chord = max(1, round(c.gripper_palm_width / SLOT))
     chords = int(np.floor(2 * np.pi * radius / (per_chord * SLOT)))
     length = 2 * radius * np.sin(per_chord * SLOT / radius / 2)  # of a chord
-    depth, beyond = -loc[2], np.hypot(u, v) - radius
+    depth = -loc[2]
     origin = face.centre + centre @ face.axes
     found: list[Face] = []
     for k in range(chords):

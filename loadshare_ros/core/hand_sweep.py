@@ -69,7 +69,7 @@ def side_candidates(
     """
     c = config
     # the palm's contact: points within 3 sigma of the face's own noise in front of it are the
-    # surface it presses on (at 2 m an edge's points spread 1-2 cm about its median)
+    # surface it presses on (an edge 2-2.6 m away has an rms of 3-10 mm)
     contact = max(c.face_plane_distance, 3 * face.rms)
     width, length = face.lengths[j], face.lengths[1 - j]
     y = face.axes[j]
