@@ -21,7 +21,7 @@
 /**/human_grasp_detector:
   ros__parameters:
     reference_frames: 10    # frames of the object alone, still, before it is latched
-    stable_distance: 0.01   # [m] largest centroid motion over those frames that counts as still
+    stable_distance: 0.01   # [m] most centroid motion over those frames (a fitted line) that is still
     change_distance: 0.02   # [m] target points farther than this from the reference are new (hand)
     k_nearest: 100          # new points closest to the reference averaged into the grasp
     min_new_points: 30      # fewest new points that make a hand

@@ -2,8 +2,8 @@
 
 The detector is a pure state machine: ``step(state, points, plane, config) -> (state, Update)``.
 
-1. Waiting: the target's centroid is tracked; once the last ``reference_frames`` centroids all
-   lie within ``stable_distance`` of each other, each of those frames overlaps the previous one
+1. Waiting: the target's centroid is tracked; once its motion over the last ``reference_frames``
+   frames (``fitted_motion``) is below ``stable_distance``, each of those frames overlaps the previous one
    (``STABLE_OVERLAP``) and the support plane is known, the object is latched: its reference
    (the union of those frames' points, which covers the sensor's noise better than one frame),
    the last frame as the object cloud, and the CoG (``cog.py``).
@@ -71,7 +71,8 @@ class HumanGraspConfig:
     stable_distance: float = param(
         0.01,
         "stable_distance",
-        "the target is still when its centroids over reference_frames lie within this of each other [m]",
+        "the target is still when its centroid moves less than this over reference_frames "
+        "(the length of the least-squares line through the centroids) [m]",
         1e-4,
         1.0,
     )
@@ -215,14 +216,14 @@ class Update:
         latched: the reference was latched on this frame (publish object_cloud and object_cog).
         grasp: (3,) the grasp to publish on this frame, or None.
         new_points: number of new points (0 before latching).
-        spread: largest distance between two of the window's centroids [m] (NaN once latched).
+        motion: the target's motion over the window (``fitted_motion``) [m] (NaN once latched).
         overlap: smallest frame-to-frame overlap in the window (NaN once latched).
     """
 
     latched: bool = False
     grasp: np.ndarray | None = None
     new_points: int = 0
-    spread: float = float("nan")
+    motion: float = float("nan")
     overlap: float = float("nan")
 
 
@@ -243,9 +244,20 @@ def finite_points(points: np.ndarray) -> np.ndarray:
     return points[valid].astype(float)
 
 
-def centroid_spread(centroids: np.ndarray) -> float:
-    """How far [m] the target moved: the largest distance between two of (K, 3) centroids."""
-    return float(np.max(np.linalg.norm(centroids[:, None] - centroids[None], axis=2)))
+def fitted_motion(centroids: np.ndarray) -> float:
+    """How far [m] the target moved over (K, 3) centroids, one per frame: the length of the
+    least-squares line through them, from the first frame to the last.
+
+    A steady drift counts in full, but the jitter of a still target's centroid largely cancels. At
+    1.5-2.5 m the depth steps and the voxels that flicker with them move a still object's
+    centroid by up to 1.5 cm from frame to frame, more than any stillness bound that would still
+    notice a moving one.
+    """
+    if len(centroids) < 2:
+        return 0.0
+    t = np.arange(len(centroids)) - (len(centroids) - 1) / 2.0
+    slope = t @ (centroids - centroids.mean(axis=0)) / (t @ t)
+    return float(np.linalg.norm(slope) * (len(centroids) - 1))
 
 
 def new_points(reference: NearIndex, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -329,15 +341,15 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
         overlap = float(np.mean(NearIndex.of(state.window[-1], config.change_distance).near(p)))
     window = (*state.window, p)[-config.reference_frames :]
     overlaps = (*state.overlaps, overlap)[-config.reference_frames :]
-    spread = centroid_spread(np.array([w.mean(axis=0) for w in window]))
+    motion = fitted_motion(np.array([w.mean(axis=0) for w in window]))
     least = min(overlaps[1:], default=1.0)
     stable = (
-        len(window) == config.reference_frames and spread < config.stable_distance and least >= STABLE_OVERLAP
+        len(window) == config.reference_frames and motion < config.stable_distance and least >= STABLE_OVERLAP
     )
     if not stable or (plane is None and config.cog_method != "aabb"):
         return (
             dataclasses.replace(state, window=window, overlaps=overlaps),
-            Update(spread=spread, overlap=least),
+            Update(motion=motion, overlap=least),
         )
     union = np.concatenate(window)
     # One point per cell of a quarter of change_distance: the frames repeat the same surface, and
@@ -348,7 +360,7 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     reference = Reference(
         points=union, cloud=p.astype(np.float32), cog=cog, index=NearIndex.of(union, config.change_distance)
     )
-    return DetectorState(reference=reference), Update(latched=True, spread=spread, overlap=least)
+    return DetectorState(reference=reference), Update(latched=True, motion=motion, overlap=least)
 
 
 class StateFileError(LoadshareError):

@@ -282,7 +282,7 @@ class HumanGraspDetector(LoadshareNode):
                 phase,
                 phase=phase,
                 new_points=update.new_points,
-                spread=update.spread,
+                motion=update.motion,
                 overlap=update.overlap,
                 ms=ms,
             )

@@ -18,8 +18,8 @@ from loadshare_ros.core.human_grasp import (
     GraspInputError,
     HumanGraspConfig,
     NearIndex,
-    centroid_spread,
     first_per_cell,
+    fitted_motion,
     grasp_estimate,
     new_points,
     step,
@@ -142,7 +142,28 @@ def test_moving_target_is_not_latched():
         state, update = step(state, cloud + [0.02 * i, 0.0, 0.0], plane, CONFIG)
         assert not update.latched
     assert state.reference is None
-    assert update.spread == pytest.approx(0.02 * (CONFIG.reference_frames - 1), rel=1e-6)
+    assert update.motion == pytest.approx(0.02 * (CONFIG.reference_frames - 1), rel=1e-6)
+
+
+def test_a_jittering_still_target_latches_and_a_slow_drift_does_not():
+    # At 1.5-2.5 m the depth steps move a still object's centroid by 1-1.5 cm from frame to
+    # frame (population scenes 168 and 195 never latched on the centroids' spread); a drift of
+    # the same size over the window is motion.
+    surface = np.stack(np.meshgrid(np.arange(-0.2, 0.2, 0.01), np.arange(0.0, 0.3, 0.01)), -1).reshape(-1, 2)
+    cloud = np.c_[surface, np.full(len(surface), 2.0)]
+    config = dataclasses.replace(CONFIG, cog_method="aabb")  # a flat patch has no support box
+    k = config.reference_frames
+    for offsets, latches in (
+        ([0.006 * (-1) ** i for i in range(3 * k)], True),  # 1.2 cm jitter
+        ([0.0015 * i for i in range(3 * k)], False),  # 1.35 cm over the window
+    ):
+        state, latched = DetectorState(), []
+        for dz in offsets:
+            state, update = step(state, cloud + [0.0, 0.0, dz], None, config)
+            latched.append(update.latched)
+        assert np.flatnonzero(latched).tolist() == ([k - 1] if latches else [])
+    assert fitted_motion(np.array([[0.0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]])) == pytest.approx(0.02)
+    assert fitted_motion(np.array([[0.0, 0, 0], [0.02, 0, 0], [0.0, 0, 0]])) == 0.0
 
 
 def test_no_latch_without_plane_but_aabb_needs_none():
@@ -167,7 +188,6 @@ def test_grasp_estimate_is_mean_of_k_nearest_new_points():
     np.testing.assert_allclose(new, points[1:])
     np.testing.assert_allclose(grasp_estimate(new, distance, 2), [0.055, 0, 0])
     np.testing.assert_allclose(grasp_estimate(new, distance, 10), new.mean(0))
-    assert centroid_spread(np.array([[0, 0, 0], [0.02, 0, 0], [0.01, 0.01, 0]])) == pytest.approx(0.02)
 
 
 @pytest.mark.parametrize("distance", [0.02, 0.005])
@@ -276,7 +296,7 @@ def test_pure_noise_target_never_latches_nor_grasps():
         assert not update.latched and update.grasp is None
         if k >= CONFIG.reference_frames:
             assert update.overlap < 0.9
-            still += update.spread < CONFIG.stable_distance
+            still += update.motion < CONFIG.stable_distance
     assert still > 100  # the centroid alone would have latched
 
 
