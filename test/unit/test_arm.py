@@ -20,9 +20,11 @@ from loadshare_ros.core.arm import (
     ArmModel,
     GraspRejected,
     Scene,
+    box_footprints,
     find_hand_urdf,
     grasp_transforms,
     object_boxes,
+    prism,
     reason_counts,
     scene_of,
     wrench_in_grasp_frame,
@@ -434,6 +436,50 @@ def shell(rng, half: np.ndarray, n: int) -> np.ndarray:
     local[np.arange(n), side] = np.sign(local[np.arange(n), side]) * half[side]
     local[:, 2] += half[2]
     return local
+
+
+def polygon_area(vertices: np.ndarray) -> float:
+    x, y = vertices.T
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_a_round_top_is_its_polygon_not_its_box_corners():
+    """The box around a round top has corners the top does not have. An arm reaching for the
+    rim collided with them (round tables 119, 154 and 199 of the population)."""
+    rng = np.random.default_rng(1)
+    radius, n = 0.3, 4000
+    angle, r = rng.uniform(0, 2 * np.pi, n), radius * np.sqrt(rng.uniform(0, 1, n))
+    top = np.c_[r * np.cos(angle), r * np.sin(angle), rng.uniform(0.68, 0.7, n)]
+    pedestal = np.c_[rng.normal(0, 0.02, (800, 2)), rng.uniform(0.0, 0.68, 800)]
+    scene = scene_of(np.zeros(3), np.eye(3), np.vstack([top, pedestal]))
+    k = int(np.argmax(scene.box_center[:, 2]))
+    footprint, half = scene.box_footprint[k], scene.box_half[k]
+    assert np.linalg.norm(footprint, axis=1).max() <= 1.03 * radius
+    assert polygon_area(footprint) == pytest.approx(np.pi * radius**2, rel=0.03)
+    shape, box = prism(footprint, half[2]), coal.Box(*(2 * half))
+
+    def hit(obstacle, u: float, v: float) -> bool:  # a 2 cm ball at (u, v) of the box's frame
+        ball = coal.Transform3s(np.eye(3), np.array([u, v, 0.0]))
+        request, result = coal.CollisionRequest(), coal.CollisionResult()
+        return coal.collide(obstacle, coal.Transform3s(), coal.Sphere(0.02), ball, request, result) > 0
+
+    corner = (0.9 * half[0], 0.9 * half[1])  # in the box, 0.38 m from the centre
+    rim = (0.65 * half[0], 0.65 * half[1])  # on the top, 0.28 m from the centre
+    assert hit(box, *corner) and not hit(shape, *corner)
+    assert hit(box, *rim) and hit(shape, *rim)
+
+
+def test_a_box_seen_from_a_corner_keeps_its_hidden_corner():
+    """Two visible sides and their mirror images through the centre fill the whole rectangle:
+    the hidden corner stays an obstacle."""
+    rng = np.random.default_rng(2)
+    half = np.array([0.2, 0.1, 0.15])
+    points = shell(rng, half, 3000)
+    seen = points[(points[:, 0] > 0.199) | (points[:, 1] < -0.099)]  # the +x and -y sides
+    centers, rotations, halves = object_boxes(seen, np.zeros(3), np.eye(3))
+    (footprint,) = box_footprints(seen, centers, rotations, halves)
+    assert polygon_area(footprint) == pytest.approx(4 * halves[0, 0] * halves[0, 1], rel=1e-6)
+    np.testing.assert_allclose(np.abs(footprint).max(axis=0), halves[0, :2], atol=1e-9)
 
 
 def test_object_boxes_of_a_rotated_box_on_a_tilted_plane_is_one_box():

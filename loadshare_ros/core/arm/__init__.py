@@ -24,10 +24,10 @@ from loadshare_ros.core.arm.config import (
     reason_counts,
 )
 from loadshare_ros.core.arm.ik import IkResult, IkSolver
-from loadshare_ros.core.arm.model import RobotModel, find_hand_urdf, hand_closed, hand_open
+from loadshare_ros.core.arm.model import RobotModel, find_hand_urdf, hand_closed, hand_open, prism
 from loadshare_ros.core.arm.planner import MotionPlan, Planner
 from loadshare_ros.core.arm.poses import grasp_transforms, wrench_in_grasp_frame
-from loadshare_ros.core.arm.scene import MAX_OBJECT_BOXES, Scene, object_boxes, scene_of
+from loadshare_ros.core.arm.scene import MAX_OBJECT_BOXES, Scene, box_footprints, object_boxes, scene_of
 from loadshare_ros.core.arm.trajectory import Trajectory, time_parameterise
 
 __all__ = [
@@ -48,11 +48,13 @@ __all__ = [
     "RobotModel",
     "Scene",
     "Trajectory",
+    "box_footprints",
     "find_hand_urdf",
     "grasp_transforms",
     "hand_closed",
     "hand_open",
     "object_boxes",
+    "prism",
     "reason_counts",
     "scene_of",
     "time_parameterise",

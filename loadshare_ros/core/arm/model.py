@@ -211,11 +211,19 @@ class RobotModel:
         centers, rotations, halves = boxes if boxes is not None else (np.empty((0, 3)),) * 3
         if len(centers) > MAX_OBJECT_BOXES:
             raise ArmError(f"at most {MAX_OBJECT_BOXES} object boxes, got {len(centers)}")
+        footprints = scene.box_footprint
         for k in range(len(centers)):
-            self._boxes[k].halfSide = np.maximum(halves[k], 1e-4)
-            self._boxes[k].computeLocalAABB()
+            half = np.maximum(halves[k], 1e-4)
+            shape: coal.ShapeBase = self._boxes[k]
+            if footprints is None:
+                shape.halfSide = half
+                shape.computeLocalAABB()
+            else:
+                shape = prism(footprints[k], half[2])
+            obj = cm.geometryObjects[self._box_ids[k]]
+            obj.geometry = shape  # Pinocchio reads the shape at each check: no new data needed
             pos = base_inv[:3, :3] @ centers[k] + base_inv[:3, 3]
-            cm.geometryObjects[self._box_ids[k]].placement = pin.SE3(base_inv[:3, :3] @ rotations[k], pos)
+            obj.placement = pin.SE3(base_inv[:3, :3] @ rotations[k], pos)
         self._n_boxes = len(centers)
         self.set_pairs(hand_touches_object=False)
 
@@ -259,6 +267,27 @@ class RobotModel:
         """(4, 4) grasp-frame pose in the base frame for the 7 arm joints q_arm [rad]."""
         pin.framesForwardKinematics(self.ik_model, self.ik_data, np.asarray(q_arm, dtype=float))
         return self.ik_data.oMf[self.tcp_frame].homogeneous
+
+
+def prism(footprint: np.ndarray, half_height: float) -> coal.Convex:
+    """The convex prism of a (M, 2) convex counter-clockwise polygon, from -half_height to
+    +half_height in z; repeated vertices (a rectangle's 16-gon) are dropped."""
+    keep = np.linalg.norm(footprint - np.roll(footprint, 1, axis=0), axis=1) > 1e-9
+    polygon = footprint[keep] if keep.sum() >= 3 else footprint
+    m = len(polygon)
+    vertices = coal.StdVec_Vec3s()
+    for z in (-half_height, half_height):
+        for u, v in polygon:
+            vertices.append(np.array([u, v, z]))
+    triangles = coal.StdVec_Triangle()
+    for i in range(1, m - 1):  # the caps as fans, facing out
+        triangles.append(coal.Triangle(0, i + 1, i))
+        triangles.append(coal.Triangle(m, m + i, m + i + 1))
+    for i in range(m):  # the sides
+        j = (i + 1) % m
+        triangles.append(coal.Triangle(i, j, m + j))
+        triangles.append(coal.Triangle(i, m + j, m + i))
+    return coal.Convex(vertices, triangles)
 
 
 def _collision_pairs(robot: list[str], hand: list[str], link_of: dict[str, str]) -> list[tuple[str, str]]:

@@ -16,6 +16,9 @@ MAX_BOX_GROUPS = 4  # height ranges of the object's boxes (object_boxes)
 MAX_OBJECT_BOXES = 12  # boxes in all: a range's parts side by side get one each
 BOX_LAYER = 0.05  # [m] height slices of the object points
 BOX_MERGE = 0.03  # [m] slices whose extents differ by less share a box
+# Sides of a box's footprint polygon (box_footprints): a multiple of 4 keeps a full rectangle
+# whole; a round top's 16-gon exceeds its circle by 2% of the radius.
+FOOTPRINT_SIDES = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,6 +33,9 @@ class Scene:
             (K, 3) [m], K <= MAX_OBJECT_BOXES; None when unknown (the object is not checked).
         points: (N, 3) object points [m] that tell how far the fingers close (between them at
             the grasp); None: the boxes' extent along the closing direction is used.
+        box_footprint: (K, FOOTPRINT_SIDES, 2) per box, the polygon it fills in its own x-y,
+            about its centre (``box_footprints``): the box is that polygon's prism; None: the
+            whole boxes.
     """
 
     plane_point: np.ndarray
@@ -38,6 +44,7 @@ class Scene:
     box_rotation: np.ndarray | None = None
     box_half: np.ndarray | None = None
     points: np.ndarray | None = None
+    box_footprint: np.ndarray | None = None
 
     def boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """(centres (K, 3), rotations (K, 3, 3), half extents (K, 3)), None when unknown."""
@@ -53,8 +60,7 @@ class Scene:
 def check_scene(scene: Scene) -> None:
     """Raise ArmError unless the plane, the boxes and the points are finite and the normal is not 0."""
     values = [scene.plane_point, scene.plane_normal, *(scene.boxes() or ())]
-    if scene.points is not None:
-        values.append(scene.points)
+    values += [v for v in (scene.points, scene.box_footprint) if v is not None]
     if not all(np.all(np.isfinite(v)) for v in values) or np.linalg.norm(scene.plane_normal) < 1e-9:
         raise ArmError("support plane or object box is not finite")
 
@@ -74,7 +80,8 @@ def scene_of(plane_point: np.ndarray, plane_rotation: np.ndarray, points: np.nda
     points = np.asarray(points).reshape(-1, 3)
     points = points[measured_mask(points)]
     centers, axes, halves = object_boxes(points, plane_point, plane_rotation)
-    return Scene(plane_point, plane_rotation[:, 2], centers, axes, halves, points)
+    footprints = box_footprints(points, centers, axes, halves)
+    return Scene(plane_point, plane_rotation[:, 2], centers, axes, halves, points, footprints)
 
 
 def object_boxes(
@@ -131,6 +138,43 @@ def object_boxes(
     hi3 = np.array([[*b[3], b[1]] for b in boxes])
     centers = plane_point + ((lo3 + hi3) / 2) @ rotation.T
     return centers, np.tile(rotation, (len(boxes), 1, 1)), (hi3 - lo3) / 2
+
+
+def box_footprints(
+    points: np.ndarray, centers: np.ndarray, rotations: np.ndarray, halves: np.ndarray
+) -> np.ndarray:
+    """Per box, the polygon its points fill seen along its z: a box around a round top has
+    corners the top does not, in which an arm reaching for the rim would collide.
+
+    The polygon is the one of ``FOOTPRINT_SIDES`` sides around the box's points and their
+    mirror images through its centre. The mirror keeps a part the camera cannot see: a box
+    seen from one corner shows two sides, which with their mirror images fill the whole
+    rectangle. It lies within the box, and a box the points fill is the whole box.
+
+    Args:
+        points: (N, 3) object points [m]; centers, rotations, halves: the boxes
+            (``object_boxes``).
+    Returns:
+        (K, FOOTPRINT_SIDES, 2) vertices in each box's x-y about its centre [m],
+        counter-clockwise; a box that holds no point is its rectangle.
+    """
+    angles = np.arange(FOOTPRINT_SIDES // 2) * (2.0 * np.pi / FOOTPRINT_SIDES)
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    corners = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    out = np.empty((len(centers), FOOTPRINT_SIDES, 2))
+    for k, (center, rotation, half) in enumerate(zip(centers, rotations, halves)):
+        local = (points - center) @ rotation
+        uv = local[np.all(np.abs(local) <= half + 1e-9, axis=1), :2]
+        if not len(uv):
+            uv = corners * half[:2]
+        # a centrally symmetric polygon's support is the same both ways along each normal
+        support = np.maximum(np.abs(uv @ normals.T).max(axis=0), 1e-4)  # never a flat polygon
+        lines, offsets = np.vstack([normals, -normals]), np.concatenate([support, support])
+        # vertex i: where the support lines of normals i and i + 1 meet
+        pairs = np.stack([lines, np.roll(lines, -1, axis=0)], axis=1)
+        rhs = np.stack([offsets, np.roll(offsets, -1)], axis=1)
+        out[k] = np.linalg.solve(pairs, rhs[..., None])[..., 0]
+    return out
 
 
 def _height_groups(
