@@ -3,7 +3,9 @@
 A table top's or a seat's 2-3 cm edge holds two or three rows of voxels that RANSAC
 (``core.faces``) cannot fit well; it is read instead from the points just behind each border of
 the top (``edge_faces``): its thickness is what the hand closes across. A round top's rim is
-read the same way along chords tangent to its circle (``rim_faces``).
+read the same way along chords tangent to its circle (``rim_faces``). A border whose side the
+camera cannot see (the far side of a top seen from above) has the top's own points but nothing
+behind them: its edge gets the thickness measured on the sides it can see (``_unseen_edges``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ ROUND_RESIDUAL = 0.03  # RMS of a round border's hull perimeter off its circle, 
 ROUND_SAMPLES = 64  # points along the hull's perimeter that the circle is fitted to
 ROUND_COVER = 0.6  # share of them on the circle (within 3 ROUND_RESIDUAL) for a round border
 ROUND_REFITS = 3  # fits, each to the last one's inliers
+TOP_COSINE = np.cos(np.radians(30.0))  # a face whose normal is within 30 deg of up looks up
 
 
 def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
@@ -35,7 +38,7 @@ def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
 
 
 def edge_faces(
-    face: Face, loc: np.ndarray, known: list[Face], thin: float, config: PrePlannerConfig
+    face: Face, loc: np.ndarray, known: list[Face], thin: float, config: PrePlannerConfig, up: np.ndarray
 ) -> list[Face]:
     """Thin faces along the sides of a face, from the points just behind its borders.
 
@@ -49,6 +52,9 @@ def edge_faces(
     filled (``face.min_fill``) and no face is already there. A round face's border is a circle
     (``rim_faces``), not the sides of its rectangle.
 
+    Args:
+        up: (3,) the support's unit normal: only a face that looks up (a top, a seat) gets edges
+            along the borders it hides (``_unseen_edges``); a wall's hidden border is no edge.
     Returns:
         The new faces (``indices``: the band's points down to the thickness, so they are not
         obstacles of the edge's own grasps).
@@ -57,9 +63,11 @@ def edge_faces(
     depth = -loc[2]
     reach = (depth >= -d) & (depth <= c.gripper_max_opening)  # the face and behind it
     circle = round_border(loc, d)
+    top = abs(float(face.normal @ up)) >= TOP_COSINE
     if circle is not None:
-        return rim_faces(face, loc, reach, circle, known, thin, config)
+        return rim_faces(face, loc, reach, circle, known, thin, config, top)
     found: list[Face] = []
+    unseen: list[tuple] | None = [] if top else None
     for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
         a = 1 - b
         along = np.abs(loc[a]) <= face.lengths[a] / 2
@@ -69,12 +77,9 @@ def edge_faces(
             normal = sign * face.axes[b]
             border = face.centre + normal * face.lengths[b] / 2
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / SLOT).astype(np.int64)
-            edge = _edge(
-                face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a], thin, c
-            )
-            if edge is not None and not any(same_place(edge, f, d) for f in known + found):
-                found.append(edge)
-    return found
+            side = (face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a], thin, c)
+            _add(_edge(*side), found, known, d, unseen, side, None)
+    return found + _unseen_edges(found, unseen, known, d)
 
 
 def round_border(loc: np.ndarray, distance: float) -> tuple[np.ndarray, float] | None:
@@ -129,6 +134,7 @@ def rim_faces(
     known: list[Face],
     thin: float,
     config: PrePlannerConfig,
+    top: bool = True,
 ) -> list[Face]:
     """Thin faces along a round face's rim (a round table's edge): one per chord a palm wide,
     tangent to the circle, its thickness read as ``edge_faces`` reads a straight edge's.
@@ -136,6 +142,7 @@ def rim_faces(
     Args:
         reach: (N,) the points of the face and behind it, within the hand's reach.
         circle: the border's circle (``round_border``).
+        top: the face looks up: the chords it hides get edges too (``_unseen_edges``).
     """
     c, d = config, config.face_plane_distance
     centre, radius = circle
@@ -150,16 +157,60 @@ def rim_faces(
     depth = -loc[2]
     origin = face.centre + centre @ face.axes
     found: list[Face] = []
+    unseen: list[tuple] | None = [] if top else None
     for k in range(chords):
         mine = (slot >= k * per_chord) & (slot < (k + 1) * per_chord)
         angle = (k + 0.5) * per_chord * SLOT / radius - np.pi
         normal = np.cos(angle) * face.axes[0] + np.sin(angle) * face.axes[1]
         slots = slot[mine] - k * per_chord
         rim, tangent = origin + radius * normal, cross(face.normal, normal)
-        edge = _edge(face, band[mine], slots, depth, beyond, rim, normal, tangent, length, thin, c, per_chord)
-        if edge is not None and not any(same_place(edge, f, d) for f in known + found):
+        chord = (face, band[mine], slots, depth, beyond, rim, normal, tangent, length, thin, c)
+        _add(_edge(*chord, slots=per_chord), found, known, d, unseen, chord, per_chord)
+    return found + _unseen_edges(found, unseen, known, d)
+
+
+def _add(
+    edge: Face | None,
+    found: list[Face],
+    known: list[Face],
+    d: float,
+    unseen: list | None,
+    args: tuple,
+    slots: int | None,
+) -> None:
+    """Keep a new edge, or the border's arguments for ``_unseen_edges`` (unless None) when it
+    has the face's points and none behind them."""
+    if edge is not None:
+        if not any(same_place(edge, f, d) for f in known + found):
             found.append(edge)
-    return found
+        return
+    if unseen is None:
+        return
+    face, band, slot, depth, beyond, config = args[0], args[1], args[2], args[3], args[4], args[10]
+    if not len(band):
+        return
+    # Along most of the border, nothing deeper than the face's own noise (the least thickness
+    # an edge is measured with) and nothing past it (a coplanar patch of the same top goes
+    # on); a seen side's points reach into the slots at its corners.
+    noise = max(d, 3 * face.rms)
+    there = np.unique(slot[(depth[band] > noise) | (beyond[band] > noise)])
+    if len(there) < (1.0 - config.face_min_fill) * (slots or slot.max() + 1):
+        unseen.append((args, slots))
+
+
+def _unseen_edges(found: list[Face], unseen: list | None, known: list[Face], d: float) -> list[Face]:
+    """Edges along the borders the camera sees only from above, as thick as the median of the
+    edges it sees: a top or a seat is as thick all round. The far rim of a top seen from above
+    is hidden, and it is often the one the arm across the object from the human reaches."""
+    if not found or not unseen:
+        return []
+    thickness = float(np.median([f.lengths.min() for f in found]))
+    out: list[Face] = []
+    for args, slots in unseen:
+        edge = _edge(*args, slots=slots, thickness=thickness)
+        if edge is not None and not any(same_place(edge, f, d) for f in known + found + out):
+            out.append(edge)
+    return out
 
 
 def _edge(
@@ -174,7 +225,9 @@ def _edge(
     length: float,
     thin: float,
     config: PrePlannerConfig,
+    *,
     slots: int | None = None,
+    thickness: float | None = None,
 ) -> Face | None:
     """The thin face on a border of ``face``, or None where the points behind it do not make one.
 
@@ -188,8 +241,12 @@ def _edge(
 
     The thin face lies where its own points are, the median of their ``beyond``: the large
     face's rectangle spans its noisiest extreme points, 1-2 cm past the true border at 2 m.
+    With ``thickness`` (a border seen only from above, ``_unseen_edges``) it lies at the median
+    over the slots of the face's outermost point in each.
     """
     c, d = config, config.face_plane_distance
+    if thickness is not None:
+        return _unseen_edge(face, band, slot, beyond, border, normal, along, length, thickness, config, slots)
     below = depth[band] > d / 2  # behind the face: the edge's own side
     if np.count_nonzero(below) < max(c.face_min_points // 2, 3):
         return None
@@ -201,17 +258,57 @@ def _edge(
     fill = np.count_nonzero(deepest > 0) / (slots or len(deepest))
     if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
         return None
+    # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
+    within = depth[band] <= thickness + d
+    out = beyond[band[within & below]]
+    level = float(np.median(out))
+    rms = float(np.sqrt(np.mean((out - level) ** 2)))
+    return _thin_face(
+        face, band[within], border + normal * level, normal, along, length, thickness, fill, rms
+    )
+
+
+def _unseen_edge(
+    face: Face,
+    band: np.ndarray,
+    slot: np.ndarray,
+    beyond: np.ndarray,
+    border: np.ndarray,
+    normal: np.ndarray,
+    along: np.ndarray,
+    length: float,
+    thickness: float,
+    config: PrePlannerConfig,
+    slots: int | None,
+) -> Face | None:
+    """``_edge`` of a border with the face's points and nothing behind them, ``thickness`` thick."""
+    order = np.lexsort((-beyond[band], slot))  # per slot, the outermost point first
+    first = np.r_[True, slot[order][1:] != slot[order][:-1]]
+    outermost = beyond[band[order[first]]]
+    fill = len(outermost) / (slots or slot.max() + 1)
+    if len(outermost) < 3 or fill < config.face_min_fill:
+        return None
+    level = float(np.median(outermost))
+    rms = float(np.sqrt(np.mean((outermost - level) ** 2)))
+    return _thin_face(face, band, border + normal * level, normal, along, length, thickness, fill, rms)
+
+
+def _thin_face(
+    face: Face,
+    region: np.ndarray,
+    side: np.ndarray,
+    normal: np.ndarray,
+    along: np.ndarray,
+    length: float,
+    thickness: float,
+    fill: float,
+    rms: float,
+) -> Face:
+    """The Face of a thin edge: ``side`` on its outer surface at the large face's level."""
     axes = np.vstack([along, cross(normal, along)])
     lengths = np.array([length, thickness])
     if lengths[1] > lengths[0]:
         axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
-    # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
-    within = depth[band] <= thickness + d
-    region = band[within]
-    out = beyond[band[within & below]]
-    level = float(np.median(out))
-    rms = float(np.sqrt(np.mean((out - level) ** 2)))
-    side = border + normal * level
     return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, rms, region)
 
 

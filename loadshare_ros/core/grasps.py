@@ -232,7 +232,7 @@ def plan_grasps(
     fit, pts = _fit(points, c, s_point, s_normal, viewpoint)
     rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
     rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
-    faces = _planned_faces(fit, pts, c)
+    faces = _planned_faces(fit, pts, c, s_normal)
     # Against the cloud, the hand grows by the point spacing (at most half the clearance, so the
     # faces the fingers close on stay clear).
     margin = min(fit.spacing, c.gripper_clearance / 2)
@@ -357,12 +357,13 @@ def _hidden_points(
         return np.zeros((0, 3))
 
 
-def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig) -> list[Face]:
+def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: np.ndarray) -> list[Face]:
     """The faces to plan on: the fitted large faces, the fitted thin ones, then the edges read
     along the borders of the faces at least a palm wide (``edge_faces``).
 
     Args:
         pts: (3, N) the object's points (rows x, y, z), with the mirrored hidden side if any.
+        up: (3,) the support's unit normal.
     """
     c = config
     thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
@@ -370,7 +371,7 @@ def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig) -> l
     edges: list[Face] = []
     for face in fit.faces:
         if face.lengths[1] >= c.gripper_palm_width:
-            edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c)
+            edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c, up)
     # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
     # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
     return (
