@@ -27,6 +27,7 @@ ROUND_SAMPLES = 64  # points along the hull's perimeter that the circle is fitte
 ROUND_COVER = 0.6  # share of them on the circle (within 3 ROUND_RESIDUAL) for a round border
 ROUND_REFITS = 3  # fits, each to the last one's inliers
 TOP_COSINE = np.cos(np.radians(30.0))  # a face whose normal is within 30 deg of up looks up
+UNSEEN_FILL = 0.9  # a guessed edge needs the face's points along nearly all of its border
 
 
 def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
@@ -286,7 +287,7 @@ def _unseen_edge(
     first = np.r_[True, slot[order][1:] != slot[order][:-1]]
     outermost = beyond[band[order[first]]]
     fill = len(outermost) / (slots or slot.max() + 1)
-    if len(outermost) < 3 or fill < config.face_min_fill:
+    if len(outermost) < 3 or fill < UNSEEN_FILL:
         return None
     level = float(np.median(outermost))
     rms = float(np.sqrt(np.mean((outermost - level) ** 2)))
