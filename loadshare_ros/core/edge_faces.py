@@ -10,7 +10,7 @@ behind them: its edge gets the thickness measured on the sides it can see (``_un
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -36,6 +36,35 @@ def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
         np.dot(f.normal, g.normal) > np.cos(np.radians(angle))
         and np.linalg.norm(f.centre - g.centre) < max(f.lengths[1], g.lengths[1]) / 2 + 2 * distance
     )
+
+
+class Border(NamedTuple):
+    """One border of a face, as ``_edge`` reads it.
+
+    Attributes:
+        face: the large face.
+        band: indices of the points near the border, on and behind the face.
+        slot: (len(band),) their ``SLOT``-long slots along it (>= 0).
+        depth: (N,) every point's depth behind the face [m].
+        beyond: (N,) every point's distance beyond the border, along ``normal`` [m].
+        point: (3,) the border's midpoint [m]; normal: its outward direction (in the face's
+            plane); along: (3,) its direction; length: its length [m].
+        slots: how many slots the border has (None: up to the last one with a point).
+    """
+
+    face: Face
+    band: np.ndarray
+    slot: np.ndarray
+    depth: np.ndarray
+    beyond: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    along: np.ndarray
+    length: float
+    slots: int | None = None
+
+    def slot_count(self) -> int:
+        return self.slots or int(self.slot.max()) + 1
 
 
 def edge_faces(
@@ -68,7 +97,7 @@ def edge_faces(
     if circle is not None:
         return rim_faces(face, loc, reach, circle, known, thin, config, top)
     found: list[Face] = []
-    unseen: list[tuple] | None = [] if top else None
+    unseen: list[Border] | None = [] if top else None
     for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
         a = 1 - b
         along = np.abs(loc[a]) <= face.lengths[a] / 2
@@ -78,9 +107,9 @@ def edge_faces(
             normal = sign * face.axes[b]
             border = face.centre + normal * face.lengths[b] / 2
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / SLOT).astype(np.int64)
-            side = (face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a], thin, c)
-            _add(_edge(*side), found, known, d, unseen, side, None)
-    return found + _unseen_edges(found, unseen, known, d)
+            side = Border(face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a])
+            _add(side, _edge(side, thin, c), found, known, unseen, c)
+    return found + _unseen_edges(found, unseen, known, c)
 
 
 def round_border(loc: np.ndarray, distance: float) -> tuple[np.ndarray, float] | None:
@@ -158,96 +187,71 @@ def rim_faces(
     depth = -loc[2]
     origin = face.centre + centre @ face.axes
     found: list[Face] = []
-    unseen: list[tuple] | None = [] if top else None
+    unseen: list[Border] | None = [] if top else None
     for k in range(chords):
         mine = (slot >= k * per_chord) & (slot < (k + 1) * per_chord)
         angle = (k + 0.5) * per_chord * SLOT / radius - np.pi
         normal = np.cos(angle) * face.axes[0] + np.sin(angle) * face.axes[1]
         slots = slot[mine] - k * per_chord
         rim, tangent = origin + radius * normal, cross(face.normal, normal)
-        chord = (face, band[mine], slots, depth, beyond, rim, normal, tangent, length, thin, c)
-        _add(_edge(*chord, slots=per_chord), found, known, d, unseen, chord, per_chord)
-    return found + _unseen_edges(found, unseen, known, d)
+        chord = Border(face, band[mine], slots, depth, beyond, rim, normal, tangent, length, per_chord)
+        _add(chord, _edge(chord, thin, c), found, known, unseen, c)
+    return found + _unseen_edges(found, unseen, known, c)
 
 
 def _add(
+    border: Border,
     edge: Face | None,
     found: list[Face],
     known: list[Face],
-    d: float,
-    unseen: list | None,
-    args: tuple,
-    slots: int | None,
+    unseen: list[Border] | None,
+    config: PrePlannerConfig,
 ) -> None:
-    """Keep a new edge, or the border's arguments for ``_unseen_edges`` (unless None) when it
-    has the face's points and none behind them."""
+    """Keep a new edge, or the border for ``_unseen_edges`` (unless None) when it has the
+    face's points and none behind them."""
+    d = config.face_plane_distance
     if edge is not None:
         if not any(same_place(edge, f, d) for f in known + found):
             found.append(edge)
         return
-    if unseen is None:
-        return
-    face, band, slot, depth, beyond, config = args[0], args[1], args[2], args[3], args[4], args[10]
-    if not len(band):
+    if unseen is None or not len(border.band):
         return
     # Along most of the border, nothing deeper than the face's own noise (the least thickness
     # an edge is measured with) and nothing past it (a coplanar patch of the same top goes
     # on); a seen side's points reach into the slots at its corners.
-    noise = max(d, 3 * face.rms)
-    there = np.unique(slot[(depth[band] > noise) | (beyond[band] > noise)])
-    if len(there) < (1.0 - config.face_min_fill) * (slots or slot.max() + 1):
-        unseen.append((args, slots))
+    noise = max(d, 3 * border.face.rms)
+    band = border.band
+    there = np.unique(border.slot[(border.depth[band] > noise) | (border.beyond[band] > noise)])
+    if len(there) < (1.0 - config.face_min_fill) * border.slot_count():
+        unseen.append(border)
 
 
-def _unseen_edges(found: list[Face], unseen: list | None, known: list[Face], d: float) -> list[Face]:
+def _unseen_edges(
+    found: list[Face], unseen: list[Border] | None, known: list[Face], config: PrePlannerConfig
+) -> list[Face]:
     """Edges along the borders the camera sees only from above, as thick as the median of the
     edges it sees: a top or a seat is as thick all round. The far rim of a top seen from above
     is hidden, and it is often the one the arm across the object from the human reaches."""
     if not found or not unseen:
         return []
     thickness = float(np.median([f.lengths.min() for f in found]))
+    d = config.face_plane_distance
     out: list[Face] = []
-    for args, slots in unseen:
-        edge = _edge(*args, slots=slots, thickness=thickness)
+    for border in unseen:
+        edge = _unseen_edge(border, thickness)
         if edge is not None and not any(same_place(edge, f, d) for f in known + found + out):
             out.append(edge)
     return out
 
 
-def _edge(
-    face: Face,
-    band: np.ndarray,
-    slot: np.ndarray,
-    depth: np.ndarray,
-    beyond: np.ndarray,
-    border: np.ndarray,
-    normal: np.ndarray,
-    along: np.ndarray,
-    length: float,
-    thin: float,
-    config: PrePlannerConfig,
-    *,
-    slots: int | None = None,
-    thickness: float | None = None,
-) -> Face | None:
-    """The thin face on a border of ``face``, or None where the points behind it do not make one.
-
-    Args:
-        band: indices of the points near the border, on and behind the face; slot: (len(band),) their
-            ``SLOT``-long slots along it (>= 0); depth: (N,) every point's depth behind the face;
-            slots: how many slots the border has (None: up to the last one with a point).
-        beyond: (N,) every point's distance beyond the border, along ``normal`` [m].
-        border: (3,) the border's midpoint [m]; normal: its outward direction (in the face's
-            plane); along: (3,) its direction; length: its length [m].
+def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
+    """The thin face on a border, or None where the points behind it do not make one.
 
     The thin face lies where its own points are, the median of their ``beyond``: the large
     face's rectangle spans its noisiest extreme points, 1-2 cm past the true border at 2 m.
-    With ``thickness`` (a border seen only from above, ``_unseen_edges``) it lies at the median
-    over the slots of the face's outermost point in each.
     """
     c, d = config, config.face_plane_distance
-    if thickness is not None:
-        return _unseen_edge(face, band, slot, beyond, border, normal, along, length, thickness, config, slots)
+    face, band, slot, depth, beyond = border.face, border.band, border.slot, border.depth, border.beyond
     below = depth[band] > d / 2  # behind the face: the edge's own side
     if np.count_nonzero(below) < max(c.face_min_points // 2, 3):
         return None
@@ -256,7 +260,7 @@ def _edge(
     if not len(filled):  # nothing behind the border is attached to the face
         return None
     thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
-    fill = np.count_nonzero(deepest > 0) / (slots or len(deepest))
+    fill = np.count_nonzero(deepest > 0) / (border.slots or len(deepest))
     if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
         return None
     # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
@@ -264,52 +268,34 @@ def _edge(
     out = beyond[band[within & below]]
     level = float(np.median(out))
     rms = float(np.sqrt(np.mean((out - level) ** 2)))
-    return _thin_face(
-        face, band[within], border + normal * level, normal, along, length, thickness, fill, rms
-    )
+    return _thin_face(border, band[within], level, thickness, fill, rms)
 
 
-def _unseen_edge(
-    face: Face,
-    band: np.ndarray,
-    slot: np.ndarray,
-    beyond: np.ndarray,
-    border: np.ndarray,
-    normal: np.ndarray,
-    along: np.ndarray,
-    length: float,
-    thickness: float,
-    config: PrePlannerConfig,
-    slots: int | None,
-) -> Face | None:
-    """``_edge`` of a border with the face's points and nothing behind them, ``thickness`` thick."""
+def _unseen_edge(border: Border, thickness: float) -> Face | None:
+    """The thin face, ``thickness`` thick, on a border with the face's points and nothing
+    behind them: at the median over the slots of the face's outermost point in each."""
+    band, slot, beyond = border.band, border.slot, border.beyond
     order = np.lexsort((-beyond[band], slot))  # per slot, the outermost point first
     first = np.r_[True, slot[order][1:] != slot[order][:-1]]
     outermost = beyond[band[order[first]]]
-    fill = len(outermost) / (slots or slot.max() + 1)
+    fill = len(outermost) / border.slot_count()
     if len(outermost) < 3 or fill < UNSEEN_FILL:
         return None
     level = float(np.median(outermost))
     rms = float(np.sqrt(np.mean((outermost - level) ** 2)))
-    return _thin_face(face, band, border + normal * level, normal, along, length, thickness, fill, rms)
+    return _thin_face(border, band, level, thickness, fill, rms)
 
 
 def _thin_face(
-    face: Face,
-    region: np.ndarray,
-    side: np.ndarray,
-    normal: np.ndarray,
-    along: np.ndarray,
-    length: float,
-    thickness: float,
-    fill: float,
-    rms: float,
+    border: Border, region: np.ndarray, level: float, thickness: float, fill: float, rms: float
 ) -> Face:
-    """The Face of a thin edge: ``side`` on its outer surface at the large face's level."""
+    """The Face of a thin edge whose outer side lies ``level`` beyond the border."""
+    face, normal, along, length = border.face, border.normal, border.along, border.length
     axes = np.vstack([along, cross(normal, along)])
     lengths = np.array([length, thickness])
     if lengths[1] > lengths[0]:
         axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
+    side = border.point + normal * level
     return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, rms, region)
 
 
