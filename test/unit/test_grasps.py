@@ -336,28 +336,29 @@ def test_a_thin_edge_lies_on_its_own_points(seed, kind):
     assert np.median(off) < 0.008 and off.max() < 0.02, (np.median(off), off.max())
 
 
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def flat_face(lengths, n: int):
+    """The face z = 0, facing +z (up), centred on the origin along x and y, of the first n points."""
+    from loadshare_ros.core.faces import Face
+
+    return Face(np.zeros(3), UP, np.eye(3)[:2], np.array(lengths, dtype=float), 1.0, 0.001, np.arange(n))
+
+
 def test_a_top_seen_from_above_gets_edges_on_the_borders_it_hides():
     """A top's far edge is hidden from a camera above it: only its points reach the border. It
     gets an edge as thick as the one seen (round table 56: every candidate out of the arm's
     reach before); a wall's hidden border does not."""
     from loadshare_ros.core.edge_faces import edge_faces
-    from loadshare_ros.core.faces import Face
 
     rng = np.random.default_rng(4)
     top = np.column_stack([rng.uniform(-0.3, 0.3, 6000), rng.uniform(-0.2, 0.2, 6000), np.zeros(6000)])
     side = np.column_stack([rng.uniform(-0.3, 0.3, 600), np.full(600, -0.2), -rng.uniform(0, 0.025, 600)])
     pts = np.vstack([top, side]).T  # the -y side seen, 2.5 cm thick
-    face = Face(
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.eye(3)[:2],
-        np.array([0.6, 0.4]),
-        1.0,
-        0.001,
-        np.arange(6000),
-    )
+    face = flat_face([0.6, 0.4], 6000)
     loc = face.local_rows(pts)
-    edges = edge_faces(face, loc, [], 0.04, CONFIG, np.array([0.0, 0.0, 1.0]))
+    edges = edge_faces(face, loc, [], 0.04, CONFIG, UP)
     outward = sorted(tuple(np.round(e.normal, 3)) for e in edges)
     assert outward == [(-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)]
     for e in edges:
@@ -426,7 +427,6 @@ def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
     """Points behind a face's border, but none within a gap of the face (a wall seen across an
     open crate, nothing of the rim): no edge, and no failure."""
     from loadshare_ros.core.edge_faces import edge_faces
-    from loadshare_ros.core.faces import Face
 
     rng = np.random.default_rng(0)
     face_pts = np.column_stack([rng.uniform(-0.15, 0.15, (900, 2)), np.zeros(900)])
@@ -434,16 +434,8 @@ def test_a_border_with_only_detached_points_behind_it_gives_no_edge():
         [rng.uniform(-0.15, 0.15, 200), np.full(200, 0.15), -rng.uniform(0.10, 0.20, 200)]
     )  # at the +y border, 10-20 cm deep
     pts = np.vstack([face_pts, behind]).T
-    face = Face(
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.eye(3)[:2],
-        np.array([0.3, 0.3]),
-        1.0,
-        0.001,
-        np.arange(900),
-    )
-    assert edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG, np.array([0.0, 0.0, 1.0])) == []
+    face = flat_face([0.3, 0.3], 900)
+    assert edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG, UP) == []
 
 
 def test_rows_a_driver_marks_invalid_are_no_measurement():
