@@ -160,6 +160,8 @@ def box_footprints(
     """
     angles = np.arange(FOOTPRINT_SIDES // 2) * (2.0 * np.pi / FOOTPRINT_SIDES)
     normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    lines = np.vstack([normals, -normals])
+    pairs = np.stack([lines, np.roll(lines, -1, axis=0)], axis=1)  # vertex i: lines i and i + 1 meet
     corners = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
     out = np.empty((len(centers), FOOTPRINT_SIDES, 2))
     for k, (center, rotation, half) in enumerate(zip(centers, rotations, halves)):
@@ -169,9 +171,7 @@ def box_footprints(
             uv = corners * half[:2]
         # a centrally symmetric polygon's support is the same both ways along each normal
         support = np.maximum(np.abs(uv @ normals.T).max(axis=0), 1e-4)  # never a flat polygon
-        lines, offsets = np.vstack([normals, -normals]), np.concatenate([support, support])
-        # vertex i: where the support lines of normals i and i + 1 meet
-        pairs = np.stack([lines, np.roll(lines, -1, axis=0)], axis=1)
+        offsets = np.concatenate([support, support])
         rhs = np.stack([offsets, np.roll(offsets, -1)], axis=1)
         out[k] = np.linalg.solve(pairs, rhs[..., None])[..., 0]
     return out
