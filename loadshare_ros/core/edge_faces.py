@@ -83,8 +83,9 @@ def edge_faces(
     (``rim_faces``), not the sides of its rectangle.
 
     Args:
-        up: (3,) the support's unit normal: only a face that looks up (a top, a seat) gets edges
-            along the borders it hides (``_unseen_edges``); a wall's hidden border is no edge.
+        up: (3,) the support's unit normal: with ``face.hidden_edges`` only a face that looks up
+            (a top, a seat) gets edges along the borders it hides (``_unseen_edges``); a wall's
+            hidden border is no edge.
     Returns:
         The new faces (``indices``: the band's points down to the thickness, so they are not
         obstacles of the edge's own grasps).
@@ -93,7 +94,7 @@ def edge_faces(
     depth = -loc[2]
     reach = (depth >= -d) & (depth <= c.gripper_max_opening)  # the face and behind it
     circle = round_border(loc, d)
-    top = abs(float(face.normal @ up)) >= TOP_COSINE
+    top = c.face_hidden_edges and abs(float(face.normal @ up)) >= TOP_COSINE
     if circle is not None:
         return rim_faces(face, loc, reach, circle, known, thin, config, top)
     found: list[Face] = []

@@ -134,6 +134,12 @@ class PrePlannerConfig:
         "by its footprint's mirror symmetry (as cog.method mirrored): a "
         "hidden top edge gets candidates, hidden legs are obstacles",
     )
+    face_hidden_edges: bool = param(
+        False,
+        "face.hidden_edges",
+        "a top's or a seat's border seen only from above, with nothing behind it, gets an edge "
+        "as thick as the face's seen edges (the far side of a top); off: only seen edges",
+    )
     candidate_spacing: float = param(
         0.03, "candidate_spacing", "distance between candidates along a face [m]", 0.001, 1.0
     )
