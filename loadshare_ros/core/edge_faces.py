@@ -220,7 +220,7 @@ def _add(
     # Along most of the border, nothing deeper than the face's own noise (the least thickness
     # an edge is measured with) and nothing past it (a coplanar patch of the same top goes
     # on); a seen side's points reach into the slots at its corners.
-    noise = max(d, 3 * border.face.rms)
+    noise = border.face.noise(d)
     band = border.band
     there = np.unique(border.slot[(border.depth[band] > noise) | (border.beyond[band] > noise)])
     if len(there) < (1.0 - config.face_min_fill) * border.slot_count():
@@ -262,7 +262,7 @@ def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
         return None
     thickness = float(filled[(len(filled) - 1) // 2] + filled[len(filled) // 2]) / 2  # the median
     fill = np.count_nonzero(deepest > 0) / (border.slots or len(deepest))
-    if not max(d, 3 * face.rms) <= thickness <= thin or fill < c.face_min_fill:
+    if not face.noise(d) <= thickness <= thin or fill < c.face_min_fill:
         return None
     # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
     within = depth[band] <= thickness + d

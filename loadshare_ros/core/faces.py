@@ -86,6 +86,11 @@ class Face:
     rms: float
     indices: np.ndarray
 
+    def noise(self, plane_distance: float) -> float:
+        """How far [m] off its plane the face's own points reach: ``plane_distance`` or 3 ``rms``,
+        whichever is larger (an edge 2-2.6 m away has an rms of 3-10 mm)."""
+        return max(plane_distance, 3 * self.rms)
+
     def local(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) coordinates of points (N, 3) along (axes[0], axes[1], normal) from the centre."""
         return self.local_rows(as_rows(points)).T

@@ -68,9 +68,8 @@ def side_candidates(
         (``collisions``) of the first opening tried.
     """
     c = config
-    # the palm's contact: points within 3 sigma of the face's own noise in front of it are the
-    # surface it presses on (an edge 2-2.6 m away has an rms of 3-10 mm)
-    contact = max(c.face_plane_distance, 3 * face.rms)
+    # the palm's contact: the face's own noisy points in front of it are the surface it presses on
+    contact = face.noise(c.face_plane_distance)
     width, length = face.lengths[j], face.lengths[1 - j]
     y = face.axes[j]
     z = -face.normal
