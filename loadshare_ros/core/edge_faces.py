@@ -165,7 +165,7 @@ def rim_faces(
     known: list[Face],
     thin: float,
     config: PrePlannerConfig,
-    top: bool = True,
+    top: bool,
 ) -> list[Face]:
     """Thin faces along a round face's rim (a round table's edge): one per chord a palm wide,
     tangent to the circle, its thickness read as ``edge_faces`` reads a straight edge's.
