@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray
 from loadshare_ros.node_table import share_dir
 from loadshare_ros.nodes.common import LATCHED_QOS
 from loadshare_ros.nodes.conversions import pose_array_from_arrays, pose_from_arrays
+from loadshare_ros.processes import child_env
 
 SHARE = share_dir() / "config"
 
@@ -96,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
             "--params-file",
             str(SHARE / "loadshare.yaml"),
             *args.ros_args,
-        ]
+        ],
+        env=child_env(),
     )
     rclpy.init()
     node = rclpy.create_node("loadshare_demo")

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from loadshare_ros.node_table import CAMERA_TOPIC, NAMESPACE, NODES, NodeEntry, prefix, share_dir
-from loadshare_ros.processes import Processes
+from loadshare_ros.processes import Processes, die_with_parent
 
 SETTLE = 1.5  # [s] without a new output after the recording ended: the graph has decided
 RESPAWN_GRACE = 20.0  # [s] for a respawned node to take its latched inputs and work again
@@ -294,6 +294,7 @@ def exit_code(watchdog: Watchdog, done: bool, timeout: float, loss: str | None) 
 
 
 def main(argv: list[str] | None = None) -> int:
+    die_with_parent()
     args = parser().parse_args(argv)
     nodes = tuple(n for n in NODES if n.executable in args.nodes)
     os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(share_dir() / "config" / "fastdds_shm.xml"))

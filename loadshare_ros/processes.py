@@ -1,14 +1,56 @@
 """The graph's node processes: started in this session (the idle policy ranks them against each
-other only there), respawned when they die, stopped as process groups so that none is orphaned."""
+other only there), respawned when they die, stopped as process groups so that none is orphaned,
+and asked to die with the process that started them when that one is killed (``SIGKILL`` runs no
+clean-up of its own)."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
 import tempfile
 import time
 from typing import IO
+
+PARENT_ENV = "LOADSHARE_PARENT_PID"  # set by child_env(), read by die_with_parent()
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def child_env() -> dict[str, str]:
+    """This process's environment, asking a loadshare_ros child started with it to die with
+    this process (``die_with_parent``). The kernel ties a child to the thread that forked it:
+    start children from a thread that lives as long as they should."""
+    return {**os.environ, PARENT_ENV: str(os.getpid())}
+
+
+def die_with_parent() -> None:
+    """Started with ``child_env()``: have the kernel send this process SIGTERM (which rclpy and
+    the graph take as Ctrl-C) once its parent is gone, however it went.
+
+    Called first thing in every main. Without it, a graph or a test runner killed with SIGKILL
+    left its nodes running and publishing into the next run on the same domain. The variable is
+    dropped so that this process's own children do not compare against the wrong parent.
+    """
+    parent = os.environ.pop(PARENT_ENV, None)
+    if parent is None:
+        return
+    if ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG)")
+    if os.getppid() != int(parent) and not _alive(int(parent)):  # it died before the request
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a wrapper that forks instead of exec'ing is this process's parent
+    then, and the request ties this process to that one instead)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
 
 
 class Processes:
@@ -39,6 +81,7 @@ class Processes:
             stdout=subprocess.DEVNULL if quiet else None,
             stderr=self._errors.get(name),
             process_group=0,
+            env=child_env(),
         )
         self.procs = [(n, p) for n, p in self.procs if n != name] + [(name, proc)]
         self._commands[name] = (cmd, quiet)

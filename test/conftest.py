@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from loadshare_ros.processes import PARENT_ENV
+
 ROOT = Path(__file__).resolve().parents[1]
 REAL_DATA = ROOT / "test" / "data" / "real"
 PARAMS_FILE = ROOT / "config" / "loadshare.yaml"
@@ -39,6 +41,8 @@ if "LOADSHARE_TEST_DOMAIN_TAKEN" not in os.environ:
     os.environ["ROS_DOMAIN_ID"] = str(_take_domain_id())
     os.environ["LOADSHARE_TEST_DOMAIN_TAKEN"] = "1"
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# every node and graph a test starts dies with this process, even when it is killed with SIGKILL
+os.environ[PARENT_ENV] = str(os.getpid())
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds_shm.xml"))
 os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
 

@@ -39,6 +39,7 @@ from loadshare_ros.core.rosbag import (
     restamped,
 )
 from loadshare_ros.nodes.common import LoadshareNode
+from loadshare_ros.processes import die_with_parent
 
 EXIT_PARAMS = 1
 EXIT_CODES = {
@@ -252,6 +253,7 @@ def main(args=None) -> int:
 
     A background executor serves parameter services (``rate`` can change during playback).
     """
+    die_with_parent()
     rclpy.init(args=args)
     node = executor = thread = None
     try:

@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 from loadshare_ros.node_table import NAMESPACE, NODES
+from loadshare_ros.processes import child_env
 
 PAUSE = 3.0  # [s]
 FAULTS = (*(f"kill:{n.executable}" for n in NODES), "pause:camera", "pause:qp_postplanner")
@@ -225,7 +226,12 @@ def run(bag: Path, fault: str | None, folder: Path, timeout: float = 90.0) -> Fa
         str(decision),
     ]
     graph = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        env=child_env(),
     )
     output: list[str] = []
     reader = threading.Thread(target=lambda: output.extend(graph.stdout), daemon=True)

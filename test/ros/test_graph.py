@@ -181,6 +181,34 @@ def test_graph_ctrl_c_stops_every_node():
     assert_no_orphans(kids)
 
 
+def test_a_graph_killed_with_sigkill_takes_its_nodes_with_it():
+    # SIGKILL runs none of the graph's clean-up: the kernel stops the nodes (before, they ran on)
+    graph = start_graph("--timeout", "120")
+    kids = children_when_up(graph)
+    time.sleep(2.0)  # the nodes are past their imports
+    graph.kill()
+    graph.communicate(timeout=10)
+    assert_no_orphans(kids)
+
+
+def test_a_graph_dies_with_the_process_that_started_it():
+    # a test runner killed with SIGKILL: its graph (and so its nodes) must not outlive it
+    launcher = (
+        "import subprocess, sys, time\n"
+        "from loadshare_ros.processes import child_env\n"
+        "graph = subprocess.Popen([sys.executable, '-m', 'loadshare_ros.graph', '--timeout', '120'],"
+        " env=child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)\n"
+        "time.sleep(120)\n"
+    )
+    runner = subprocess.Popen([sys.executable, "-c", launcher], cwd=ROOT)
+    kids = children_when_up(runner, count=1 + len(NODES))  # the graph and its nodes
+    time.sleep(2.0)
+    runner.kill()
+    runner.wait(timeout=10)
+    gone, alive = psutil.wait_procs(kids, timeout=20)  # the graph stops its nodes, then itself
+    assert not alive, [p.cmdline() for p in alive]
+
+
 def test_composed_graph_runs_the_nodes_in_one_process(ros_node):
     graph = start_graph("--timeout", "60", "--nodes", "qp_postplanner", "--composed")
     time.sleep(1.0)
