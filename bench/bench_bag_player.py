@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 from loadshare_ros.core.bag_writer import BagWriter, stamps_ns  # noqa: E402
 from loadshare_ros.core.rosbag import CLOUD_TOPIC, POINTCLOUD2, read_all  # noqa: E402
 from loadshare_ros.graph import player_command  # noqa: E402
+from loadshare_ros.processes import child_env  # noqa: E402
 
 KINECT_HZ = 30.0
 SHIPPED = ROOT / "bags" / "box"
@@ -73,6 +74,7 @@ def run_once(node, bag: Path, expected: list[bytes], reliable: bool) -> tuple[fl
         stderr=subprocess.STDOUT,
         text=True,
         cwd=ROOT,
+        env=child_env(),
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(arrivals) < len(expected) and proc.poll() is None:

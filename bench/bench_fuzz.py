@@ -80,6 +80,7 @@ from loadshare_ros.core.target import extract_target  # noqa: E402
 from loadshare_ros.graph import cell_params  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, CANDIDATE_FIELDS, NODES, RANKING_FIELDS, prefix  # noqa: E402
 from loadshare_ros.nodes.conversions import cloud_to_array, cloud_to_xyz, stamp_ns  # noqa: E402
+from loadshare_ros.processes import child_env  # noqa: E402
 from loadshare_ros.sim import fuzz  # noqa: E402
 from loadshare_ros.sim.offline import load_configs  # noqa: E402
 
@@ -898,6 +899,7 @@ class Fuzz:
                     stderr=subprocess.STDOUT,
                     cwd=ROOT,
                     process_group=0,
+                    env=child_env(),
                 )
 
     def _stop(self) -> None:
