@@ -268,8 +268,7 @@ def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
     within = depth[band] <= thickness + d
     out = beyond[band[within & below]]
     level = float(np.median(out))
-    rms = float(np.sqrt(np.mean((out - level) ** 2)))
-    return _thin_face(border, band[within], level, thickness, fill, rms)
+    return _thin_face(border, band[within], level, thickness, fill, _reach(out, level))
 
 
 def _unseen_edge(border: Border, thickness: float) -> Face | None:
@@ -283,12 +282,17 @@ def _unseen_edge(border: Border, thickness: float) -> Face | None:
     if len(outermost) < 3 or fill < UNSEEN_FILL:
         return None
     level = float(np.median(outermost))
-    rms = float(np.sqrt(np.mean((outermost - level) ** 2)))
-    return _thin_face(border, band, level, thickness, fill, rms)
+    return _thin_face(border, band, level, thickness, fill, _reach(outermost, level))
+
+
+def _reach(levels: np.ndarray, level: float) -> float:
+    """An edge's ``Face.reach``: 3 RMS of its slots' levels about their median (a few dozen
+    slots at most, too few for the percentile a face's points give)."""
+    return 3 * float(np.sqrt(np.mean((levels - level) ** 2)))
 
 
 def _thin_face(
-    border: Border, region: np.ndarray, level: float, thickness: float, fill: float, rms: float
+    border: Border, region: np.ndarray, level: float, thickness: float, fill: float, reach: float
 ) -> Face:
     """The Face of a thin edge whose outer side lies ``level`` beyond the border."""
     face, normal, along, length = border.face, border.normal, border.along, border.length
@@ -297,7 +301,7 @@ def _thin_face(
     if lengths[1] > lengths[0]:
         axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
     side = border.point + normal * level
-    return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, rms, region)
+    return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, reach, region)
 
 
 def _attached_depth(slot: np.ndarray, depth: np.ndarray, gap: float) -> np.ndarray:

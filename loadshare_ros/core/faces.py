@@ -45,6 +45,8 @@ MAX_GRID_CELLS = 1 << 24
 _MIN_RADIUS = 0.5  # [m] a patch whose quadric bends tighter than this radius is curved
 _FIT_POINTS = 800
 _TRIM = 0.005  # fraction of a face's points beyond each side of its rectangle
+_LAYER_COS = np.cos(np.radians(10.0))  # faces this parallel...
+_LAYER_OFFSET = 3.0  # ...and within this many plane_distance of each other may be layers of one
 _EYE3 = np.eye(3)  # the constants of the small per-face helpers, built once: they cost as much
 _RIDGE = 1e-9 * np.eye(6)  # as the helpers' arithmetic (the ridge keeps _sag's solve regular)
 
@@ -74,7 +76,9 @@ class Face:
             ``cross(axes[0], axes[1]) == normal``.
         lengths: (2,) side lengths along ``axes`` [m], ``lengths[0] >= lengths[1]``.
         fill: fraction of the rectangle's grid cells that hold points, in [0, 1].
-        rms: RMS distance of the patch's points to the plane [m].
+        reach: how far off the plane its points lie [m]: 3 times their RMS distance, and for
+            a face seen in depth layers (``_merge_layers``) its farthest layer's offset plus
+            that layer's reach.
         indices: (M,) indices (into the input points) of the points in the face's region.
     """
 
@@ -83,13 +87,13 @@ class Face:
     axes: np.ndarray
     lengths: np.ndarray
     fill: float
-    rms: float
+    reach: float
     indices: np.ndarray
 
     def noise(self, plane_distance: float) -> float:
-        """How far [m] off its plane the face's own points reach: ``plane_distance`` or 3 ``rms``,
-        whichever is larger (an edge 2-2.6 m away has an rms of 3-10 mm)."""
-        return max(plane_distance, 3 * self.rms)
+        """How far [m] off its plane the face's own points reach: ``plane_distance`` or ``reach``,
+        whichever is larger (an edge 2-2.6 m away reaches 1-3 cm)."""
+        return max(plane_distance, self.reach)
 
     def local(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) coordinates of points (N, 3) along (axes[0], axes[1], normal) from the centre."""
@@ -117,16 +121,20 @@ class FaceFit:
     """The faces of one cloud and what was rejected.
 
     Attributes:
-        faces: accepted faces, largest first.
+        faces: accepted faces, largest first, a face seen in depth layers as one.
         rejected: count of rejected patches by reason (keys: ``FACE_REJECTIONS``).
         planes: RANSAC planes extracted.
         spacing: the cloud's typical point spacing [m] (median nearest-neighbour distance).
+        layers: the faces before the layers were merged, largest first. Borders are read on
+            these: a layer lies flat to the sensor's noise, which telling the points behind a
+            border from the face's own needs (a merged face's points are a depth step apart).
     """
 
     faces: tuple[Face, ...]
     rejected: dict[str, int]
     planes: int
     spacing: float
+    layers: tuple[Face, ...]
 
 
 def fit_faces(
@@ -197,7 +205,7 @@ def fit_faces(
                 pts, inliers[patch], near, plane_distance, cell, min_fill, support, viewpoint
             )
             if face is not None:
-                faces.append(dataclasses.replace(face, indices=index[face.indices]))
+                faces.append(face)
             elif reason in ("poorly_filled", "curved") and not opened:
                 # An adjacent face crossing the band draws a thin line of points that can join
                 # two faces into one sparse (or, fitted as one, bent) patch: split once more
@@ -206,8 +214,80 @@ def fit_faces(
                 todo += [(patch[p], True) for p in split]
             else:
                 rejected[reason] += 1
-    faces.sort(key=lambda f: -f.lengths[0] * f.lengths[1])
-    return FaceFit(tuple(faces), rejected, planes, spacing)
+    merged = _merge_layers(faces, pts, plane_distance, cell, min_fill, support, viewpoint)
+    return FaceFit(_largest_first(merged, index), rejected, planes, spacing, _largest_first(faces, index))
+
+
+def _largest_first(faces: list[Face], index: np.ndarray) -> tuple[Face, ...]:
+    """The faces by decreasing area, their indices into the fitted points mapped by ``index``
+    to the input's."""
+    out = [dataclasses.replace(f, indices=index[f.indices]) for f in faces]
+    return tuple(sorted(out, key=lambda f: -f.lengths[0] * f.lengths[1]))
+
+
+def _merge_layers(
+    faces: list[Face], pts: np.ndarray, distance: float, cell: float, min_fill: float, support, viewpoint
+) -> list[Face]:
+    """The faces with each face fitted in layers made one face again.
+
+    A face that looks at the camera from 2 m or more has its points on two or three depth
+    levels a depth step apart (1.3-1.8 cm at 2.2-2.6 m), each level filling the face: a band of
+    ``distance`` takes one level, and a later round fits the next as a face of its own. Such
+    twins ranked twice, blocked each other's hands (the twin's points stand in front of the
+    face) and broke the edges read along the borders. Faces that face the same way, lie within
+    ``_LAYER_OFFSET`` bands of each other and overlap are one face, fitted to all their points
+    with a band that holds them; a union that fails as a face (it bends) stays apart.
+    """
+    faces = list(faces)
+    i = 0
+    while i < len(faces):  # a merged face is compared with the rest again: three layers make one
+        for j in range(i + 1, len(faces)):
+            if _layers(faces[i], faces[j], pts, distance):
+                merged = _layered_face(faces[i], faces[j], pts, distance, cell, min_fill, support, viewpoint)
+                if merged is not None:
+                    faces[i] = merged
+                    del faces[j]
+                    break
+        else:
+            i += 1
+    return faces
+
+
+def _layers(f: Face, g: Face, pts: np.ndarray, distance: float) -> bool:
+    """Whether two faces are layers of one: parallel (``_LAYER_COS``), their planes within
+    ``_LAYER_OFFSET`` bands, and half of one's points over the other's rectangle."""
+    if (
+        np.dot(f.normal, g.normal) < _LAYER_COS
+        or abs(f.normal @ (g.centre - f.centre)) > _LAYER_OFFSET * distance
+    ):
+        return False
+    for a, b in ((f, g), (g, f)):
+        loc = a.local_rows(pts.take(b.indices, axis=1))
+        if np.mean((np.abs(loc[0]) <= a.lengths[0] / 2) & (np.abs(loc[1]) <= a.lengths[1] / 2)) >= 0.5:
+            return True
+    return False
+
+
+def _layered_face(
+    f: Face, g: Face, pts: np.ndarray, distance: float, cell: float, min_fill: float, support, viewpoint
+) -> Face | None:
+    """The face of two layers' points (``_face``), None when they do not make one. Its band
+    (which of the cloud's points are the face's) holds 99% of the layers' points; its reach
+    (how far they lie off its plane) is the farthest layer's."""
+    patch = np.union1d(f.indices, g.indices)
+    centre, normal = pca_plane(pts.take(patch[:: max(1, len(patch) // _FIT_POINTS)], axis=1))
+    band = max(
+        distance, float(np.quantile(np.abs(normal @ (pts.take(patch, axis=1) - centre[:, None])), 0.99))
+    )
+    near_index = np.flatnonzero(np.abs(normal @ (pts - centre[:, None])) <= 2 * band)
+    face, _ = _face(
+        pts, patch, (near_index, pts.take(near_index, axis=1)), band, cell, min_fill, support, viewpoint
+    )
+    if face is None:
+        return None
+    # 3 RMS of a union of layers is no bound on its points: the layers are flat, but apart
+    reach = max(abs(face.normal @ (layer.centre - face.centre)) + layer.reach for layer in (f, g))
+    return dataclasses.replace(face, reach=float(reach))
 
 
 def _fitted_points(
@@ -401,7 +481,7 @@ def _face(
     axes = axes2 @ basis
     if np.dot(cross(axes[0], axes[1]), normal) < 0:
         axes[1] = -axes[1]
-    return Face(face_centre, normal, axes, lengths, fill, float(np.sqrt(h @ h / len(h))), region), ""
+    return Face(face_centre, normal, axes, lengths, fill, 3 * float(np.sqrt(h @ h / len(h))), region), ""
 
 
 def _sag(uv: np.ndarray, h: np.ndarray) -> float:

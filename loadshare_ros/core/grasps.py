@@ -365,7 +365,8 @@ def _hidden_points(
 
 def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: np.ndarray) -> list[Face]:
     """The faces to plan on: the fitted large faces, the fitted thin ones, then the edges read
-    along the borders of the faces at least a palm wide (``edge_faces``).
+    along the borders of the faces at least a palm wide (``edge_faces``), on each depth layer
+    of a face (``FaceFit.layers``).
 
     Args:
         pts: (3, N) the object's points (rows x, y, z), with the mirrored hidden side if any.
@@ -375,7 +376,7 @@ def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: 
     thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
     big = [f for f in fit.faces if f.lengths[1] > thin]
     edges: list[Face] = []
-    for face in fit.faces:
+    for face in fit.layers:
         if face.lengths[1] >= c.gripper_palm_width:
             edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c, up)
     # A fitted thin face where an edge was read is the same edge with a worse normal (PCA

@@ -7,6 +7,7 @@ truth in the world frame), the target and the world_T_camera rotation/translatio
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -51,9 +52,11 @@ def box_face_truth(part):
     return truth
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_box_visible_faces_have_the_true_sides(seed):
-    result, scene, rot, origin = fit("box", seed)
+def assert_box_faces_found_once(
+    result, scene, rot, origin, fill: float = 0.8, sides: float = 0.015
+) -> set[int]:
+    """Every face on a true face of the box, none twice, its sides within ``sides`` [m]; the
+    true faces found."""
     truth = box_face_truth(scene.parts[0])
     matched = set()
     for face in result.faces:
@@ -63,10 +66,35 @@ def test_box_visible_faces_have_the_true_sides(seed):
         assert np.dot(n_w, normal) > np.cos(np.radians(3.0))
         assert k not in matched, "a face was found twice"
         matched.add(k)
-        np.testing.assert_allclose(face.lengths, lengths, atol=0.015)
+        np.testing.assert_allclose(face.lengths, lengths, atol=sides)
         assert abs(np.dot(rot @ face.centre + origin - centre, normal)) < 0.01  # on the true plane
-        assert face.fill > 0.8
-    assert len(matched) == 3  # top and the two sides the camera sees
+        assert face.fill > fill
+    return matched
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_box_visible_faces_have_the_true_sides(seed):
+    result, scene, rot, origin = fit("box", seed)
+    assert len(assert_box_faces_found_once(result, scene, rot, origin)) == 3  # top, two sides
+
+
+@pytest.mark.parametrize("seed", [27, 30])  # population boxes 2.5 m away, static noise
+def test_a_far_face_seen_in_depth_layers_is_one_face(seed):
+    """At 2.5 m a face looking at the camera has its points on two depth levels 1.5-2 cm
+    apart, each filling the face; each was fitted as a face of its own (the twin's points then
+    blocked the hand on the other). One face, on the true plane, its reach spanning both."""
+    from loadshare_ros.sim import population
+
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == "box"
+    frame = next(simulate(scene, dataclasses.replace(KINECT, noise_persistence=1.0), seed, range(1)))
+    target = extract_target(frame.xyz, CloudFilterConfig())
+    result = fit_faces(target.points, support=support(target))
+    rot, origin = scene.world_T_camera[:3, :3], scene.world_T_camera[:3, 3]
+    assert_box_faces_found_once(result, scene, rot, origin, fill=0.6, sides=0.03)
+    assert len(result.layers) > len(result.faces)  # it was seen in layers
+    assert max(f.reach for f in result.faces) > 0.01
 
 
 def test_faces_are_well_formed():
@@ -160,7 +188,7 @@ def test_real_mosd_boxes():
         assert 1 <= len(result.faces) <= 4, (obj, result)
         for f in result.faces:
             assert 0.03 < f.lengths[1] <= f.lengths[0] < 0.30  # cereal-box sized
-            assert f.fill > 0.6 and f.rms < 0.005
+            assert f.fill > 0.6 and f.reach < 0.015
             assert abs(np.dot(f.normal, target.plane[:3])) < 0.2 or np.dot(f.normal, target.plane[:3]) > 0.95
         biggest = result.faces[0]
         assert biggest.lengths[0] > 0.12
@@ -179,7 +207,7 @@ def test_real_grabber_frame_box():
     side, front = result.faces[:2]
     for f in (side, front):
         assert abs(np.dot(f.normal, target.plane[:3])) < 0.15  # vertical
-        assert f.rms < 0.005
+        assert f.reach < 0.015
     assert abs(np.dot(side.normal, front.normal)) < 0.15
     assert 0.40 < side.lengths[0] < 0.60 and 0.22 < side.lengths[1] < 0.28
     np.testing.assert_allclose(front.lengths, (0.28, 0.20), atol=0.03)

@@ -343,7 +343,7 @@ def flat_face(lengths, n: int):
     """The face z = 0, facing +z (up), centred on the origin along x and y, of the first n points."""
     from loadshare_ros.core.faces import Face
 
-    return Face(np.zeros(3), UP, np.eye(3)[:2], np.array(lengths, dtype=float), 1.0, 0.001, np.arange(n))
+    return Face(np.zeros(3), UP, np.eye(3)[:2], np.array(lengths, dtype=float), 1.0, 0.003, np.arange(n))
 
 
 def test_a_top_seen_from_above_gets_edges_on_the_borders_it_hides():
