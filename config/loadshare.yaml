@@ -69,7 +69,7 @@
     face.max_planes: 16
     face.iterations: 128            # plane hypotheses per RANSAC round
     face.mirror_hidden: true        # the hidden side mirrored: candidates on a hidden edge, hidden legs as obstacles
-    face.hidden_edges: false        # edges guessed on a top's borders seen only from above (docs/limitations.md)
+    face.hidden_edges: true         # edges guessed on a top's borders seen only from above (docs/method.md)
     candidate_spacing: 0.03         # [m] between candidates along a face
     approach_clearance: 0.1         # [m] sweep of the hand before the grasp pose
     support_margin: 0.005           # [m] least height of the hand above the support

@@ -135,7 +135,7 @@ class PrePlannerConfig:
         "hidden top edge gets candidates, hidden legs are obstacles",
     )
     face_hidden_edges: bool = param(
-        False,
+        True,
         "face.hidden_edges",
         "a top's or a seat's border seen only from above, with nothing behind it, gets an edge "
         "as thick as the face's seen edges (the far side of a top); off: only seen edges",

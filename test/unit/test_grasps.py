@@ -348,8 +348,9 @@ def flat_face(lengths, n: int):
 
 def test_a_top_seen_from_above_gets_edges_on_the_borders_it_hides():
     """A top's far edge is hidden from a camera above it: only its points reach the border. With
-    face.hidden_edges it gets an edge as thick as the one seen (round table 56: every candidate
-    out of the arm's reach before); a wall's hidden border does not, nor any without it."""
+    face.hidden_edges (the default) it gets an edge as thick as the one seen (round table 56:
+    every candidate out of the arm's reach before); a wall's hidden border does not, nor any
+    without it."""
     from loadshare_ros.core.edge_faces import edge_faces
 
     rng = np.random.default_rng(4)
@@ -358,17 +359,18 @@ def test_a_top_seen_from_above_gets_edges_on_the_borders_it_hides():
     pts = np.vstack([top, side]).T  # the -y side seen, 2.5 cm thick
     face = flat_face([0.6, 0.4], 6000)
     loc = face.local_rows(pts)
-    hidden = dataclasses.replace(CONFIG, face_hidden_edges=True)
-    edges = edge_faces(face, loc, [], 0.04, hidden, UP)
+    assert CONFIG.face_hidden_edges
+    edges = edge_faces(face, loc, [], 0.04, CONFIG, UP)
     outward = sorted(tuple(np.round(e.normal, 3)) for e in edges)
     assert outward == [(-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)]
     for e in edges:
         assert e.lengths.min() == pytest.approx(0.025, abs=0.004)
         assert abs(e.centre[2] + e.lengths.min() / 2) < 0.002  # half its thickness under the top
     seen = [(0.0, -1.0, 0.0)]
-    wall = edge_faces(face, loc, [], 0.04, hidden, np.array([1.0, 0.0, 0.0]))
+    wall = edge_faces(face, loc, [], 0.04, CONFIG, np.array([1.0, 0.0, 0.0]))
     assert [tuple(np.round(e.normal, 3)) for e in wall] == seen
-    assert [tuple(np.round(e.normal, 3)) for e in edge_faces(face, loc, [], 0.04, CONFIG, UP)] == seen
+    seen_only = dataclasses.replace(CONFIG, face_hidden_edges=False)
+    assert [tuple(np.round(e.normal, 3)) for e in edge_faces(face, loc, [], 0.04, seen_only, UP)] == seen
 
 
 def test_a_round_border_is_told_from_a_rectangle():
