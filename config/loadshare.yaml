@@ -28,6 +28,7 @@
     grasp_frames: 3         # consecutive hand frames before the grasp is reported (and averaged)
     grasp.on_surface: true  # move the grasp onto the object's surface (nearest reference point)
     cog.method: mirrored    # mirrored | support_box | aabb (the paper's camera-axis box)
+    cog.depth_step: 0.0032  # [m] the camera's depth step at 1 m, as cluster.depth_step
     state_file: ""          # saved latched object + grasp: a respawned node resumes mid-lift
 
 /**/arm_executor:

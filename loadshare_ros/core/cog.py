@@ -17,7 +17,9 @@ Three estimators (``HumanGraspConfig.cog_method``, ``COG_METHODS``):
   hidden (something of the object lies in front of it along its ray), and dropped when the camera
   would have seen it (nothing there, or a surface behind it), which keeps asymmetric parts such as a
   chair's backrest where they are. The centroid of the completed, voxelised surface weighs parts
-  by their area (plates of similar thickness and density).
+  by their area (plates of similar thickness and density). Its cells are at least the camera's
+  depth step at the object's range: from 2 m a surface seen at a slant is sampled in rows a
+  depth step apart, and finer cells would weigh the near end, sampled densely, over the far end.
 
 Every estimator needs the points in the camera frame (the sensor at the origin, as the cloud's
 ``camera_depth_optical_frame``): the support-box ones for the plane, ``mirrored`` for the rays.
@@ -151,22 +153,29 @@ def support_box(points: np.ndarray, plane_point: np.ndarray, plane_normal: np.nd
 
 
 def mirrored_centroid(
-    points: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray, voxel: float = 0.01
+    points: np.ndarray,
+    plane_point: np.ndarray,
+    plane_normal: np.ndarray,
+    voxel: float = 0.01,
+    depth_step: float = 0.0,
 ) -> np.ndarray:
     """Centroid of the visible surface completed by the footprint's mirror symmetry where hidden.
 
     Args:
         points: (N, 3) object points [m], camera frame (the sensor at the origin, z forward).
         plane_point, plane_normal: (3,) the support plane (normal up).
-        voxel: surface sampling [m]: the completed surface is voxelised at it before its centroid,
-            and the rays are binned at twice that at the object's range.
+        voxel: surface sampling [m]: the rays are binned at twice that at the object's range, and
+            the completed surface is voxelised at it or at the depth step, whichever is larger,
+            before its centroid.
+        depth_step: the camera's depth step at 1 m [m], growing as range^2; 0: ``voxel`` only.
     Returns:
         (3,) centroid [m].
     Raises:
         CogError: see ``support_box``; points behind the camera.
     """
     completed = mirror_completed(points, plane_point, plane_normal, voxel)
-    _, first = np.unique(np.floor(completed / voxel).astype(np.int64), axis=0, return_index=True)
+    cell = max(voxel, depth_step * float(np.median(completed[:, 2])) ** 2)
+    _, first = np.unique(np.floor(completed / cell).astype(np.int64), axis=0, return_index=True)
     return completed[first].mean(axis=0)
 
 
@@ -225,6 +234,7 @@ def estimate_cog(
     method: str,
     plane_point: np.ndarray | None = None,
     plane_normal: np.ndarray | None = None,
+    depth_step: float = 0.0,
 ) -> np.ndarray:
     """The object's centre of gravity by one of ``COG_METHODS``.
 
@@ -232,6 +242,7 @@ def estimate_cog(
         points: (N, 3) object points [m].
         method: one of ``COG_METHODS``; all but ``aabb`` need the plane.
         plane_point, plane_normal: (3,) the support plane (normal up).
+        depth_step: the camera's depth step at 1 m [m], for ``mirrored`` (``mirrored_centroid``).
     Returns:
         (3,) centre of gravity [m], the points' frame.
     Raises:
@@ -244,5 +255,5 @@ def estimate_cog(
     if plane_point is None or plane_normal is None:
         raise CogError(f"the {method} CoG needs the support plane")
     if method == "mirrored":
-        return mirrored_centroid(points, plane_point, plane_normal)
+        return mirrored_centroid(points, plane_point, plane_normal, depth_step=depth_step)
     return support_box(points, plane_point, plane_normal).centre

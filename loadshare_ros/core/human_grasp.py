@@ -109,6 +109,15 @@ class HumanGraspConfig:
         "plane) or 'aabb' (the paper's camera-axis box)",
         choices=COG_METHODS,
     )
+    cog_depth_step: float = param(
+        0.0032,
+        "cog.depth_step",
+        "the camera's depth step at 1 m [m], as cloud_filter's cluster.depth_step: the "
+        "mirrored CoG weighs the surface in cells at least this step at the object's range "
+        "(a slanted surface's far rows are a step apart); 0: 1 cm cells",
+        0.0,
+        0.1,
+    )
     state_file: str = param(
         "",
         "state_file",
@@ -356,7 +365,7 @@ def _wait(state: DetectorState, p: np.ndarray, plane, config: HumanGraspConfig):
     # a point moves by at most the cell's diagonal (0.43 change_distance) for a query 3-4x faster.
     union = union[first_per_cell(union, config.change_distance / 4)]
     plane_point, plane_normal = plane if plane is not None else (None, None)
-    cog = estimate_cog(p, config.cog_method, plane_point, plane_normal)
+    cog = estimate_cog(p, config.cog_method, plane_point, plane_normal, config.cog_depth_step)
     reference = Reference(
         points=union, cloud=p.astype(np.float32), cog=cog, index=NearIndex.of(union, config.change_distance)
     )

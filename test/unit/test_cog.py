@@ -264,3 +264,33 @@ def test_bad_plane_and_method_raise():
         estimate_cog(points, "support_box")
     with pytest.raises(CogError, match="unknown"):
         estimate_cog(points, "obb", origin, normal)
+
+
+@pytest.mark.parametrize("persistence", [0.0, 1.0])  # independent and static noise
+def test_a_far_slanted_top_weighs_by_its_area_not_its_sampling(persistence):
+    """Population table 105, 1.2 m long and 1.9 m away: the Kinect samples its slanted top in
+    rows a depth step apart, denser at the near end. Cells of 1 cm weigh that end over the far
+    one and put the CoG 4 cm toward it; cells of a depth step at the table's range do not."""
+    from loadshare_ros.core.target import extract_target
+    from loadshare_ros.sim import population
+    from loadshare_ros.sim.cell import cell_params
+    from loadshare_ros.sim.offline import cog_error, load_configs
+    from loadshare_ros.sim.sequence import KINECT, ground_truth, simulate
+
+    draw = population.draw(105, persistence)
+    scene = population.build(draw)
+    assert draw.kind == "table"
+    model = dataclasses.replace(KINECT, noise_persistence=persistence)
+    target = extract_target(
+        next(simulate(scene, model, 105, range(1))).xyz,
+        load_configs(cell_params(scene), executor=False).cloud_filter,
+    )
+    truth = ground_truth(scene, model, 105)
+
+    def error(depth_step: float) -> float:
+        return cog_error(
+            truth, estimate_cog(target.points, "mirrored", target.foot, target.plane[:3], depth_step)
+        )[0]
+
+    assert error(0.0) > 0.035  # 1 cm cells: off the 4 cm bound's edge
+    assert error(0.0032) < 0.025
