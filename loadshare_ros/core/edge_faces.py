@@ -286,8 +286,8 @@ def _unseen_edge(border: Border, thickness: float) -> Face | None:
 
 
 def _reach(levels: np.ndarray, level: float) -> float:
-    """An edge's ``Face.reach``: 3 RMS of its slots' levels about their median (a few dozen
-    slots at most, too few for the percentile a face's points give)."""
+    """An edge's ``Face.reach``: 3 RMS of its slots' levels about their median, as a fitted
+    face's is 3 RMS of its points' distances to its plane."""
     return 3 * float(np.sqrt(np.mean((levels - level) ** 2)))
 
 

@@ -10,7 +10,9 @@ enclosed by the minimum-area rectangle: one side of that rectangle is collinear 
 the 2-D convex hull (Freeman & Shapira 1975), so the rotating-calipers sweep over the hull edges
 finds it. A patch is rejected when it has fewer than ``min_points``, fills too little of its
 rectangle, bends (the quadric fitted to it sags by more than ``plane_distance``, or curves
-with a radius under 0.5 m: spheres, cylinders) or is the support plane.
+with a radius under 0.5 m: spheres, cylinders) or is the support plane. Last, the faces that
+are depth layers of one face (a far face looking at the camera, its points on two or three depth
+levels) are fitted again as one (``_merge_layers``).
 
 Frames: everything in the cloud's frame (camera optical frame: the camera at the origin).
 
