@@ -306,6 +306,12 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     proc = start_node("human_grasp_detector", *arg)
     # (the killed node's endpoints stay discovered for a while: wait for the file itself)
     assert spin_until(ros_node, lambda: not state.exists(), 30)
+    # and for the latched support_plane: the new node may match the cloud before it, and
+    # clouds it takes while waiting for the plane latch nothing
+    h.send(
+        cloud_from_points(h.header(), box_cloud(rng)),
+        wait_for=lambda: bool(h.diagnostics) and "waiting for support_plane" not in h.diagnostics[-1].message,
+    )
 
     # another object in view: not resumed either
     latch(h, rng)
