@@ -111,8 +111,18 @@ def harness(start_node, ros_node):
 
 
 def latch(h: Harness, rng) -> None:
-    """Ten clouds of the box alone, and the object_cog and object_cloud they latch."""
+    """Ten clouds of the box alone, and the object_cog and object_cloud they latch.
+
+    A node just started may match the target cloud before the latched support_plane, and
+    clouds it takes without the plane latch nothing: the box is sent until the node reports
+    it waiting with a plane (an OK "waiting", not the WARN "waiting for support_plane")."""
     cogs, clouds = len(h.received["object_cog"]), len(h.received["object_cloud"])
+    n = len(h.diagnostics)
+
+    def planed() -> bool:
+        return any(s.level == DiagnosticStatus.OK and s.message == "waiting" for s in h.diagnostics[n:])
+
+    h.send(cloud_from_points(h.header(), box_cloud(rng)), wait_for=planed, what="a cloud with the plane in")
     for _ in range(10):  # reference_frames in config/loadshare.yaml
         h.send(cloud_from_points(h.header(), box_cloud(rng)))
     assert spin_until(
@@ -306,12 +316,6 @@ def test_a_killed_node_resumes_mid_lift_from_its_state_file(start_node, ros_node
     proc = start_node("human_grasp_detector", *arg)
     # (the killed node's endpoints stay discovered for a while: wait for the file itself)
     assert spin_until(ros_node, lambda: not state.exists(), 30)
-    # and for the latched support_plane: the new node may match the cloud before it, and
-    # clouds it takes while waiting for the plane latch nothing
-    h.send(
-        cloud_from_points(h.header(), box_cloud(rng)),
-        wait_for=lambda: bool(h.diagnostics) and "waiting for support_plane" not in h.diagnostics[-1].message,
-    )
 
     # another object in view: not resumed either
     latch(h, rng)
