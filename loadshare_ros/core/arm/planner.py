@@ -75,6 +75,22 @@ def dense(path: np.ndarray, step: float) -> np.ndarray:
     return np.vstack(out)
 
 
+def coarse_to_fine(n: int, stride: int = 16) -> np.ndarray:
+    """0 .. n-1 in the order a collision is found soonest: the last one (the pre-grasp, where a
+    motion ends), every ``stride``-th, then those halfway between, and so on to every one."""
+    if n == 0:
+        return np.zeros(0, dtype=int)
+    order, seen = [np.array([n - 1])], np.zeros(n, dtype=bool)
+    seen[n - 1] = True
+    while stride >= 1:
+        k = np.arange(0, n, stride)
+        k = k[~seen[k]]
+        seen[k] = True
+        order.append(k)
+        stride //= 2
+    return np.concatenate(order)
+
+
 def with_hand(path: np.ndarray, hand: np.ndarray) -> np.ndarray:
     """(K, 11) full configurations of an arm path (K, 7) with the hand joints (4,) fixed."""
     return np.column_stack([path, np.tile(hand, (len(path), 1))])
@@ -170,7 +186,8 @@ class Planner:
 
         The grasp configuration is solved first (seeded with the start, then the seed table); the approach
         and the lift are straight Cartesian lines walked from it in steps of at most
-        ``continuity.path_step``, each IK seeded with its neighbour's solution.
+        ``continuity.path_step``, each IK seeded with its neighbour's solution. The hand's closing
+        and the lift are checked before the approach: every stand-off shares them.
 
         Args:
             index: the grasp's index in the ranking (kept in the plan).
@@ -202,21 +219,25 @@ class Planner:
         if self.robot.in_collision(begin):
             raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
         closing = [np.array([at_grasp, np.concatenate([q_grasp, closed])]), with_hand(lift, closed)]
+        # the stand-offs share the closing and the lift: checked once, before any of them
+        self._check(closing, ("grasp", "closed", "lift"), hand_touches_object=True)
         first: GraspRejected | None = None
         back = StraightLine(self, "pre-grasp", t_grasp, -t_grasp[:3, 2], q_grasp)  # one walk for all
         for standoff in self.standoffs():
             try:
-                approach = back.to(standoff)[::-1]
-                grasping = [with_hand(approach, opened), *closing]
-                self._check(grasping, ("pregrasp", "grasp", "closed", "lift"), hand_touches_object=True)
-                to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, approach[0], up, standoff)
+                approach = [with_hand(back.to(standoff)[::-1], opened)]
+                self._check(approach, ("pregrasp", "grasp"), hand_touches_object=True)
+                to_pregrasp, names = self._to_pregrasp(
+                    begin, opened, t_grasp, approach[0][0, :7], up, standoff
+                )
                 break
             except GraspRejected as exc:
                 first = first or exc
         else:
             assert first is not None  # standoffs() is never empty
             raise first
-        q_pre = approach[0]
+        q_pre = approach[0][0, :7]
+        grasping = [*approach, *closing]
         return MotionPlan(
             index,
             grasp,
@@ -258,7 +279,7 @@ class Planner:
         motion, else down onto the pre-grasp from ``VIA_HEIGHT`` above it."""
         direct = [np.array([begin, np.concatenate([q_pre, opened])])]
         names: tuple[str, ...] = ("home", "pregrasp")
-        if self._first_collision(direct, names, hand_touches_object=False) is None:
+        if not self._collides(direct[0]):
             return direct, names
         t_pre = t_grasp.copy()
         t_pre[:3, 3] -= standoff * t_grasp[:3, 2]
@@ -314,6 +335,14 @@ class Planner:
             return None
         finally:
             self.robot.set_pairs(hand_touches_object=False)
+
+    def _collides(self, path: np.ndarray) -> bool:
+        """Whether a sample of the polyline ``path`` after its first configuration collides, with
+        the hand kept off the object (the pairs ``_first_collision`` leaves), checked coarse to
+        fine: a motion that collides, as most straight ones from home to a pre-grasp near the
+        base do, is found after a few samples."""
+        samples = dense(path, self.config.check_step)[1:]
+        return any(self.robot.in_collision(samples[k]) for k in coarse_to_fine(len(samples)))
 
     def _check(
         self, segments: Sequence[np.ndarray], names: tuple[str, ...], hand_touches_object: bool
