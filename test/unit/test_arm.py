@@ -344,6 +344,27 @@ def test_a_pre_grasp_in_the_object_box_is_tried_farther_out(arm, one_standoff):
     check_trajectory(arm, plan, taller)
 
 
+def test_a_walk_that_flips_from_the_grasp_configuration_is_walked_from_another_branch(arm, monkeypatch):
+    # close to the base and approached away from it (an object's near edge in the population's
+    # cell): from the first IK solution at the grasp, either way round, the line back to the
+    # pre-grasp leaves the solution's branch
+    import loadshare_ros.core.arm.planner as planner_module
+
+    grasp = to_cloud(pose([0.30, 0.0, 0.54], [0, 1, 0], [0, 0, 1], [1, 0, 0]))
+    floor = Scene(CLOUD_T_WORLD[:3, 3], CLOUD_T_WORLD[:3, 2])
+    with monkeypatch.context() as m:
+        m.setattr(planner_module, "WALK_BRANCHES", 0)  # the grasp's first branch alone
+        plan, rejections = arm.select(grasp[None], floor)
+    assert plan is None and rejections[0][1] == "discontinuity" and "pre-grasp" in rejections[0][2]
+
+    plan, rejections = arm.select(grasp[None], floor)
+    assert plan is not None and rejections == []
+    base_inv = np.linalg.inv(arm.config.base_transform())
+    first = arm.ik.solve(base_inv @ plan.pose, [np.asarray(arm.config.home)], arm.config.ik_seeds - 1)
+    assert first.success and np.abs(plan.q_grasp - first.q).max() > planner_module.SAME_BRANCH
+    check_trajectory(arm, plan, floor)
+
+
 def test_the_independent_trajectory_check_can_fail(arm):
     scene = box_scene()
     plan, _ = arm.select(np.array([to_cloud(TOP_GRASP)]), scene)

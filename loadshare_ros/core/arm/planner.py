@@ -6,7 +6,9 @@ cannot tell apart): IK for G, then for the straight line back to the pre-grasp (
 ``pregrasp_distance`` back along its approach z) and up to the lifted pose (G moved
 ``lift_height`` up the support normal), every ``continuity.path_step`` along them seeded with its
 neighbour's solution: the solutions are continuous when each one converges from its neighbour and
-no joint moves more than ``continuity.max_joint_step`` between neighbours (no flip). Every sample
+no joint moves more than ``continuity.max_joint_step`` between neighbours (no flip). Where the
+lines from G's configuration flip or collide, they are walked again from G's other IK branches
+(the 7-DOF arm reaches G with its elbow elsewhere), ``WALK_BRANCHES`` more at most. Every sample
 (``check.step`` apart) of home -> pre-grasp -> grasp -> hand closed -> lift must be
 collision-free: self-collision, a slab under the support plane, the object's bounding boxes (the
 hand may touch the object from the pre-grasp on). When the straight joint motion from home to
@@ -33,7 +35,14 @@ from loadshare_ros.core.arm.model import RobotModel, hand_closed, hand_open
 from loadshare_ros.core.arm.scene import Scene, check_scene, object_width
 from loadshare_ros.core.arm.trajectory import Trajectory, time_parameterise
 
-ALTERNATIVE_SEEDS = 8  # more IK seeds tried when the grasp configuration collides
+ALTERNATIVE_SEEDS = 8  # more IK seeds tried when the grasp configuration collides or its walks fail
+# Rejections another IK branch of the grasp may avoid; unreachable and joint_limits are the
+# pose's own (no seed of the table reaches it within the limits).
+BRANCH_BOUND = ("discontinuity", "collision")
+# Branches walked in all after the first: of the population's grasps that another branch saved,
+# three in four were on the first or second one tried; each failing branch costs a walk.
+WALK_BRANCHES = 2
+SAME_BRANCH = 0.1  # [rad] IK solutions of the grasp closer than this in every joint are one branch
 # Panda joint 2 (shoulder) in the base frame, and an upper bound of the grasp frame's distance
 # from it: the sum of the link offsets |(0.0825, 0.316)| + |(0.0825, 0.384)| + |(0.088, 0.107)|
 # + the hand's 0.08 m = 0.938 m (triangle inequality).
@@ -186,8 +195,10 @@ class Planner:
 
         The grasp configuration is solved first (seeded with the start, then the seed table); the approach
         and the lift are straight Cartesian lines walked from it in steps of at most
-        ``continuity.path_step``, each IK seeded with its neighbour's solution. The hand's closing
-        and the lift are checked before the approach: every stand-off shares them.
+        ``continuity.path_step``, each IK seeded with its neighbour's solution; where they flip or
+        collide, from the grasp's other collision-free IK branches in turn (``_free_grasps``).
+        The rejection is the first branch's. The hand's closing and the lift are checked before
+        the approach: every stand-off shares them.
 
         Args:
             index: the grasp's index in the ranking (kept in the plan).
@@ -210,14 +221,38 @@ class Planner:
             raise GraspRejected("unreachable", f"grasp pose {reach:.2f} m from the shoulder, {OUT_OF_REACH}")
         q_grasp = self._ik_or_reject("grasp", t_grasp, [home], cfg.ik_seeds - 1)
         opened, closed = hand_open(), hand_closed(object_width(scene, grasp))
-        # one check at the grasp itself before walking the lines: rejects most colliding grasps
-        # at a fraction of the cost
-        q_grasp = self._free_grasp(q_grasp, t_grasp, opened)
-        at_grasp = np.concatenate([q_grasp, opened])
-        lift = StraightLine(self, "lift", t_grasp, up, q_grasp).to(cfg.lift_height)
         begin = np.concatenate([home, opened])
         if self.robot.in_collision(begin):
             raise GraspRejected("collision", f"start configuration: {self._pair_text(begin)}")
+        first: GraspRejected | None = None
+        # one check at the grasp itself before walking the lines rejects most colliding grasps at
+        # a fraction of the cost
+        for q in itertools.islice(self._free_grasps(q_grasp, t_grasp, opened), 1 + WALK_BRANCHES):
+            try:
+                return self._plan_from(index, grasp, t_grasp, q, up, begin, opened, closed)
+            except GraspRejected as exc:
+                first = first or exc
+                # the pose itself out of reach (or of the limits) from every seed: so from every branch
+                if exc.reason not in BRANCH_BOUND:
+                    break
+        assert first is not None  # _free_grasps yields or raises
+        raise first
+
+    def _plan_from(
+        self,
+        index: int,
+        grasp: np.ndarray,
+        t_grasp: np.ndarray,
+        q_grasp: np.ndarray,
+        up: np.ndarray,
+        begin: np.ndarray,
+        opened: np.ndarray,
+        closed: np.ndarray,
+    ) -> MotionPlan:
+        """The motion through the collision-free grasp configuration ``q_grasp`` (plan)."""
+        cfg = self.config
+        at_grasp = np.concatenate([q_grasp, opened])
+        lift = StraightLine(self, "lift", t_grasp, up, q_grasp).to(cfg.lift_height)
         closing = [np.array([at_grasp, np.concatenate([q_grasp, closed])]), with_hand(lift, closed)]
         # the stand-offs share the closing and the lift: checked once, before any of them
         self._check(closing, ("grasp", "closed", "lift"), hand_touches_object=True)
@@ -289,10 +324,14 @@ class Planner:
         self._check(to_pregrasp, names, hand_touches_object=False)
         return to_pregrasp, names
 
-    def _free_grasp(self, q_grasp: np.ndarray, t_grasp: np.ndarray, opened: np.ndarray) -> np.ndarray:
-        """A collision-free arm configuration at the grasp: ``q_grasp`` if it is one, else the
-        first of the other IK solutions from the next ``ALTERNATIVE_SEEDS`` table seeds (the
-        7-DOF arm reaches one pose with its elbow elsewhere: above a table's leg, not into it).
+    def _free_grasps(
+        self, q_grasp: np.ndarray, t_grasp: np.ndarray, opened: np.ndarray
+    ) -> Iterator[np.ndarray]:
+        """The collision-free arm configurations at the grasp, each on its own IK branch:
+        ``q_grasp`` if it is one, then the other IK solutions from the next
+        ``ALTERNATIVE_SEEDS`` table seeds. The 7-DOF arm reaches one pose with its elbow
+        elsewhere: above a table's leg, not into it; or on a branch the lift or the approach
+        can follow, where from another a joint flips or the arm meets the object.
 
         Raises:
             GraspRejected: collision, when every solution tried collides (q_grasp's pair).
@@ -304,12 +343,20 @@ class Planner:
             )
 
         first = collision(q_grasp)
-        if first is None:
-            return q_grasp
+        free = first is None
+        if free:
+            yield q_grasp
+        tried = [q_grasp]
         for q in self._alternative_grasps(t_grasp):
+            if any(np.abs(q - t).max() < SAME_BRANCH for t in tried):
+                continue  # a branch already tried
+            tried.append(q)
             if collision(q) is None:
-                return q
-        raise first
+                free = True
+                yield q
+        if not free:
+            assert first is not None
+            raise first
 
     def _alternative_grasps(self, t_grasp: np.ndarray) -> Iterator[np.ndarray]:
         """The IK solutions of t_grasp from the table seeds after those that gave q_grasp."""
