@@ -260,19 +260,17 @@ class Planner:
         back = StraightLine(self, "pre-grasp", t_grasp, -t_grasp[:3, 2], q_grasp)  # one walk for all
         for standoff in self.standoffs():
             try:
-                approach = [with_hand(back.to(standoff)[::-1], opened)]
-                self._check(approach, ("pregrasp", "grasp"), hand_touches_object=True)
-                to_pregrasp, names = self._to_pregrasp(
-                    begin, opened, t_grasp, approach[0][0, :7], up, standoff
-                )
+                approach = with_hand(back.to(standoff)[::-1], opened)
+                self._check([approach], ("pregrasp", "grasp"), hand_touches_object=True)
+                to_pregrasp, names = self._to_pregrasp(begin, opened, t_grasp, approach[0, :7], up, standoff)
                 break
             except GraspRejected as exc:
                 first = first or exc
         else:
             assert first is not None  # standoffs() is never empty
             raise first
-        q_pre = approach[0][0, :7]
-        grasping = [*approach, *closing]
+        q_pre = approach[0, :7]
+        grasping = [approach, *closing]
         return MotionPlan(
             index,
             grasp,
