@@ -30,12 +30,11 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from loadshare_ros.core.arm import ArmModel, grasp_transforms, scene_of  # noqa: E402
+from loadshare_ros.core.arm import ArmModel  # noqa: E402
 from loadshare_ros.core.arm import planner as planner_module  # noqa: E402
-from loadshare_ros.core.frames import frame_from_z  # noqa: E402
 from loadshare_ros.sim import population  # noqa: E402
 from loadshare_ros.sim.cell import cell_params  # noqa: E402
-from loadshare_ros.sim.offline import load_configs, run_scene, true_costs  # noqa: E402
+from loadshare_ros.sim.offline import executor_inputs, load_configs, run_scene, true_costs  # noqa: E402
 from loadshare_ros.sim.scenes import make_scene  # noqa: E402
 from loadshare_ros.sim.sequence import KINECT  # noqa: E402
 
@@ -68,17 +67,9 @@ def cases(n_scenes: int, seed: int) -> list[Case]:
         if decision.ranking is None or not len(decision.ranking.order):
             print(f"{name}: nothing ranked, left out")
             continue
-        order = decision.ranking.order
-        point, normal = decision.plane
-        out.append(
-            Case(
-                name,
-                ArmModel(configs.arm),
-                grasp_transforms(decision.plan.positions[order], decision.plan.quats[order]),
-                scene_of(point, frame_from_z(normal, x_hint=(1.0, 0.0, 0.0)), decision.object_cloud),
-                true_costs(truth, decision.plan.positions[order]),
-            )
-        )
+        grasps, arm_scene = executor_inputs(decision)
+        costs = true_costs(truth, decision.plan.positions[decision.ranking.order])
+        out.append(Case(name, ArmModel(configs.arm), grasps, arm_scene, costs))
     return out
 
 

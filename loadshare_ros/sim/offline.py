@@ -175,16 +175,23 @@ def rank_in_object_frame(
     return rank_about(config, cog, axes, human, candidates)
 
 
-def _execute(out: Decision, configs: Configs) -> None:
-    from loadshare_ros.core.arm import ArmError, ArmModel, grasp_transforms, scene_of
+def executor_inputs(out: Decision):
+    """The executor's inputs from a decision ranked by the post-planner: the ranked grasp poses
+    (N, 4, 4), best first, and the arm's scene (the support plane and the object's boxes)."""
+    from loadshare_ros.core.arm import grasp_transforms, scene_of
 
     order = out.ranking.order
     point, normal = out.plane
+    scene = scene_of(point, frame_from_z(normal, x_hint=(1.0, 0.0, 0.0)), out.object_cloud)
+    return grasp_transforms(out.plan.positions[order], out.plan.quats[order]), scene
+
+
+def _execute(out: Decision, configs: Configs) -> None:
+    from loadshare_ros.core.arm import ArmError, ArmModel
+
+    order = out.ranking.order
     try:
-        scene = scene_of(point, frame_from_z(normal, x_hint=(1.0, 0.0, 0.0)), out.object_cloud)
-        plan, out.rejections = ArmModel(configs.arm).select(
-            grasp_transforms(out.plan.positions[order], out.plan.quats[order]), scene
-        )
+        plan, out.rejections = ArmModel(configs.arm).select(*executor_inputs(out))
     except ArmError as exc:
         out.errors["executor"] = str(exc)
         return
