@@ -20,7 +20,8 @@ feasible: no output, an ERROR naming the reasons. The base stands at ``base_pose
 as TF on ``/tf_static`` (panda_link0 in the frame of the first input, again when it changes);
 with ``base_frame`` set it is instead looked up in ``/tf_static`` and nothing is published. The
 support plane, republished with every cloud, triggers a replan only when it moved 1 cm (2 deg)
-from the one planned with.
+from the one planned with; while it has not, the plane of object_cloud's frame (the same
+stamp) is planned with, whichever came first (``latched.LatchedInputs.plane``).
 ``~/reset`` forgets every input and the selection, as does a support plane stamped more than
 ``common.STAMP_JUMP`` before the newest one (a looped bag). The planning is ``loadshare_ros.core.arm``.
 """
@@ -95,7 +96,7 @@ class ArmExecutor(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("arm_executor", ArmConfig)
         self._arm = ArmModel(self.config)
-        self._inputs = LatchedInputs()
+        self._inputs = LatchedInputs("object_cloud")
         self._plan: MotionPlan | None = None
         self._joints: np.ndarray | None = None  # the arm's latest measured configuration
         self._pub_grasp = self.create_publisher(PoseStamped, "selected_grasp", LATCHED_QOS)
@@ -165,7 +166,7 @@ class ArmExecutor(LoadshareNode):
         return response
 
     def replan(self) -> None:
-        ranked, plane = self._inputs.get("ranked_grasps"), self._inputs.get("support_plane")
+        ranked, plane = self._inputs.get("ranked_grasps"), self._inputs.plane()
         if ranked is None or plane is None:
             return
         self._plan = None
@@ -225,7 +226,7 @@ class ArmExecutor(LoadshareNode):
                     f"{topic} is in frame '{msg.header.frame_id}', ranked_grasps in "
                     f"'{frame}' (no TF lookup: publish them in one frame)"
                 )
-        position, quat = pose_to_arrays(self._inputs["support_plane"].pose)
+        position, quat = pose_to_arrays(self._inputs.plane().pose)
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))) or np.linalg.norm(quat) < 1e-9:
             raise ArmError("support_plane is not a finite pose")
         cloud = self._inputs.get("object_cloud")

@@ -7,8 +7,11 @@ same grasps as a PointCloud2 table with the hand's opening, ``node_table.CANDIDA
 (MarkerArray: face rectangles and candidate approach arrows) and /diagnostics with the counts of
 faces and of rejections by reason. The planning is ``loadshare_ros.core.grasps``; every input
 change replans, but the support plane and the human grasp (republished with every frame) only
-when they moved 1 cm (2 deg) from the ones planned with. ``~/reset`` forgets the inputs, as
-does a support plane stamped more than ``common.STAMP_JUMP`` before the newest one (a looped bag).
+when they moved 1 cm (2 deg) from the ones planned with. The plane planned with is the one of
+object_cloud's frame (the same stamp) while the kept one has not moved from it, whichever planes
+came first (``latched.LatchedInputs.plane``): a replay repeats to the bit. ``~/reset`` forgets
+the inputs, as does a support plane stamped more than ``common.STAMP_JUMP`` before the newest
+one (a looped bag).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ GRASP_COLOUR = ColorRGBA(r=0.1, g=0.9, b=0.2, a=0.9)
 class EgaPreplanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("ega_preplanner", PrePlannerConfig)
-        self._inputs = LatchedInputs()
+        self._inputs = LatchedInputs("object_cloud")
         self._pub = self.create_publisher(PoseArray, "grasp_candidates", LATCHED_QOS)
         self._pub_table = self.create_publisher(PointCloud2, "candidates", LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED_QOS)
@@ -69,8 +72,7 @@ class EgaPreplanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            stale = (lambda: self._inputs.stale_grasp("object_cloud")) if topic == "human_grasp" else None
-            offer = self._inputs.offer(topic, msg, stale)
+            offer = self._inputs.offer(topic, msg)
             if offer is Offer.NEW_RECORDING:
                 self.diagnostics.report(WARN, NEW_RECORDING)
             elif offer is not Offer.REPLAN:
@@ -81,8 +83,9 @@ class EgaPreplanner(LoadshareNode):
         return callback
 
     def _plane(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The kept support plane's (point, normal); None without one or when it is no pose."""
-        msg = self._inputs.get("support_plane")
+        """The support plane's (point, normal) (``LatchedInputs.plane``); None without one or when
+        it is no pose."""
+        msg = self._inputs.plane()
         if msg is None:
             return None
         position, quat = pose_to_arrays(msg.pose)
@@ -93,7 +96,7 @@ class EgaPreplanner(LoadshareNode):
             return None
 
     def replan(self) -> None:
-        cloud, plane_msg = self._inputs.get("object_cloud"), self._inputs.get("support_plane")
+        cloud, plane_msg = self._inputs.get("object_cloud"), self._inputs.plane()
         human_msg = self._inputs.get("human_grasp")
         if cloud is None:
             return

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -87,6 +86,10 @@ def remember(history: dict, stamp: int, value, size: int) -> None:
         del history[next(iter(history))]
 
 
+# support planes remembered by stamp, for the one of the object's frame: the detector latches the
+# object some frames after the plane of its frame came
+PLANE_HISTORY = 64
+
 NEW_RECORDING = "support_plane stamp jumped back (a looped bag, a restarted driver): forgot all inputs"
 
 
@@ -109,14 +112,20 @@ class Offer(enum.Enum):
 class LatchedInputs:
     """The latest input message of each topic of one planner.
 
+    A planner plans with the support plane of the frame its object was latched in (the
+    ``latch_topic`` message's stamp, ``plane``): which planes it kept first depends on when it
+    matched cloud_filter and on when it got a core, that one does not, so a replay repeats to the
+    bit.
+
     Args:
-        on_forget: called whenever the inputs are forgotten (a reset, a new recording), for the
-            planner's own state derived from them.
+        latch_topic: the planner's input latched with the object (object_cloud, object_cog);
+            None for a planner that does not plan in the object's frame.
     """
 
-    def __init__(self, on_forget: Callable[[], None] = lambda: None) -> None:
+    def __init__(self, latch_topic: str | None = None) -> None:
         self.messages: dict[str, Any] = {}
-        self._on_forget = on_forget
+        self.latch_topic = latch_topic
+        self._planes: dict[int, Any] = {}  # support planes by stamp, the last PLANE_HISTORY
         self._clock = StampClock()  # of support_plane, the per-frame input of every planner
         self._reset_at: int | None = None  # the newest support-plane stamp when reset [ns]
 
@@ -129,33 +138,59 @@ class LatchedInputs:
     def __contains__(self, topic: str) -> bool:
         return topic in self.messages
 
-    def offer(self, topic: str, msg, replace: Callable[[], bool] | None = None) -> Offer:
-        """Keep ``msg`` as the input of ``topic`` if it replans (``replans``, or ``replace()``,
-        called for every message that is not stale, says so); stale and unmoved messages are not
-        kept."""
+    def offer(self, topic: str, msg) -> Offer:
+        """Keep ``msg`` as the input of ``topic`` if it replans (``replans``), if it is the support
+        plane of the latched object's frame, or if it is a human grasp replacing one older than
+        the latch (``stale_grasp``); stale and unmoved messages are not kept."""
         stamp = stamp_ns(msg.header.stamp)
         jumped = topic == "support_plane" and self._clock.jumped_back(stamp) > 0.0
         if jumped:
             self.forget()
         elif self._reset_at is not None and stamp <= self._reset_at:
             return Offer.STALE
-        wanted = replace() if replace is not None else False
-        if not (jumped or wanted or replans(topic, self.messages.get(topic), msg)):
+        if topic == "support_plane" and self.latch_topic is not None and stamp not in self._planes:
+            remember(self._planes, stamp, msg, PLANE_HISTORY)  # a frame's first plane
+        if not (jumped or self._replaces(topic, stamp) or replans(topic, self.messages.get(topic), msg)):
             return Offer.KEPT
         self.messages[topic] = msg
         return Offer.NEW_RECORDING if jumped else Offer.REPLAN
 
-    def stale_grasp(self, latch_topic: str) -> bool:
-        """Whether the kept human grasp is older than the kept ``latch_topic`` message (object_cog,
-        object_cloud): a grasp of the lift before, which the next one replaces however close."""
-        kept, latch = self.messages.get("human_grasp"), self.messages.get(latch_topic)
+    def _latch(self) -> Any:
+        """The kept latched-object message (None without one, or without a ``latch_topic``)."""
+        return self.messages.get(self.latch_topic) if self.latch_topic is not None else None
+
+    def _replaces(self, topic: str, stamp: int) -> bool:
+        """Whether a message that did not move replaces the kept one all the same."""
+        if topic == "human_grasp":
+            return self.stale_grasp()
+        latch, kept = self._latch(), self.messages.get(topic)
+        return (
+            topic == "support_plane"
+            and latch is not None
+            and stamp_ns(latch.header.stamp) == stamp
+            and (kept is None or stamp_ns(kept.header.stamp) != stamp)
+        )
+
+    def plane(self) -> Any:
+        """The support plane to plan with: the one of the latched object's frame while the kept
+        one has not moved from it, else the kept one (None before any)."""
+        kept = self.messages.get("support_plane")
+        latch = self._latch()
+        paired = self._planes.get(stamp_ns(latch.header.stamp)) if latch is not None else None
+        return paired if paired is not None and kept is not None and not plane_moved(paired, kept) else kept
+
+    def stale_grasp(self) -> bool:
+        """Whether the kept human grasp is older than the kept latched object (``latch_topic``): a
+        grasp of the lift before, which the next one replaces however close."""
+        kept = self.messages.get("human_grasp")
+        latch = self._latch()
         return kept is not None and latch is not None and older_than_latch(kept, latch)
 
     def forget(self) -> None:
         """Forget every input (a new recording)."""
         self.messages.clear()
+        self._planes.clear()
         self._reset_at = None
-        self._on_forget()
 
     def reset(self) -> None:
         """Forget every input for a new lift. Until a new recording, messages stamped at or before

@@ -40,7 +40,6 @@ from loadshare_ros.nodes.conversions import (
     pose_array_from_arrays,
     pose_array_to_arrays,
     pose_to_arrays,
-    stamp_ns,
     wrench_from_arrays,
 )
 from loadshare_ros.nodes.latched import (
@@ -48,22 +47,16 @@ from loadshare_ros.nodes.latched import (
     LatchedInputs,
     Offer,
     older_than_latch,
-    plane_moved,
     planner_qos,
-    remember,
 )
 
 DETAIL_COLUMNS = ("cost", "robot_share", "internal_force", "candidate_index")
-# support planes remembered by stamp, for the one of object_cog's frame: the detector latches the
-# CoG some frames after the planes of its frame came
-PLANE_HISTORY = 64
 
 
 class QpPostPlanner(LoadshareNode):
     def __init__(self) -> None:
         super().__init__("qp_postplanner", PostPlannerConfig)
-        self._planes: dict[int, PoseStamped] = {}  # by stamp, the last PLANE_HISTORY
-        self._inputs = LatchedInputs(on_forget=self._planes.clear)
+        self._inputs = LatchedInputs("object_cog")
         for topic, msg_type in (
             ("human_grasp", PointStamped),
             ("object_cog", PointStamped),
@@ -84,11 +77,7 @@ class QpPostPlanner(LoadshareNode):
 
     def _setter(self, topic: str):
         def callback(msg) -> None:
-            replace = {
-                "support_plane": lambda: self._remember(msg),
-                "human_grasp": lambda: self._inputs.stale_grasp("object_cog"),
-            }.get(topic)
-            offer = self._inputs.offer(topic, msg, replace)
+            offer = self._inputs.offer(topic, msg)
             if offer is Offer.NEW_RECORDING:
                 self.diagnostics.report(WARN, NEW_RECORDING)
             elif offer is not Offer.REPLAN:
@@ -99,19 +88,6 @@ class QpPostPlanner(LoadshareNode):
                 self.replan()  # a table comes before its grasp_candidates: ranked when they come
 
         return callback
-
-    def _remember(self, plane: PoseStamped) -> bool:
-        """Remember a support plane; whether it is the one of object_cog's frame."""
-        remember(self._planes, stamp_ns(plane.header.stamp), plane, PLANE_HISTORY)
-        cog = self._inputs.get("object_cog")
-        return cog is not None and stamp_ns(cog.header.stamp) == stamp_ns(plane.header.stamp)
-
-    def _task_plane(self) -> PoseStamped:
-        """The support plane of object_cog's frame, unless the kept one moved from it (or it never
-        came): the kept one."""
-        kept = self._inputs["support_plane"]
-        paired = self._planes.get(stamp_ns(self._inputs["object_cog"].header.stamp))
-        return paired if paired is not None and not plane_moved(paired, kept) else kept
 
     def on_config(self, config: PostPlannerConfig) -> None:
         self.replan()
@@ -138,7 +114,7 @@ class QpPostPlanner(LoadshareNode):
                 "waiting for a human_grasp of this object_cog's lift (the kept one is older than the latch)",
             )
             return
-        cands, plane = self._inputs["grasp_candidates"], self._task_plane()
+        cands, plane = self._inputs["grasp_candidates"], self._inputs.plane()
         frames = {m.header.frame_id for m in (human, cog, cands, plane)}
         if len(frames) != 1:
             self.diagnostics.report(

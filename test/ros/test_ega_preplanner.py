@@ -271,3 +271,30 @@ def test_replans_only_when_the_human_grasp_moves(rig_and_node):
     assert len(rig.grasps) == n
     send(human + (0.012, 0.0, 0.0), 30)
     assert spin_until(rig.node, lambda: len(rig.grasps) > n, 20.0)
+
+
+def test_plans_with_the_plane_of_the_object_clouds_frame_whichever_came_first(rig_and_node):
+    """A planner that matched cloud_filter late, or waited for a core, kept another frame's plane
+    than one that did not: both plan with the plane of object_cloud's frame (the same stamp),
+    so a replay repeats to the bit."""
+    rig, _ = rig_and_node
+    assert rig.reset.wait_for_service(timeout_sec=10.0)
+    future = rig.reset.call_async(Trigger.Request())
+    assert spin_until(rig.node, future.done, 10.0) and future.result().success
+    _, target, *_ = sim_object("chair")  # the support plane trims its candidates
+    normal = target.plane[:3]
+    tilted = frame_from_z(normal) @ np.array([np.sin(np.radians(1.0)), 0.0, np.cos(np.radians(1.0))])
+    earlier = (target.foot + 0.005 * normal, tilted)  # within the replan tolerance: kept
+    rig.send_plane(*earlier, sec=60)
+    rig.send_plane(target.foot, normal, sec=61)
+    spin_until(rig.node, lambda: False, 1.0)  # the planes in before the object: the usual order
+    rig.send_cloud(target.points, sec=61)
+    pos, _ = pose_array_to_arrays(rig.wait_result(61))
+    assert sum(g.header.stamp.sec == 61 for g in rig.grasps) == 1  # planned once, with that plane
+    expected = plan_grasps(target.points, (target.foot, normal), PrePlannerConfig())
+    kept = plan_grasps(target.points, earlier, PrePlannerConfig())
+    assert kept.positions.shape != expected.positions.shape or not np.allclose(
+        kept.positions, expected.positions, atol=1e-4
+    )
+    assert pos.shape == expected.positions.shape
+    np.testing.assert_allclose(pos, expected.positions, atol=1e-6)

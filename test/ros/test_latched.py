@@ -65,18 +65,45 @@ def _point(sec: float) -> PointStamped:
 
 
 def test_latched_inputs_keep_what_replans_and_start_over_on_a_new_recording():
-    forgotten = []
-    inputs = LatchedInputs(on_forget=lambda: forgotten.append(True))
+    inputs = LatchedInputs("object_cog")
     assert inputs.offer("support_plane", _stamped(_plane(0.5), 10.0)) is Offer.REPLAN
     assert inputs.offer("support_plane", _stamped(_plane(0.505), 10.1)) is Offer.KEPT  # noise
     assert inputs["support_plane"].pose.position.z == 0.5
-    cog = _point(10.0)
-    assert inputs.offer("object_cog", cog) is Offer.REPLAN and "object_cog" in inputs
-    # replace(): a message that would be kept is taken when the planner asks for it
-    assert inputs.offer("support_plane", _stamped(_plane(0.505), 10.2), lambda: True) is Offer.REPLAN
+    assert inputs.offer("object_cog", _point(10.2)) is Offer.REPLAN and "object_cog" in inputs
+    # the plane of the CoG's frame, unmoved, is taken all the same: the planner plans with it
+    assert inputs.offer("support_plane", _stamped(_plane(0.505), 10.2)) is Offer.REPLAN
+    assert inputs.offer("support_plane", _stamped(_plane(0.507), 10.3)) is Offer.KEPT
     # a looped bag: the plane's stamp 8 s back forgets everything, this plane is the first input
     assert inputs.offer("support_plane", _stamped(_plane(0.505), 2.0)) is Offer.NEW_RECORDING
-    assert forgotten and list(inputs.messages) == ["support_plane"]
+    assert list(inputs.messages) == ["support_plane"] and inputs.plane() is inputs["support_plane"]
+
+
+def test_the_plane_planned_with_is_the_one_of_the_latched_frame_whichever_came_first():
+    # a planner that matched cloud_filter late keeps a later plane than one that matched early:
+    # both plan with the plane of the object's frame, a replay repeats to the bit
+    early, late = LatchedInputs("object_cloud"), LatchedInputs("object_cloud")
+    frames = [_stamped(_plane(0.5 + 0.001 * k), 10.0 + k / 30) for k in range(10)]
+    for k, plane in enumerate(frames):
+        early.offer("support_plane", plane)
+        if k >= 6:
+            late.offer("support_plane", plane)
+    assert early["support_plane"] is frames[0] and late["support_plane"] is frames[6]
+    for inputs in (early, late):
+        inputs.offer("object_cloud", _stamped(PointStamped(header=Header(frame_id="cam")), 10.0 + 7 / 30))
+        assert inputs.plane() is frames[7]
+    # the kept plane moved beyond the tolerance from the latched frame's: the kept one
+    early.offer("support_plane", _stamped(_plane(0.52), 11.0))
+    assert early.plane() is early["support_plane"] and early.plane().pose.position.z == 0.52
+    # the latched frame's plane never came (matched after it): the kept one
+    never = LatchedInputs("object_cloud")
+    never.offer("support_plane", frames[9])
+    never.offer("object_cloud", _stamped(PointStamped(header=Header(frame_id="cam")), 10.0 + 7 / 30))
+    assert never.plane() is frames[9]
+    # without a latch topic: the kept plane
+    executor = LatchedInputs()
+    for plane in frames:
+        executor.offer("support_plane", plane)
+    assert executor.plane() is frames[0]
 
 
 def test_after_a_reset_what_upstream_still_sends_from_the_lift_before_is_stale():
@@ -107,11 +134,11 @@ def test_a_human_grasp_older_than_the_latch_is_from_the_lift_before():
 
 
 def test_a_kept_grasp_older_than_the_latch_is_replaced_by_the_next_however_close():
-    inputs = LatchedInputs()
-    inputs.offer("object_cog", _point(100.3))
+    inputs = LatchedInputs("object_cog")
     inputs.offer("human_grasp", _point(100.2))  # the lift before's
-    assert inputs.stale_grasp("object_cog")
-    assert inputs.offer("human_grasp", _point(100.9)) is Offer.KEPT  # unmoved: kept, as any grasp
-    stale = lambda: inputs.stale_grasp("object_cog")  # noqa: E731
-    assert inputs.offer("human_grasp", _point(100.9), stale) is Offer.REPLAN
-    assert not inputs.stale_grasp("object_cog")
+    inputs.offer("object_cog", _point(100.3))
+    assert inputs.stale_grasp()
+    assert inputs.offer("human_grasp", _point(100.9)) is Offer.REPLAN  # unmoved, but replaces it
+    assert not inputs.stale_grasp()
+    assert inputs.offer("human_grasp", _point(101.0)) is Offer.KEPT  # unmoved: kept, as any grasp
+    assert not LatchedInputs().stale_grasp()
