@@ -14,7 +14,8 @@ if TYPE_CHECKING:
     from loadshare_ros.core.grasps import PrePlannerConfig
 
 # The reasons a single candidate is rejected, in the order they are checked.
-CANDIDATE_REJECTIONS = ("support_collision", "human_collision", "object_collision")
+CANDIDATE_REJECTIONS = ("no_surface", "support_collision", "human_collision", "object_collision")
+NO_SURFACE, SUPPORT, HUMAN, OBJECT = range(1, len(CANDIDATE_REJECTIONS) + 1)
 
 # (8, 3) the corners of a box as indices (0: min, 1: max) per axis.
 _CORNERS = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
@@ -49,6 +50,7 @@ def hand_boxes(config: PrePlannerConfig, opening: float, swept: float = 0.0) -> 
 def side_candidates(
     face: Face,
     j: int,
+    own: np.ndarray,
     obstacles: np.ndarray,
     s_point: np.ndarray,
     s_normal: np.ndarray,
@@ -58,14 +60,20 @@ def side_candidates(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The candidates closing across ``face.axes[j]``, spread along the other side.
 
+    A candidate whose strip across the face, a finger wide (where the single finger closes),
+    holds none of the face's own points closes on nothing (``no_surface``): the rectangle
+    fitted to a face seen in part (a seat's corner beyond its visible outline, a leg's border
+    where the seat hides it) reaches past the object.
+
     Args:
-        obstacles: (3, M) the points the swept hand can reach, in the face frame (rows along
-            axes[0], axes[1], normal) [m].
+        own: (3, F) the face's own points, in the face frame (rows along axes[0], axes[1],
+            normal) [m].
+        obstacles: (3, M) the points the swept hand can reach, in the face frame [m].
         margin: the hand's boxes grow by this much against the obstacles [m].
     Returns:
         rot: (3, 3) the candidates' common rotation; positions: (K, 3) [m]; opening: (K,) the
         narrowest free opening of each, 0 where none is [m]; first: (K,) the reasons
-        (``collisions``) of the first opening tried.
+        (``CANDIDATE_REJECTIONS``: ``no_surface``, else ``collisions`` of the first opening tried).
     """
     c = config
     # the palm's contact: the face's own noisy points in front of it are the surface it presses on
@@ -79,10 +87,14 @@ def side_candidates(
     positions = face.centre + offsets[:, None] * rot[:, 0]
     to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
     local_obstacles = (to_face @ rot).T @ obstacles
+    along = np.sort((to_face @ rot)[:, 0] @ own)
+    half = c.gripper_finger_width / 2
+    touching = np.searchsorted(along, offsets + half, side="right") > np.searchsorted(along, offsets - half)
     # The narrowest opening that is free: the fingers open wider where the faces they close on
     # are noisier than the clearance (a crate's wall seen from 2 m).
-    opening, pending, first = np.zeros(n), np.arange(n), None
-    for clearance in clearances(c, width):  # each wider one for the candidates still hit
+    opening, pending = np.zeros(n), np.flatnonzero(touching)
+    first = np.where(touching, 0, NO_SURFACE)
+    for k, clearance in enumerate(clearances(c, width)):  # each wider one for the candidates still hit
         reason = collisions(
             rot,
             face.centre,
@@ -96,12 +108,12 @@ def side_candidates(
             margin,
             contact,
         )
-        first = reason if first is None else first  # the rejections counted are the first's
+        if k == 0:  # the rejections counted are the first opening's
+            first[pending] = reason
         opening[pending[reason == 0]] = width + 2 * clearance
         pending = pending[reason != 0]
         if not len(pending):
             break
-    assert first is not None  # clearances gives at least gripper.clearance
     return rot, positions, opening, first
 
 
@@ -145,7 +157,8 @@ def collisions(
         contact: the palm stops this far in front of the contact against the obstacles: the
             points nearer are the noise of the face and of the faces adjacent to it [m].
     Returns:
-        (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``.
+        (K,) int: 0 free, else 1 + the index of the reason in ``CANDIDATE_REJECTIONS``
+        (``SUPPORT``, ``HUMAN``, ``OBJECT``).
     """
     boxes = hand_boxes(config, opening, swept=config.approach_clearance)
     boxes[0, 1, 2] = -contact
@@ -154,14 +167,14 @@ def collisions(
     local = boxes[:, _CORNERS, [0, 1, 2]]  # (B, 8, 3)
     base = (centre - s_point) @ s_normal + local @ (rot.T @ s_normal)  # (B, 8)
     low = base.min(axis=(0, 1)) + offsets * (rot[:, 0] @ s_normal)  # x-offset shifts every corner
-    reason[low < config.support_margin] = 1
+    reason[low < config.support_margin] = SUPPORT
     if human is not None and config.human_radius > 0:
         h = (np.asarray(human, dtype=float) - centre) @ rot  # the human grasp in the face frame
         shift = np.zeros((len(offsets), 1, 3))
         shift[:, 0, 0] = offsets
         lo, hi = boxes[:, 0] + shift, boxes[:, 1] + shift  # (K, B, 3)
         gap = np.linalg.norm(h - np.clip(h, lo, hi), axis=2).min(axis=1)
-        reason[(reason == 0) & (gap < config.human_radius)] = 2
+        reason[(reason == 0) & (gap < config.human_radius)] = HUMAN
     if obstacles.shape[1]:
         x, y, z = obstacles
         # A cloud sampled every `margin` shows a surface up to that far short of its true end.
@@ -174,5 +187,5 @@ def collisions(
         for box_lo, box_hi, box_inside in zip(lo[:, 0], hi[:, 0], inside):  # a loop over the hand's parts
             xs = np.sort(x[box_inside])
             hit |= np.searchsorted(xs, offsets + box_hi) > np.searchsorted(xs, offsets + box_lo, side="right")
-        reason[(reason == 0) & hit] = 3
+        reason[(reason == 0) & hit] = OBJECT
     return reason

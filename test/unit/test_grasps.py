@@ -217,7 +217,7 @@ def test_faces_larger_than_any_opening_give_no_candidates():
 def test_collision_check_equals_a_per_candidate_check():
     """The vectorised check (interval searches along x shared by all candidates of a side) gives
     the same first failing reason as testing every candidate's boxes against every point."""
-    from loadshare_ros.core.hand_sweep import collisions
+    from loadshare_ros.core.hand_sweep import HUMAN, OBJECT, SUPPORT, collisions
 
     rng = np.random.default_rng(4)
     q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
@@ -256,15 +256,46 @@ def test_collision_check_equals_a_per_candidate_check():
         h = rot.T @ (human - centre) - shift
         local = obstacles - shift
         if ((centre + corners @ rot.T - s_point) @ s_normal).min() < CONFIG.support_margin:
-            expected.append(1)
+            expected.append(SUPPORT)
         elif min(np.linalg.norm(h - np.clip(h, lo, hi)) for lo, hi in boxes) < CONFIG.human_radius:
-            expected.append(2)
+            expected.append(HUMAN)
         elif any(np.any(np.all((local > lo) & (local < hi), axis=1)) for lo, hi in grown):
-            expected.append(3)
+            expected.append(OBJECT)
         else:
             expected.append(0)
     np.testing.assert_array_equal(reason, expected)
-    assert set(expected) == {0, 1, 2, 3}, expected  # every branch exercised
+    assert set(expected) == {0, SUPPORT, HUMAN, OBJECT}, expected  # every branch exercised
+
+
+def test_a_candidate_where_the_face_has_no_points_closes_on_nothing():
+    """A rectangle fitted to a face seen in part reaches past the object: the candidates whose
+    finger-wide strip across the face holds none of its points are rejected (``no_surface``),
+    however free the hand is there; the others are planned as before."""
+    from loadshare_ros.core.faces import Face
+    from loadshare_ros.core.hand_sweep import NO_SURFACE, side_candidates
+
+    face = Face(
+        centre=np.array([0.0, 0.0, 1.0]),
+        normal=np.array([0.0, 0.0, -1.0]),
+        axes=np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]),
+        lengths=np.array([0.40, 0.03]),
+        fill=1.0,
+        reach=0.0,
+        indices=np.zeros(0, dtype=int),
+    )
+    rng = np.random.default_rng(0)
+    seen = rng.uniform([-0.20, -0.015, 0.0], [0.05, 0.015, 0.0], size=(300, 3)).T  # to 5 cm past the middle
+    support = (np.array([0.0, 0.5, 1.0]), np.array([0.0, -1.0, 0.0]))  # far below: never in the way
+    empty = np.zeros((3, 0))
+    rot, positions, opening, first = side_candidates(face, 1, seen, empty, *support, None, CONFIG, 0.004)
+    along = (positions - face.centre) @ face.axes[0]
+    bare = along - CONFIG.gripper_finger_width / 2 > 0.05
+    assert bare.any() and (~bare).any()
+    assert np.all(first[bare] == NO_SURFACE) and np.all(opening[bare] == 0)
+    assert np.all(first[~bare] == 0) and np.all(opening[~bare] > 0)
+    whole = rng.uniform([-0.20, -0.015, 0.0], [0.20, 0.015, 0.0], size=(600, 3)).T
+    *_, opening_whole, first_whole = side_candidates(face, 1, whole, empty, *support, None, CONFIG, 0.004)
+    assert np.all(first_whole == 0) and np.all(opening_whole > 0)
 
 
 def population_plan(seed: int, kind: str):
@@ -317,6 +348,20 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
         dataclasses.replace(configs.preplanner, gripper_max_clearance=CONFIG.gripper_clearance),
     )
     assert len(narrow) < len(result), "the wider openings add candidates"
+
+
+def test_a_seats_rectangle_past_its_visible_corner_gets_no_candidates():
+    """A square stool turned 48 degrees, 2.5 m away: the rectangle fitted to the part of its
+    seat the camera sees reaches past the seat's corners, and so do its edges. Before the
+    ``no_surface`` check, 8 of 15 candidates sat more than 2 cm off the stool (9.7 cm the
+    farthest)."""
+    from loadshare_ros.sim.offline import surface_distance
+    from loadshare_ros.sim.sequence import ground_truth
+
+    _, scene, model, _, _, result = population_plan(75, "stool")
+    assert result.rejected_candidates["no_surface"] >= 5 and len(result) > 0
+    off = surface_distance(ground_truth(scene, model, 75), result.positions)
+    assert np.all(off < 0.025), np.round(off, 3)
 
 
 @pytest.mark.parametrize(
