@@ -50,6 +50,9 @@ class Border(NamedTuple):
         point: (3,) the border's midpoint [m]; normal: its outward direction (in the face's
             plane); along: (3,) its direction; length: its length [m].
         slots: how many slots the border has (None: up to the last one with a point).
+        seen: the index of the first mirrored image among the points (``face.mirror_hidden``)
+            when the face looks up, else None: its own points then show where its hidden
+            borders are (``_edge``).
     """
 
     face: Face
@@ -62,13 +65,20 @@ class Border(NamedTuple):
     along: np.ndarray
     length: float
     slots: int | None = None
+    seen: int | None = None
 
     def slot_count(self) -> int:
         return self.slots or int(self.slot.max()) + 1
 
 
 def edge_faces(
-    face: Face, loc: np.ndarray, known: list[Face], thin: float, config: PrePlannerConfig, up: np.ndarray
+    face: Face,
+    loc: np.ndarray,
+    known: list[Face],
+    thin: float,
+    config: PrePlannerConfig,
+    up: np.ndarray,
+    seen: int | None = None,
 ) -> list[Face]:
     """Thin faces along the sides of a face, from the points just behind its borders.
 
@@ -86,6 +96,8 @@ def edge_faces(
         up: (3,) the support's unit normal: with ``face.hidden_edges`` only a face that looks up
             (a top, a seat) gets edges along the borders it hides (``_unseen_edges``); a wall's
             hidden border is no edge.
+        seen: how many of the points the camera saw (the rest: mirror images of the hidden
+            side); None when all of them.
     Returns:
         The new faces (``indices``: the band's points down to the thickness, so they are not
         obstacles of the edge's own grasps).
@@ -94,9 +106,11 @@ def edge_faces(
     depth = -loc[2]
     reach = (depth >= -d) & (depth <= c.gripper_max_opening)  # the face and behind it
     circle = round_border(loc, d)
-    top = c.face_hidden_edges and abs(float(face.normal @ up)) >= TOP_COSINE
+    looks_up = abs(float(face.normal @ up)) >= TOP_COSINE
+    top = c.face_hidden_edges and looks_up
+    seen = seen if looks_up else None
     if circle is not None:
-        return rim_faces(face, loc, reach, circle, known, thin, config, top)
+        return rim_faces(face, loc, reach, circle, known, thin, config, top, seen)
     found: list[Face] = []
     unseen: list[Border] | None = [] if top else None
     for b in (0, 1):  # the sides at +-lengths[b]/2 along axes[b] run along axes[a]
@@ -108,7 +122,9 @@ def edge_faces(
             normal = sign * face.axes[b]
             border = face.centre + normal * face.lengths[b] / 2
             slot = np.floor((loc[a, band] + face.lengths[a] / 2) / SLOT).astype(np.int64)
-            side = Border(face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a])
+            side = Border(
+                face, band, slot, depth, beyond, border, normal, face.axes[a], face.lengths[a], seen=seen
+            )
             _add(side, _edge(side, thin, c), found, known, unseen, c)
     return found + _unseen_edges(found, unseen, known, c)
 
@@ -166,6 +182,7 @@ def rim_faces(
     thin: float,
     config: PrePlannerConfig,
     top: bool,
+    seen: int | None = None,
 ) -> list[Face]:
     """Thin faces along a round face's rim (a round table's edge): one per chord a palm wide,
     tangent to the circle, its thickness read as ``edge_faces`` reads a straight edge's.
@@ -174,6 +191,7 @@ def rim_faces(
         reach: (N,) the points of the face and behind it, within the hand's reach.
         circle: the border's circle (``round_border``).
         top: the face looks up: the chords it hides get edges too (``_unseen_edges``).
+        seen: as in ``edge_faces``.
     """
     c, d = config, config.face_plane_distance
     centre, radius = circle
@@ -195,7 +213,7 @@ def rim_faces(
         normal = np.cos(angle) * face.axes[0] + np.sin(angle) * face.axes[1]
         slots = slot[mine] - k * per_chord
         rim, tangent = origin + radius * normal, cross(face.normal, normal)
-        chord = Border(face, band[mine], slots, depth, beyond, rim, normal, tangent, length, per_chord)
+        chord = Border(face, band[mine], slots, depth, beyond, rim, normal, tangent, length, per_chord, seen)
         _add(chord, _edge(chord, thin, c), found, known, unseen, c)
     return found + _unseen_edges(found, unseen, known, c)
 
@@ -250,6 +268,10 @@ def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
 
     The thin face lies where its own points are, the median of their ``beyond``: the large
     face's rectangle spans its noisiest extreme points, 1-2 cm past the true border at 2 m.
+    Where they are mostly mirror images (the hidden side of a top seen from above, ``seen``)
+    it lies at the top's own outermost points instead, as ``_unseen_edge``: the mirror plane
+    sits where the depth noise pushes the near sides, the far side's images about 1 cm inside
+    it at 2 m.
     """
     c, d = config, config.face_plane_distance
     face, band, slot, depth, beyond = border.face, border.band, border.slot, border.depth, border.beyond
@@ -267,6 +289,10 @@ def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
     # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
     within = depth[band] <= thickness + d
     out = beyond[band[within & below]]
+    if border.seen is not None and np.count_nonzero(band[within & below] >= border.seen) > len(out) / 2:
+        own = _outermost(border, ~below & (band < border.seen))
+        if len(own) >= 3:
+            out = own
     level = float(np.median(out))
     return _thin_face(border, band[within], level, thickness, fill, _reach(out, level))
 
@@ -274,15 +300,23 @@ def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
 def _unseen_edge(border: Border, thickness: float) -> Face | None:
     """The thin face, ``thickness`` thick, on a border with the face's points and nothing
     behind them: at the median over the slots of the face's outermost point in each."""
-    band, slot, beyond = border.band, border.slot, border.beyond
-    order = np.lexsort((-beyond[band], slot))  # per slot, the outermost point first
-    first = np.r_[True, slot[order][1:] != slot[order][:-1]]
-    outermost = beyond[band[order[first]]]
+    outermost = _outermost(border, np.ones(len(border.band), dtype=bool))
     fill = len(outermost) / border.slot_count()
     if len(outermost) < 3 or fill < UNSEEN_FILL:
         return None
     level = float(np.median(outermost))
-    return _thin_face(border, band, level, thickness, fill, _reach(outermost, level))
+    return _thin_face(border, border.band, level, thickness, fill, _reach(outermost, level))
+
+
+def _outermost(border: Border, mask: np.ndarray) -> np.ndarray:
+    """Per slot, the ``beyond`` [m] of the outermost of the band's points that ``mask`` (over
+    the band) selects; slots without one are left out."""
+    band, slot = border.band[mask], border.slot[mask]
+    if not len(band):
+        return np.zeros(0)
+    order = np.lexsort((-border.beyond[band], slot))  # per slot, the outermost point first
+    first = np.r_[True, slot[order][1:] != slot[order][:-1]]
+    return border.beyond[band[order[first]]]
 
 
 def _reach(levels: np.ndarray, level: float) -> float:

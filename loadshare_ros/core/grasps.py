@@ -239,7 +239,7 @@ def plan_grasps(
     fit, pts = _fit(points, c, s_point, s_normal, viewpoint)
     rejected_sides = dict.fromkeys(SIDE_REJECTIONS, 0)
     rejected_cands = dict.fromkeys(CANDIDATE_REJECTIONS, 0)
-    faces = _planned_faces(fit, pts, c, s_normal)
+    faces = _planned_faces(fit, pts, c, s_normal, len(points))
     # Against the cloud, the hand grows by the point spacing (at most half the clearance, so the
     # faces the fingers close on stay clear).
     margin = min(fit.spacing, c.gripper_clearance / 2)
@@ -364,7 +364,9 @@ def _hidden_points(
         return np.zeros((0, 3))
 
 
-def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: np.ndarray) -> list[Face]:
+def _planned_faces(
+    fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: np.ndarray, seen: int
+) -> list[Face]:
     """The faces to plan on: the fitted large faces, the fitted thin ones, then the edges read
     along the borders of the faces at least a palm wide (``edge_faces``), on each depth layer
     of a face (``FaceFit.layers``).
@@ -372,6 +374,7 @@ def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: 
     Args:
         pts: (3, N) the object's points (rows x, y, z), with the mirrored hidden side if any.
         up: (3,) the support's unit normal.
+        seen: how many of ``pts`` the camera saw (the first ones; the rest are mirror images).
     """
     c = config
     thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
@@ -379,7 +382,7 @@ def _planned_faces(fit: FaceFit, pts: np.ndarray, config: PrePlannerConfig, up: 
     edges: list[Face] = []
     for face in fit.layers:
         if face.lengths[1] >= c.gripper_palm_width:
-            edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c, up)
+            edges += edge_faces(face, face.local_rows(pts), big + edges, thin, c, up, seen)
     # A fitted thin face where an edge was read is the same edge with a worse normal (PCA
     # across two or three rows of voxels, off by up to 45 degrees): keep the edge's.
     return (

@@ -350,6 +350,26 @@ def test_a_crate_is_grasped_on_its_walls_rims(seed):
     assert len(narrow) < len(result), "the wider openings add candidates"
 
 
+@pytest.mark.parametrize(
+    ("seed", "kind"), [(61, "round_table"), (95, "bench")]
+)  # 2.4 and 1.8 m from the camera
+def test_a_tops_hidden_edges_lie_at_its_own_border(seed, kind):
+    """The edges on a top's hidden side are read from the mirror images of its seen side, but
+    lie where the top's own points end: the mirror plane sits where the depth noise pushes the
+    near sides. Before, 12 of the round table's candidates and 7 of the bench's sat 1.0-1.2 cm
+    off the object."""
+    from loadshare_ros.sim.offline import surface_distance
+    from loadshare_ros.sim.sequence import ground_truth
+
+    _, scene, model, _, target, result = population_plan(seed, kind)
+    n = len(target.points)
+    hidden = [i for i, f in enumerate(result.faces) if np.mean(f.indices >= n) > 0.5]
+    on_hidden = np.isin(result.face, hidden)
+    assert np.count_nonzero(on_hidden) >= 10, "candidates on the hidden side's edges"
+    off = surface_distance(ground_truth(scene, model, seed), result.positions)
+    assert np.all(off < 0.01), np.round(off[off >= 0.01], 3)
+
+
 def test_a_seats_rectangle_past_its_visible_corner_gets_no_candidates():
     """A square stool turned 48 degrees, 2.5 m away: the rectangle fitted to the part of its
     seat the camera sees reaches past the seat's corners, and so do its edges. Before the
