@@ -10,8 +10,8 @@ A face is graspable across a side (y along it) when the side's length plus twice
 ``gripper.finger_width`` behind the face for the fingers to close on (measured from the points
 behind the face's footprint, e.g. the adjacent faces, and for an upward face from the support).
 Candidates are spread along the other side every ``candidate_spacing``, inset by half a finger
-width from its ends; one whose strip across the face, a finger wide, holds no point of the face
-(a fitted rectangle's corner beyond what the camera saw of it) is not a grasp.
+width from its ends; one with no point of the face under the palm's centre (a fitted
+rectangle's corner beyond what the camera saw of it, a handle's hole) is not a grasp.
 
 Besides the fitted faces (``core.faces``), the thin faces along the borders of a large face (a
 table top's or a seat's 2-3 cm edge, two or three rows of voxels that RANSAC cannot fit well)
@@ -173,6 +173,11 @@ class PrePlannerConfig:
         if 2 * self.gripper_clearance >= self.gripper_max_opening:
             raise ConfigError("gripper.max_opening must exceed twice gripper.clearance")
 
+    @property
+    def thin(self) -> float:
+        """[m] a face this thin is an edge: two or three rows of voxels."""
+        return 4 * self.face_plane_distance
+
 
 @dataclasses.dataclass(frozen=True)
 class GraspPlan:
@@ -254,7 +259,7 @@ def plan_grasps(
                 rejected_sides[side] += 1
                 continue
             rot, positions, opening, first = side_candidates(
-                face, j, loc[:, face.indices], obstacles, s_point, s_normal, human, c, margin
+                face, j, loc, obstacles, s_point, s_normal, human, c, margin
             )
             for k, name in enumerate(CANDIDATE_REJECTIONS, start=1):
                 rejected_cands[name] += int(np.count_nonzero((first == k) & (opening == 0)))
@@ -377,7 +382,7 @@ def _planned_faces(
         seen: how many of ``pts`` the camera saw (the first ones; the rest are mirror images).
     """
     c = config
-    thin = 4 * c.face_plane_distance  # an edge this thin is two or three rows of voxels
+    thin = c.thin
     big = [f for f in fit.faces if f.lengths[1] > thin]
     edges: list[Face] = []
     for face in fit.layers:

@@ -50,7 +50,7 @@ def hand_boxes(config: PrePlannerConfig, opening: float, swept: float = 0.0) -> 
 def side_candidates(
     face: Face,
     j: int,
-    own: np.ndarray,
+    loc: np.ndarray,
     obstacles: np.ndarray,
     s_point: np.ndarray,
     s_normal: np.ndarray,
@@ -60,14 +60,15 @@ def side_candidates(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The candidates closing across ``face.axes[j]``, spread along the other side.
 
-    A candidate whose strip across the face, a finger wide (where the single finger closes),
-    holds none of the face's own points closes on nothing (``no_surface``): the rectangle
-    fitted to a face seen in part (a seat's corner beyond its visible outline, a leg's border
-    where the seat hides it) reaches past the object.
+    A candidate with no point of the face under the palm's centre, a finger wide each way,
+    presses on nothing (``no_surface``): the rectangle fitted to a face seen in part (a seat's
+    corner beyond its visible outline, a leg's border where the seat hides it) reaches past the
+    object, and a crate's wall has its handle's hole. An edge's points are the rows along its
+    borders, not its middle: there, a finger wide anywhere across it.
 
     Args:
-        own: (3, F) the face's own points, in the face frame (rows along axes[0], axes[1],
-            normal) [m].
+        loc: (3, N) the object's points in the face frame (rows along axes[0], axes[1],
+            normal; ``Face.local_rows``) [m].
         obstacles: (3, M) the points the swept hand can reach, in the face frame [m].
         margin: the hand's boxes grow by this much against the obstacles [m].
     Returns:
@@ -87,8 +88,13 @@ def side_candidates(
     positions = face.centre + offsets[:, None] * rot[:, 0]
     to_face = np.vstack([face.axes, face.normal])  # rows: the face frame's axes
     local_obstacles = (to_face @ rot).T @ obstacles
-    along = np.sort((to_face @ rot)[:, 0] @ own)
     half = c.gripper_finger_width / 2
+    if face.lengths[1] <= c.thin:
+        surface, across = loc[:, face.indices], np.inf
+    else:  # on its plane: a face seen in depth layers has the other layers' points
+        surface, across = loc[:, np.abs(loc[2]) <= face.noise(c.face_plane_distance)], half
+    surface_x, surface_y = (to_face @ rot)[:, :2].T @ surface
+    along = np.sort(surface_x[np.abs(surface_y) <= across])
     touching = np.searchsorted(along, offsets + half, side="right") > np.searchsorted(along, offsets - half)
     # The narrowest opening that is free: the fingers open wider where the faces they close on
     # are noisier than the clearance (a crate's wall seen from 2 m).

@@ -268,9 +268,10 @@ def test_collision_check_equals_a_per_candidate_check():
 
 
 def test_a_candidate_where_the_face_has_no_points_closes_on_nothing():
-    """A rectangle fitted to a face seen in part reaches past the object: the candidates whose
-    finger-wide strip across the face holds none of its points are rejected (``no_surface``),
-    however free the hand is there; the others are planned as before."""
+    """A rectangle fitted to a face seen in part reaches past the object: the candidates with
+    no point of the face under the palm's centre are rejected (``no_surface``), however free
+    the hand is there; the others are planned as before. On an edge (its points are the rows
+    along its borders), a finger-wide strip across it counts."""
     from loadshare_ros.core.faces import Face
     from loadshare_ros.core.hand_sweep import NO_SURFACE, side_candidates
 
@@ -281,7 +282,7 @@ def test_a_candidate_where_the_face_has_no_points_closes_on_nothing():
         lengths=np.array([0.40, 0.03]),
         fill=1.0,
         reach=0.0,
-        indices=np.zeros(0, dtype=int),
+        indices=np.arange(300),
     )
     rng = np.random.default_rng(0)
     seen = rng.uniform([-0.20, -0.015, 0.0], [0.05, 0.015, 0.0], size=(300, 3)).T  # to 5 cm past the middle
@@ -296,6 +297,17 @@ def test_a_candidate_where_the_face_has_no_points_closes_on_nothing():
     whole = rng.uniform([-0.20, -0.015, 0.0], [0.20, 0.015, 0.0], size=(600, 3)).T
     *_, opening_whole, first_whole = side_candidates(face, 1, whole, empty, *support, None, CONFIG, 0.004)
     assert np.all(first_whole == 0) and np.all(opening_whole > 0)
+    # a wall 20 cm wide with a handle's hole in its middle, the far wall seen through it: across
+    # a wide face, the points on its plane under the palm's centre count, not the strip's
+    wall = dataclasses.replace(face, lengths=np.array([0.40, 0.20]))
+    around = rng.uniform([-0.20, -0.10, 0.0], [0.20, 0.10, 0.0], size=(8000, 3)).T
+    around = around[:, (np.abs(around[0]) > 0.04) | (np.abs(around[1]) > 0.05)]
+    far = rng.uniform([-0.04, -0.05, -0.30], [0.04, 0.05, -0.30], size=(200, 3)).T
+    around = np.hstack([around, far])
+    _, positions, opening, first = side_candidates(wall, 1, around, empty, *support, None, CONFIG, 0.004)
+    hole = np.abs((positions - wall.centre) @ wall.axes[0]) + CONFIG.gripper_finger_width / 2 < 0.04
+    assert hole.any() and (~hole).any()
+    assert np.all(first[hole] == NO_SURFACE) and np.all(first[~hole] == 0)
 
 
 def population_plan(seed: int, kind: str):
