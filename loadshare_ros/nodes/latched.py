@@ -113,9 +113,9 @@ class LatchedInputs:
     """The latest input message of each topic of one planner.
 
     A planner plans with the support plane of the frame its object was latched in (the
-    ``latch_topic`` message's stamp, ``plane``): which planes it kept first depends on when it
-    matched cloud_filter and on when it got a core, that one does not, so a replay repeats to the
-    bit.
+    ``latch_topic`` message's stamp, ``plane``). Which plane it kept first depends on when it
+    matched cloud_filter and when it got a core; the latched frame's plane does not, so a replay
+    repeats to the bit.
 
     Args:
         latch_topic: the planner's input latched with the object (object_cloud, object_cog);
