@@ -387,6 +387,29 @@ def test_a_grasp_through_the_floor_is_rejected_for_collision(arm):
     }
 
 
+def test_the_coarse_to_fine_check_finds_a_collision_where_the_ordered_one_does(arm):
+    """Checked coarse to fine (the motions from home), a path collides exactly when it does
+    sample by sample from its start; both name the segment of a colliding sample."""
+    from loadshare_ros.core.arm.model import hand_open
+
+    planner = arm.planner
+    planner.set_scene(box_scene())
+    rng = np.random.default_rng(3)
+    lo, hi = planner.robot.lower[:7], planner.robot.upper[:7]
+    home = np.concatenate([np.asarray(planner.config.home), hand_open()])
+    outcomes = set()
+    for _ in range(30):
+        via, end = (np.concatenate([rng.uniform(lo, hi), hand_open()]) for _ in range(2))
+        segments, names = [np.array([home, via]), np.array([via, end])], ("home", "via", "end")
+        ordered = planner._collision(segments, names, hand_touches_object=False)
+        coarse = planner._collision(segments, names, hand_touches_object=False, coarse=True)
+        assert (ordered is None) == (coarse is None)
+        outcomes.add(ordered is None)
+        for rejection in (ordered, coarse):
+            assert rejection is None or rejection.detail.split(":")[0] in ("home -> via", "via -> end")
+    assert outcomes == {True, False}  # free and colliding paths both tried
+
+
 def test_the_object_box_blocks_the_arm_but_not_the_hand_at_its_grasp(arm):
     scene = box_scene()
     plan, _ = arm.select(np.array([to_cloud(TOP_GRASP)]), scene)

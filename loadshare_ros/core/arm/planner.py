@@ -312,14 +312,14 @@ class Planner:
         motion, else down onto the pre-grasp from ``VIA_HEIGHT`` above it."""
         direct = [np.array([begin, np.concatenate([q_pre, opened])])]
         names: tuple[str, ...] = ("home", "pregrasp")
-        if not self._collides(direct[0]):
+        if self._collision(direct, names, hand_touches_object=False, coarse=True) is None:
             return direct, names
         t_pre = t_grasp.copy()
         t_pre[:3, 3] -= standoff * t_grasp[:3, 2]
         down = StraightLine(self, "above pre-grasp", t_pre, up, q_pre).to(VIA_HEIGHT)[::-1]
         to_pregrasp = [np.array([begin, np.concatenate([down[0], opened])]), with_hand(down, opened)]
         names = ("home", "above_pregrasp", "pregrasp")
-        self._check(to_pregrasp, names, hand_touches_object=False)
+        self._check(to_pregrasp, names, hand_touches_object=False, coarse=True)
         return to_pregrasp, names
 
     def _free_grasps(
@@ -336,9 +336,7 @@ class Planner:
         """
 
         def collision(q: np.ndarray) -> GraspRejected | None:
-            return self._first_collision(
-                [np.concatenate([q, opened])[None]], ("grasp",), hand_touches_object=True
-            )
+            return self._collision([np.concatenate([q, opened])[None]], ("grasp",), hand_touches_object=True)
 
         first = collision(q_grasp)
         free = first is None
@@ -364,36 +362,41 @@ class Planner:
             if result.success:
                 yield result.q
 
-    def _first_collision(
-        self, segments: Sequence[np.ndarray], names: tuple[str, ...], hand_touches_object: bool
+    def _collision(
+        self,
+        segments: Sequence[np.ndarray],
+        names: tuple[str, ...],
+        hand_touches_object: bool,
+        coarse: bool = False,
     ) -> GraspRejected | None:
-        """The rejection (collision) at the first colliding sample of the segments (each checked
-        after its first configuration; a one-configuration segment is checked itself), None
-        when every sample is free."""
+        """The rejection (collision) at a colliding sample of the segments (each checked after its
+        first configuration; a one-configuration segment is checked itself), None when every
+        sample is free: the first colliding sample along them, or with ``coarse`` the first one
+        found checking coarse to fine (``coarse_to_fine``): a motion from home that collides, as
+        most near the base do, is found after a few samples instead of most of them."""
+        step = self.config.check_step
+        samples = [dense(path, step)[1 if len(path) > 1 else 0 :] for path in segments]
+        segment = np.repeat(np.arange(len(samples)), [len(q) for q in samples])
+        path = np.concatenate(samples)
         self.robot.set_pairs(hand_touches_object)
         try:
-            for seg, path in enumerate(segments):
-                for q in dense(path, self.config.check_step)[1 if len(path) > 1 else 0 :]:
-                    if self.robot.in_collision(q):
-                        where = " -> ".join(names[seg : seg + 2])
-                        return GraspRejected("collision", f"{where}: {self._pair_text(q)}")
+            for k in coarse_to_fine(len(path)) if coarse else range(len(path)):
+                if self.robot.in_collision(path[k]):
+                    where = " -> ".join(names[segment[k] : segment[k] + 2])
+                    return GraspRejected("collision", f"{where}: {self._pair_text(path[k])}")
             return None
         finally:
             self.robot.set_pairs(hand_touches_object=False)
 
-    def _collides(self, path: np.ndarray) -> bool:
-        """Whether a sample of the polyline ``path`` after its first configuration collides, with
-        the hand kept off the object (the pairs ``_first_collision`` leaves), checked coarse to
-        fine: a motion that collides, as most straight ones from home to a pre-grasp near the
-        base do, is found after a few samples."""
-        samples = dense(path, self.config.check_step)[1:]
-        return any(self.robot.in_collision(samples[k]) for k in coarse_to_fine(len(samples)))
-
     def _check(
-        self, segments: Sequence[np.ndarray], names: tuple[str, ...], hand_touches_object: bool
+        self,
+        segments: Sequence[np.ndarray],
+        names: tuple[str, ...],
+        hand_touches_object: bool,
+        coarse: bool = False,
     ) -> None:
-        """Raise the first collision of the segments (_first_collision), if any."""
-        rejection = self._first_collision(segments, names, hand_touches_object)
+        """Raise the collision of the segments (``_collision``), if any."""
+        rejection = self._collision(segments, names, hand_touches_object, coarse)
         if rejection is not None:
             raise rejection
 
