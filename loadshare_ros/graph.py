@@ -26,6 +26,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -276,8 +277,11 @@ def startup_failure(missing: set[str], watchdog: Watchdog) -> int:
     return 2
 
 
-def exit_code(watchdog: Watchdog, done: bool, timeout: float, loss: str | None) -> int:
-    """The exit code once the run is over (see docs/deployment.md), with why on stderr."""
+def exit_code(
+    watchdog: Watchdog, done: bool, timeout: float, loss: str | None, missing: Sequence[str] = ()
+) -> int:
+    """The exit code once the run is over (see docs/deployment.md), with why on stderr
+    (``missing``: the expected outputs that never came)."""
     if watchdog.interrupted.is_set():
         return 130
     dead = watchdog.dead()
@@ -288,7 +292,8 @@ def exit_code(watchdog: Watchdog, done: bool, timeout: float, loss: str | None) 
     if loss:
         print(loss, file=sys.stderr)
     if not done:
-        print(f"no decision within {timeout:.0f} s", file=sys.stderr)
+        never = f": no {', '.join(missing)} received" if missing else ""
+        print(f"no decision within {timeout:.0f} s{never}", file=sys.stderr)
         return 1
     return 0
 
@@ -352,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         done = wait_for_decision(observer, procs, player, args.timeout, watchdog)
         write_outputs(observer, procs, args)
         loss = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag) if lossless else None
-        return exit_code(watchdog, done, args.timeout, loss)
+        return exit_code(watchdog, done, args.timeout, loss, observer.missing())
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)

@@ -88,12 +88,16 @@ class Observer(Node):
             time.sleep(0.1)
         return missing
 
+    def missing(self) -> list[str]:
+        """The outputs of ``expect`` not received yet."""
+        with self._lock:
+            return [t for t in self.expect if t not in self._latest]
+
     def wait_for_decision(self, timeout: float, stop: Callable[[], bool]) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not stop():
-            with self._lock:
-                if all(t in self._latest for t in self.expect):
-                    return True
+            if not self.missing():
+                return True
             time.sleep(0.05)
         return False
 

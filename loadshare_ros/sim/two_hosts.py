@@ -191,7 +191,7 @@ def inside(args: argparse.Namespace) -> int:
         after = cell.wire()
         report(observer, cell, {k: after[k] - before[k] for k in after}, seen, args.json)
         loss = replay_loss(observer.diagnostics.get("cloud_filter"), args.bag) if lossless else None
-        return exit_code(watchdog, done, args.timeout, loss)
+        return exit_code(watchdog, done, args.timeout, loss, observer.missing())
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)

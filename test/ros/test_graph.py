@@ -168,6 +168,7 @@ def test_graph_timeout_stops_every_node():
     assert all(os.getpgid(p.pid) == p.pid for p in kids)  # each its own group, stopped as one
     out, _ = graph.communicate(timeout=60)
     assert graph.returncode == 1 and "no decision" in out
+    assert "no selected_grasp, joint_trajectory received" in out  # what never came
     assert_no_orphans(kids)
 
 
