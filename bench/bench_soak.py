@@ -6,12 +6,12 @@ effort, stamped when published). Every lift starts with ``~/reset`` of the detec
 planners, then half a lift of the object alone (cycled frames: the detector latches it), then
 half a lift held (the hand's frames). Per window of the run: frames sent and dropped (no
 target_cloud came back), cloud -> target_cloud latency p50 and p99, lifts decided (a
-selected_grasp arrived while the object was held) of lifts started, each node's RSS at the
-window's end, each process's CPU per frame, the share of the machine's CPU the hypervisor
-stole (steal time), and the UDP datagrams sent per frame (a few while the clouds go over shared
-memory). Targets: every lift decided, RSS within 5% of the first window's afterwards, no frame
-dropped (bench_graph.py: 0 of 3,000, counted after the same warm-up). Last line: the RSS growth
-and the drop rate.
+selected_grasp arrived while the object was held) of lifts started, each node's RSS (the
+median of the window's samples, one every 10 s), each process's CPU per frame, the share of the
+machine's CPU the hypervisor stole (steal time), and the UDP datagrams sent per frame (a few
+while the clouds go over shared memory). Targets: every lift decided, RSS within 5% of the
+first window's afterwards, no frame dropped (bench_graph.py: 0 of 3,000, counted after the same
+warm-up). Last line: the RSS growth and the drop rate.
 
     python bench/bench_soak.py [--minutes 30] [--window 5] [--lift 20] [--seed 515]
 """
@@ -260,11 +260,14 @@ class Usage:
 
     @staticmethod
     def between(samples: list[Usage]) -> dict:
-        """A window's RSS per node at its last sample (``rss_mb``), and between its first and
-        last samples: CPU per frame sent [ms] per process (``cpu_ms``), the share of the
-        machine's CPU (all its cores) stolen (``stolen``), UDP datagrams sent and receive buffer
+        """A window's RSS per node, the median of its samples (``rss_mb``: one sample can land
+        while a cloud is in flight, its 4.9 MB message and its points in cloud_filter, and a
+        leak moves the median too), and between its first and last
+        samples: CPU per frame sent [ms] per process (``cpu_ms``), the share of the machine's
+        CPU (all its cores) stolen (``stolen``), UDP datagrams sent and receive buffer
         overflows per frame (``udp``)."""
-        rss = {"rss_mb": samples[-1].rss_mb if samples else {}}
+        names = samples[-1].rss_mb if samples else {}
+        rss = {"rss_mb": {n: float(np.median([s.rss_mb[n] for s in samples])) for n in names}}
         if len(samples) < 2 or samples[-1].frames == samples[0].frames:
             return {**rss, "cpu_ms": {}, "stolen": float("nan"), "udp": (float("nan"), float("nan"))}
         a, b = samples[0], samples[-1]

@@ -12,7 +12,7 @@ from conftest import ROOT
 
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_soak import rss_growth, soak  # noqa: E402
+from bench_soak import Usage, rss_growth, soak  # noqa: E402
 
 
 def test_two_minutes_of_lifts_every_20_s(rclpy_context):
@@ -25,3 +25,16 @@ def test_two_minutes_of_lifts_every_20_s(rclpy_context):
     )
     assert lifts >= 6 and decided == lifts, [w["missing"] for w in windows]
     assert rss_growth(windows) <= 0.05, [w["rss_mb"] for w in windows]
+
+
+def test_a_windows_rss_is_the_median_of_its_samples():
+    """A sample that lands on a cloud in flight is no growth; memory that stays is."""
+
+    def window(*rss: float) -> dict:
+        samples = [Usage(10.0 * i, 300 * i, {"node": r}, {}, 0.0, (0, 0)) for i, r in enumerate(rss)]
+        return Usage.between(samples)
+
+    first = window(200, 201, 201, 201)
+    assert first["rss_mb"] == {"node": 201}
+    assert rss_growth([first, window(201, 201, 201, 212)]) == 0.0
+    assert rss_growth([first, window(201, 212, 212, 212)]) > 0.05
