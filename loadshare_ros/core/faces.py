@@ -10,9 +10,10 @@ enclosed by the minimum-area rectangle: one side of that rectangle is collinear 
 the 2-D convex hull (Freeman & Shapira 1975), so the rotating-calipers sweep over the hull edges
 finds it. A patch is rejected when it has fewer than ``min_points``, fills too little of its
 rectangle, bends (the quadric fitted to it sags by more than ``plane_distance``, or curves
-with a radius under 0.5 m: spheres, cylinders) or is the support plane. Last, the faces that
-are depth layers of one face (a far face looking at the camera, its points on two or three depth
-levels) are fitted again as one (``_merge_layers``).
+with a radius under 0.5 m: spheres, cylinders) or is the support plane. Last, the pieces of one
+plane (a top seen at a slant from far, sampled in rows that the rounds fit apart) and then the
+depth layers of one face (a far face looking at the camera, its points on two or three depth
+levels) are fitted again as one (``_merged``).
 
 Frames: everything in the cloud's frame (camera optical frame: the camera at the origin).
 
@@ -24,6 +25,7 @@ vector to (N, 3) points (``pts - centre``, reductions over the points, gathers o
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -79,7 +81,7 @@ class Face:
         lengths: (2,) side lengths along ``axes`` [m], ``lengths[0] >= lengths[1]``.
         fill: fraction of the rectangle's grid cells that hold points, in [0, 1].
         reach: how far off the plane its points lie [m]: 3 times their RMS distance, and for
-            a face seen in depth layers (``_merge_layers``) its farthest layer's offset plus
+            a face seen in depth layers (``_merged``) its farthest layer's offset plus
             that layer's reach.
         indices: (M,) indices (into the input points) of the points in the face's region.
     """
@@ -127,7 +129,8 @@ class FaceFit:
         rejected: count of rejected patches by reason (keys: ``FACE_REJECTIONS``).
         planes: RANSAC planes extracted.
         spacing: the cloud's typical point spacing [m] (median nearest-neighbour distance).
-        layers: the faces before the layers were merged, largest first. Borders are read on
+        layers: the faces before the depth layers were merged (the pieces of one plane
+            already one), largest first. Borders are read on
             these: a layer lies flat to the sensor's noise, which telling the points behind a
             border from the face's own needs (a merged face's points are a depth step apart).
     """
@@ -216,8 +219,10 @@ def fit_faces(
                 todo += [(patch[p], True) for p in split]
             else:
                 rejected[reason] += 1
-    merged = _merge_layers(faces, pts, plane_distance, cell, min_fill, support, viewpoint)
-    return FaceFit(_largest_first(merged, index), rejected, planes, spacing, _largest_first(faces, index))
+    fitting = (pts, plane_distance, cell, min_fill, support, viewpoint)
+    pieces = _merged(faces, lambda f, g: _coplanar(f, g, plane_distance, min_fill), *fitting)
+    layered = _merged(pieces, lambda f, g: _layers(f, g, pts, plane_distance), *fitting)
+    return FaceFit(_largest_first(layered, index), rejected, planes, spacing, _largest_first(pieces, index))
 
 
 def _largest_first(faces: list[Face], index: np.ndarray) -> tuple[Face, ...]:
@@ -227,24 +232,35 @@ def _largest_first(faces: list[Face], index: np.ndarray) -> tuple[Face, ...]:
     return tuple(sorted(out, key=lambda f: -f.lengths[0] * f.lengths[1]))
 
 
-def _merge_layers(
-    faces: list[Face], pts: np.ndarray, distance: float, cell: float, min_fill: float, support, viewpoint
+def _merged(
+    faces: list[Face],
+    join: Callable[[Face, Face], bool],
+    pts: np.ndarray,
+    distance: float,
+    cell: float,
+    min_fill: float,
+    support,
+    viewpoint,
 ) -> list[Face]:
-    """The faces with each face fitted in layers made one face again.
+    """The faces with each pair that ``join(f, g)`` says is one face fitted again as one
+    (``_layered_face``); a union that fails as a face (it bends, it fills too little) stays
+    apart. Two passes make one face of what the RANSAC rounds fitted in parts:
 
-    A face that looks at the camera from 2 m or more has its points on two or three depth
-    levels a depth step apart (1.3-1.8 cm at 2.2-2.6 m), each level filling the face: a band of
-    ``distance`` takes one level, and a later round fits the next as a face of its own. Such
-    twins ranked twice, blocked each other's hands (the twin's points stand in front of the
-    face) and broke the edges read along the borders. Faces that face the same way, lie within
-    ``_LAYER_OFFSET`` bands of each other and overlap are one face, fitted to all their points
-    with a band that holds them; a union that fails as a face (it bends) stays apart.
+    - pieces of one plane (``_coplanar``): a top seen at a slant from 2 m or more is sampled in
+      rows a depth step apart along it, and the rounds fit strips of rows apart. A strip's
+      rectangle follows the rows, not the top, and the edges read along its ends stood in the
+      top or past it.
+    - depth layers (``_layers``): a face that looks at the camera from 2 m or more has its
+      points on two or three depth levels a depth step apart (1.3-1.8 cm at 2.2-2.6 m), each
+      level filling the face: a band of ``distance`` takes one level, and a later round fits
+      the next as a face of its own. Such twins ranked twice, blocked each other's hands (the
+      twin's points stand in front of the face) and broke the edges read along the borders.
     """
     faces = list(faces)
     i = 0
     while i < len(faces):  # a merged face is compared with the rest again: three layers make one
         for j in range(i + 1, len(faces)):
-            if _layers(faces[i], faces[j], pts, distance):
+            if join(faces[i], faces[j]):
                 merged = _layered_face(faces[i], faces[j], pts, distance, cell, min_fill, support, viewpoint)
                 if merged is not None:
                     faces[i] = merged
@@ -268,6 +284,16 @@ def _layers(f: Face, g: Face, pts: np.ndarray, distance: float) -> bool:
         if np.mean((np.abs(loc[0]) <= a.lengths[0] / 2) & (np.abs(loc[1]) <= a.lengths[1] / 2)) >= 0.5:
             return True
     return False
+
+
+def _coplanar(f: Face, g: Face, distance: float, min_fill: float) -> bool:
+    """Whether two faces lie in one plane (parallel, in one band) and their points could fill
+    a rectangle around both: the hull of their corners bounds its area from below."""
+    if np.dot(f.normal, g.normal) < _LAYER_COS or abs(f.normal @ (g.centre - f.centre)) > distance:
+        return False
+    corners = np.vstack([f.corners(), g.corners()]) @ f.axes.T
+    covered = sum(h.fill * h.lengths[0] * h.lengths[1] for h in (f, g))
+    return covered >= min_fill * ConvexHull(corners).volume
 
 
 def _layered_face(

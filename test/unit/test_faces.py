@@ -97,6 +97,29 @@ def test_a_far_face_seen_in_depth_layers_is_one_face(seed):
     assert max(f.reach for f in result.faces) > 0.01
 
 
+@pytest.mark.parametrize(("seed", "kind"), [(102, "bench"), (41, "stool"), (46, "bench")])
+def test_a_top_seen_at_a_slant_from_far_is_one_face(seed, kind):
+    """From 2.2-2.5 m a seat is sampled in rows a depth step apart along it, and the RANSAC
+    rounds fitted strips of rows as faces of their own (the bench 102 in seven, the stool in
+    two), their rectangles along the rows, not the seat: the edges read along the strips' ends
+    stood 1-2 cm off the seat. Pieces of one plane are one face, the seat's."""
+    from loadshare_ros.sim import population
+
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == kind
+    frame = next(simulate(scene, dataclasses.replace(KINECT, noise_persistence=1.0), seed, range(1)))
+    target = extract_target(frame.xyz, CloudFilterConfig())
+    result = fit_faces(target.points, support=support(target))
+    rot = scene.world_T_camera[:3, :3]
+    seat = sorted(scene.parts[0].size[:2], reverse=True)
+    for faces in (result.faces, result.layers):  # the borders are read on the layers
+        ups = [f for f in faces if (rot @ f.normal)[2] > 0.98]
+        assert len(ups) == 1, [np.round(f.lengths, 3) for f in ups]
+        assert np.all(ups[0].lengths > 0.85 * np.array(seat)), (ups[0].lengths, seat)
+        assert np.all(ups[0].lengths < np.array(seat) + 0.02), (ups[0].lengths, seat)
+
+
 def test_faces_are_well_formed():
     result, *_ = fit("box")
     for face in result.faces:
