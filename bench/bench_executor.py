@@ -77,6 +77,7 @@ def timed_select(case: Case, repeats: int) -> tuple[float, float]:
     """(median CPU ms of a selection, the selected grasp's true cost over the best; inf: none)."""
     ms = []
     for _ in range(repeats):
+        case.arm.planner.forget()  # each repeat plans every grasp
         start = time.process_time()
         plan, _ = case.arm.select(case.grasps, case.scene)
         ms.append(1e3 * (time.process_time() - start))

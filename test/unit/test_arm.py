@@ -357,12 +357,36 @@ def test_a_walk_that_flips_from_the_grasp_configuration_is_walked_from_another_b
         plan, rejections = arm.select(grasp[None], floor)
     assert plan is None and rejections[0][1] == "discontinuity" and "pre-grasp" in rejections[0][2]
 
+    arm.planner.forget()  # that outcome was the first branch's alone
     plan, rejections = arm.select(grasp[None], floor)
     assert plan is not None and rejections == []
     base_inv = np.linalg.inv(arm.config.base_transform())
     first = arm.ik.solve(base_inv @ plan.pose, [np.asarray(arm.config.home)], arm.config.ik_seeds - 1)
     assert first.success and np.abs(plan.q_grasp - first.q).max() > planner_module.SAME_BRANCH
     check_trajectory(arm, plan, floor)
+
+
+def test_a_replan_on_the_same_scene_plans_only_the_new_poses(arm, monkeypatch):
+    """A new ranking of the same candidates (the human grasp refined frame by frame) is walked
+    from the outcomes of the last: only poses not planned since the scene, the start or the
+    parameters changed are planned, and the plan carries its new ranking index."""
+    planned = []
+    plan_either_way = arm.planner._plan_either_way
+    monkeypatch.setattr(
+        arm.planner, "_plan_either_way", lambda i, g, s: planned.append(i) or plan_either_way(i, g, s)
+    )
+    scene = box_scene()
+    far, top = to_cloud(FAR_GRASP), to_cloud(TOP_GRASP)
+    first, _ = arm.select(np.array([far, top]), scene)
+    assert planned == [0, 1] and first is not None and first.index == 1
+    again, rejections = arm.select(np.array([top]), scene)
+    assert planned == [0, 1] and again.index == 0 and rejections == []
+    np.testing.assert_array_equal(again.trajectory.positions, first.trajectory.positions)
+    arm.select(np.array([far, top]), scene, start=np.asarray(arm.config.home) + 0.01)
+    assert planned == [0, 1, 0, 1], "a new start plans again"
+    moved = dataclasses.replace(scene, plane_point=scene.plane_point + 0.01 * scene.plane_normal)
+    arm.select(np.array([far, top]), moved)
+    assert planned == [0, 1, 0, 1, 0, 1], "a new scene plans again"
 
 
 def test_the_independent_trajectory_check_can_fail(arm):

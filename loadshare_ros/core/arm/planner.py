@@ -54,6 +54,9 @@ VIA_HEIGHT = 0.25  # [m] above the pre-grasp, where the hand comes down from whe
 START_LIMIT_TOLERANCE = 0.01  # [rad] a measured start may overshoot a joint limit by this much
 # A half turn about the grasp's z (approach) axis: swaps the hand's finger sides, same grasp.
 TURN_OVER = np.diag([-1.0, -1.0, 1.0, 1.0])
+# Outcomes kept for a replan on the same scene, start and parameters: a new ranking of the same
+# candidates (the human grasp refined frame by frame) repeats most of the last one's poses.
+REMEMBERED = 256
 Rejection = tuple[int, str, str]  # (ranking index, reason, detail)
 
 
@@ -100,6 +103,14 @@ def coarse_to_fine(n: int, stride: int = 16) -> np.ndarray:
     return np.concatenate(order)
 
 
+def _scene_key(scene: Scene) -> tuple:
+    """A scene's arrays as bytes: two scenes with equal keys give every grasp the same plan."""
+    return tuple(
+        None if a is None else (np.shape(a), np.asarray(a, dtype=float).tobytes())
+        for a in (getattr(scene, f.name) for f in dataclasses.fields(scene))
+    )
+
+
 def with_hand(path: np.ndarray, hand: np.ndarray) -> np.ndarray:
     """(K, 11) full configurations of an arm path (K, 7) with the hand joints (4,) fixed."""
     return np.column_stack([path, np.tile(hand, (len(path), 1))])
@@ -111,6 +122,8 @@ class Planner:
     def __init__(self, robot: RobotModel, ik: IkSolver, config: ArmConfig) -> None:
         self.robot, self.ik, self.config = robot, ik, config
         self.scene: Scene | None = None
+        self._outcomes: dict[bytes, MotionPlan | GraspRejected] = {}  # grasp pose -> its outcome
+        self._outcomes_for: tuple | None = None  # (config, scene, start) they hold for
 
     def set_scene(self, scene: Scene) -> None:
         """Place the support slab and the object boxes (cloud frame) for the plans that follow."""
@@ -136,7 +149,8 @@ class Planner:
         max_candidates: int | None = None,
         start: np.ndarray | None = None,
     ) -> tuple[MotionPlan | None, list[Rejection]]:
-        """Walk the ranking and plan the first feasible grasp.
+        """Walk the ranking and plan the first feasible grasp. A pose walked since the scene,
+        the start or the parameters last changed is not planned again (``forget``).
 
         Args:
             grasps: (N, 4, 4) grasp poses in the cloud frame, best first.
@@ -166,13 +180,23 @@ class Planner:
             raise ArmError("grasp poses must be finite (N, 4, 4) transforms")
         check_scene(scene)
         self.set_scene(scene)
+        inputs = (self.config, _scene_key(scene), None if start is None else start.tobytes())
+        if inputs != self._outcomes_for or len(self._outcomes) > REMEMBERED:
+            self._outcomes, self._outcomes_for = {}, inputs
         rejections: list[Rejection] = []
         for i in range(len(grasps) if max_candidates is None else min(len(grasps), max_candidates)):
-            outcome = self._plan_either_way(i, grasps[i], start)
+            pose = grasps[i].tobytes()
+            outcome = self._outcomes.get(pose)
+            if outcome is None:
+                outcome = self._outcomes[pose] = self._plan_either_way(i, grasps[i], start)
             if isinstance(outcome, MotionPlan):
-                return outcome, rejections
+                return dataclasses.replace(outcome, index=i), rejections
             rejections.append((i, outcome.reason, outcome.detail))
         return None, rejections
+
+    def forget(self) -> None:
+        """Drop the outcomes kept for a replan (``select`` plans every grasp again)."""
+        self._outcomes, self._outcomes_for = {}, None
 
     def _plan_either_way(
         self, index: int, grasp: np.ndarray, start: np.ndarray | None
