@@ -181,9 +181,10 @@ class ArmExecutor(LoadshareNode):
             if not len(positions):
                 raise ArmError("ranked_grasps is empty: nothing to execute")
             grasps = grasp_transforms(positions, quats)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.thread_time()
             plan, rejections = self._arm.select(grasps, scene, MAX_CANDIDATES, start=self._joints)
             elapsed_ms = (time.perf_counter() - start) * 1e3
+            cpu_ms = (time.thread_time() - cpu) * 1e3
         except LoadshareError as exc:  # ArmError, or a cloud whose layout does not describe its data
             self.diagnostics.report(ERROR, f"cannot plan: {exc}")
             return
@@ -198,6 +199,7 @@ class ArmExecutor(LoadshareNode):
                 f"no feasible grasp among {among}: {reasons}",
                 candidates=len(grasps),
                 plan_ms=elapsed_ms,
+                plan_cpu_ms=cpu_ms,
                 **counts,
             )
             return
@@ -211,6 +213,7 @@ class ArmExecutor(LoadshareNode):
             selected_index=plan.index,
             turned_over=plan.turned,
             plan_ms=elapsed_ms,
+            plan_cpu_ms=cpu_ms,
             duration_s=float(plan.trajectory.times[-1]),
             **counts,
         )
