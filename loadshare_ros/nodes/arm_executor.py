@@ -161,6 +161,7 @@ class ArmExecutor(LoadshareNode):
     def _reset(self, request, response):
         self._inputs.reset()
         self._plan = None
+        self._arm.planner.forget()  # the next lift plans from scratch, as the first did
         self.diagnostics.report(OK, "reset: waiting for ranked_grasps and support_plane")
         response.success, response.message = True, "forgot the inputs and the selected grasp"
         return response
