@@ -15,7 +15,8 @@ joints only, header stamp zero: "start now" to joint_trajectory_controller); han
 (the 4 actuated hand joints on the same time base: open, closing at the grasp, closed on the
 lift; stamp zero); expected_wrench (frame_id ``grasp_frame``, stamp of ranked_grasps: the
 selected grasp's own optimal wrench, from its row of ranking, or robot_wrench when grasp #0 is
-selected, expressed at the grasp frame); /diagnostics with the rejections by reason. Nothing
+selected, expressed at the grasp frame); /diagnostics with the rejections by reason and the
+planning's wall and CPU time (``plan_ms``, ``plan_cpu_ms``: apart on a loaded machine). Nothing
 feasible: no output, an ERROR naming the reasons. The base stands at ``base_pose``, published
 as TF on ``/tf_static`` (panda_link0 in the frame of the first input, again when it changes);
 with ``base_frame`` set it is instead looked up in ``/tf_static`` and nothing is published. The
@@ -23,7 +24,9 @@ support plane, republished with every cloud, triggers a replan only when it move
 from the one planned with; while it has not, the plane of object_cloud's frame (the same
 stamp) is planned with, whichever came first (``latched.LatchedInputs.plane``).
 ``~/reset`` forgets every input and the selection, as does a support plane stamped more than
-``common.STAMP_JUMP`` before the newest one (a looped bag). The planning is ``loadshare_ros.core.arm``.
+``common.STAMP_JUMP`` before the newest one (a looped bag). A replan walks only the poses not
+planned since the scene or the start last changed (``Planner.select``; ``~/reset`` forgets them
+too). The planning is ``loadshare_ros.core.arm``.
 """
 
 from __future__ import annotations
