@@ -45,8 +45,9 @@ def scene_bag(seed: int, folder: Path, hold: int = HOLD) -> tuple[Path, dict]:
 
 def verdict(run: faults.FaultRun, truth: dict) -> list[str]:
     """Why a run failed (empty: it passed)."""
-    if run.returncode != 0:
-        return [f"loadshare_graph exit code {run.returncode}"]
+    if run.returncode != 0:  # the graph's last line says why; faults' own listener, what came
+        why = next((line for line in reversed(run.output.splitlines()) if line.strip()), "")
+        return [f"loadshare_graph exit code {run.returncode} ({why}); outputs after the fault {run.after}"]
     _, failures = judge_snapshot(run.decision, truth)
     failures += run.stale + [f"orphan pid {p}" for p in run.orphans]
     if run.fault is not None and run.back_s is None:

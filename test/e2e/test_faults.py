@@ -29,7 +29,9 @@ def test_the_graph_decides_through_the_fault(fault, scene, tmp_path):
     bag, truth = scene
     run = faults.run(bag, fault, tmp_path)
     log = run.output[-3000:]
-    assert run.returncode == 0, log
+    # what a second listener (faults' own) received after the fault: the graph's observer or the
+    # node, when one of them misses an output
+    assert run.returncode == 0, f"outputs after the fault {run.after}\n{log}"
     figures, failures = judge_snapshot(run.decision, truth)
     print(
         f"{fault}: back after {run.back_s} s, outputs after it {run.after}, "
