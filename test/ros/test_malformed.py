@@ -128,9 +128,10 @@ def test_the_executor_tries_at_most_max_candidates_of_a_long_ranking(rclpy_conte
     try:
         monkeypatch.setattr(node.diagnostics, "report", lambda level, text, **values: reports.append(text))
         node._inputs.offer("support_plane", PoseStamped(header=header(), pose=pose_from_arrays(TOP, QUAT)))
+        # distinct poses: the planner plans a pose it has planned on this scene only once
+        positions = TOP + np.arange(10_000)[:, None] * np.array([1e-6, 0.0, 0.0])
         node._inputs.offer(
-            "ranked_grasps",
-            pose_array_from_arrays(header(), np.tile(TOP, (10_000, 1)), np.tile(QUAT, (10_000, 1))),
+            "ranked_grasps", pose_array_from_arrays(header(), positions, np.tile(QUAT, (10_000, 1)))
         )
         node.replan()
         tried = len(set(calls))
