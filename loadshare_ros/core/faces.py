@@ -271,13 +271,15 @@ def _merged(
     return faces
 
 
+def _parallel(f: Face, g: Face, offset: float) -> bool:
+    """Whether two faces face the same way (``_LAYER_COS``), their planes within ``offset``."""
+    return np.dot(f.normal, g.normal) >= _LAYER_COS and abs(f.normal @ (g.centre - f.centre)) <= offset
+
+
 def _layers(f: Face, g: Face, pts: np.ndarray, distance: float) -> bool:
-    """Whether two faces are layers of one: parallel (``_LAYER_COS``), their planes within
-    ``_LAYER_OFFSET`` bands, and half of one's points over the other's rectangle."""
-    if (
-        np.dot(f.normal, g.normal) < _LAYER_COS
-        or abs(f.normal @ (g.centre - f.centre)) > _LAYER_OFFSET * distance
-    ):
+    """Whether two faces are layers of one: parallel, their planes within ``_LAYER_OFFSET``
+    bands, and half of one's points over the other's rectangle."""
+    if not _parallel(f, g, _LAYER_OFFSET * distance):
         return False
     for a, b in ((f, g), (g, f)):
         loc = a.local_rows(pts.take(b.indices, axis=1))
@@ -289,7 +291,7 @@ def _layers(f: Face, g: Face, pts: np.ndarray, distance: float) -> bool:
 def _coplanar(f: Face, g: Face, distance: float, min_fill: float) -> bool:
     """Whether two faces lie in one plane (parallel, in one band) and their points could fill
     a rectangle around both: the hull of their corners bounds its area from below."""
-    if np.dot(f.normal, g.normal) < _LAYER_COS or abs(f.normal @ (g.centre - f.centre)) > distance:
+    if not _parallel(f, g, distance):
         return False
     corners = np.vstack([f.corners(), g.corners()]) @ f.axes.T
     covered = sum(h.fill * h.lengths[0] * h.lengths[1] for h in (f, g))
