@@ -6,15 +6,18 @@ clean-up of its own)."""
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from typing import IO
 
 PARENT_ENV = "LOADSHARE_PARENT_PID"  # set by child_env(), read by die_with_parent()
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+STACKS_SIGNAL = signal.SIGUSR1  # kill -USR1 <pid>: a node prints its threads' stacks
 
 
 def child_env() -> dict[str, str]:
@@ -39,6 +42,31 @@ def die_with_parent() -> None:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG)")
     if os.getppid() != int(parent) and not _alive(int(parent)):  # it died before the request
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def stacks_on_request() -> None:
+    """Print every thread's Python stack to stderr on ``STACKS_SIGNAL``, from the C signal
+    handler: it works while the main thread is stuck in a call that never returns to Python,
+    which is what keeps a node from exiting on SIGINT."""
+    faulthandler.register(STACKS_SIGNAL, all_threads=True)
+
+
+def stop_group(proc: subprocess.Popen, grace: float) -> bool:
+    """Wait ``grace`` seconds for ``proc`` (SIGINT already sent); one still running prints its
+    stacks (``stacks_on_request``) and its group is killed. Whether it exited by itself."""
+    try:
+        proc.wait(grace)
+        return True
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.kill(proc.pid, STACKS_SIGNAL)
+        proc.wait(1.0)  # the time to write the stacks; the handler does not end the process
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        pass
+    _signal_group(proc, signal.SIGKILL)
+    proc.wait()
+    return False
 
 
 def _alive(pid: int) -> bool:
@@ -102,26 +130,29 @@ class Processes:
         out = {}
         for name, proc in self.procs:
             if name not in ignore and proc.poll() is not None:
-                log = self._errors.get(name)
-                tail = ""
-                if log is not None:
-                    log.seek(0)
-                    tail = log.read().decode(errors="replace")[-2000:]
+                tail = self._stderr_tail(name, 2000)
                 out[name] = f"exit code {proc.returncode}" + (f"\n{tail}" if tail else "")
         return out
 
+    def _stderr_tail(self, name: str, chars: int) -> str:
+        log = self._errors.get(name)
+        if log is None:
+            return ""
+        log.seek(0)
+        return log.read().decode(errors="replace")[-chars:]
+
     def stop(self, grace: float = 10.0) -> dict[str, int]:
+        """SIGINT to every group; those still running after ``grace`` seconds are killed, and
+        said so on stderr with the end of theirs (their stacks among it)."""
         for _, proc in self.procs:
             if proc.poll() is None:
                 _signal_group(proc, signal.SIGINT)
         deadline = time.monotonic() + grace
         codes = {}
         for name, proc in self.procs:
-            try:
-                proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                _signal_group(proc, signal.SIGKILL)
-                proc.wait()
+            if not stop_group(proc, max(0.1, deadline - time.monotonic())):
+                tail = self._stderr_tail(name, 4000)
+                print(f"{name} did not exit within {grace:g} s of SIGINT: killed\n{tail}", file=sys.stderr)
             codes[name] = proc.returncode
         self.procs.clear()
         for log in self._errors.values():

@@ -22,7 +22,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from loadshare_ros.core.params import param_specs
 from loadshare_ros.node_table import IDLE_ENV, NAMESPACE
-from loadshare_ros.processes import die_with_parent
+from loadshare_ros.processes import die_with_parent, stacks_on_request
 
 # Sensor data: best effort, the newest two frames. A frame that comes while one is processed
 # waits, so a node that keeps up on average loses none to a moment without a core (another
@@ -273,6 +273,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         The process exit code: 0, or 1 when the node could not start (invalid parameters).
     """
     die_with_parent()
+    stacks_on_request()
     rclpy.init(args=args)
     node = None
     try:
