@@ -52,8 +52,9 @@ def stacks_on_request() -> None:
 
 
 def stop_group(proc: subprocess.Popen, grace: float) -> bool:
-    """Wait ``grace`` seconds for ``proc`` (SIGINT already sent); one still running prints its
-    stacks (``stacks_on_request``) and its group is killed. Whether it exited by itself."""
+    """Wait ``grace`` seconds for ``proc``, the leader of its process group (``process_group=0``)
+    sent SIGINT; one still running prints its stacks (``stacks_on_request``) and its group is
+    killed. Whether it exited by itself."""
     try:
         proc.wait(grace)
         return True
