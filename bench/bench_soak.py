@@ -7,7 +7,8 @@ planners, then half a lift of the object alone (cycled frames: the detector latc
 half a lift held (the hand's frames). Per window of the run: frames sent and dropped (no
 target_cloud came back), cloud -> target_cloud latency p50 and p99, lifts decided (a
 selected_grasp arrived while the object was held) of lifts started, each node's RSS (the
-median of the window's samples, one every 10 s), each process's CPU per frame, the share of the
+median of the window's samples, one every 10 s, after a burst that fills the bounded buffers:
+``fill_buffers``), each process's CPU per frame, the share of the
 machine's CPU the hypervisor stole (steal time), and the UDP datagrams sent per frame (a few
 while the clouds go over shared memory). Targets: every lift decided, RSS within 5% of the
 first window's afterwards, no frame dropped (bench_graph.py: 0 of 3,000, counted after the same
@@ -57,6 +58,7 @@ from loadshare_ros.processes import Processes  # noqa: E402
 from loadshare_ros.sim.make_scene_bag import record_random_scene  # noqa: E402
 
 RATE = 30.0  # [Hz]
+BURST = 90  # frames back to back before the first window (fill_buffers)
 RESET = ("human_grasp_detector", "ega_preplanner", "qp_postplanner", "arm_executor")
 # a lift's outputs in the graph's order: the first one missing names where an undecided lift stopped
 STAGES = {
@@ -161,11 +163,26 @@ def soak(minutes: float, window: float, lift: float, seed: int) -> list[dict]:
         try:
             stream.wait_ready()
             warm = warm_up(stream.pub, lambda i: stamped_now(alone[i % len(alone)])[0], stream.received)
+            fill_buffers(stream, alone)
             windows = _stream_lifts(stream, alone, held, minutes, window, lift)
             windows[0]["warmup"] = warm
             return windows
         finally:
             stream.close()
+
+
+def fill_buffers(stream: Streamer, frames: list[bytes], count: int = BURST) -> None:
+    """Publish ``count`` frames back to back, then wait for the graph to settle: the bounded
+    buffers that a backlog fills (the shared-memory segments' sample buffers, the middleware's
+    pools behind a subscription's queue) reach their size before the first window, as a live
+    camera's graph meets its first backlog within seconds. Without it, a backlog mid-run (two
+    busy loops beside the graph) raised cloud_filter's RSS by 38 MB for good (twice), 28 MB of it
+    shared memory; after it, backlogs of 64 and 116 dropped frames added nothing. The frames
+    are not counted."""
+    for i in range(count):
+        stream.pub.publish(stamped_now(frames[i % len(frames)])[0])
+    time.sleep(1.0)
+    wait_idle(stream.procs, timeout=30)
 
 
 def _stream_lifts(

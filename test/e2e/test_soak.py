@@ -6,13 +6,17 @@ bounded: this scene's clouds cost cloud_filter more than bench_graph's on two co
 
 from __future__ import annotations
 
+import subprocess
 import sys
+import threading
 
 from conftest import ROOT
 
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_soak import Usage, rss_growth, soak  # noqa: E402
+
+BUSY = "import time\nend = time.monotonic() + 20\nwhile time.monotonic() < end: pass"
 
 
 def test_two_minutes_of_lifts_every_20_s(rclpy_context):
@@ -24,6 +28,27 @@ def test_two_minutes_of_lifts_every_20_s(rclpy_context):
         f"{rss_growth(windows):+.1%}"
     )
     assert lifts >= 6 and decided == lifts, [w["missing"] for w in windows]
+    assert rss_growth(windows) <= 0.05, [w["rss_mb"] for w in windows]
+
+
+def test_a_backlog_after_the_first_window_is_no_growth(rclpy_context):
+    """Two busy loops beside the graph for 20 s, a minute in: cloud_filter falls behind and
+    drops frames. Such a backlog fills buffers that stay (shared-memory sample buffers, pools
+    behind the queue): it raised cloud_filter's RSS by 38 MB for good, the soak's 2-minute CI
+    run failed on it (+5.0% and +7.5%), and the soak now fills them before its first window."""
+    busy: list[subprocess.Popen] = []
+    timer = threading.Timer(
+        60.0, lambda: busy.extend(subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(2))
+    )
+    timer.start()
+    try:
+        windows = soak(minutes=2.0, window=0.5, lift=20.0, seed=515)
+    finally:
+        timer.cancel()
+        for proc in busy:
+            proc.wait()
+    dropped = [w["dropped"] for w in windows]
+    assert sum(dropped[1:]) > 0, dropped  # the backlog came after the first window
     assert rss_growth(windows) <= 0.05, [w["rss_mb"] for w in windows]
 
 
