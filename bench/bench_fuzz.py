@@ -80,7 +80,7 @@ from loadshare_ros.core.target import extract_target  # noqa: E402
 from loadshare_ros.graph import cell_params  # noqa: E402
 from loadshare_ros.node_table import CAMERA_TOPIC, CANDIDATE_FIELDS, NODES, RANKING_FIELDS, prefix  # noqa: E402
 from loadshare_ros.nodes.conversions import cloud_to_array, cloud_to_xyz, stamp_ns  # noqa: E402
-from loadshare_ros.processes import child_env, stop_group  # noqa: E402
+from loadshare_ros.processes import child_env, stop_stuck  # noqa: E402
 from loadshare_ros.sim import fuzz  # noqa: E402
 from loadshare_ros.sim.offline import load_configs  # noqa: E402
 
@@ -908,7 +908,7 @@ class Fuzz:
         for name in running:
             os.killpg(self.procs[name].pid, signal.SIGINT)
         for name, proc in self.procs.items():
-            stop_group(proc, 10.0)  # one that hangs writes its stacks into its log first
+            stop_stuck(proc, 10.0)  # one that hangs writes its stacks into its log first
             if name in running and proc.returncode != 0:
                 self.stats[name].stop_code = proc.returncode
                 self.stats[name].fail(f"exit code {proc.returncode} on SIGINT:\n{self.log_tail(name)}")

@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray
 from loadshare_ros.node_table import share_dir
 from loadshare_ros.nodes.common import LATCHED_QOS
 from loadshare_ros.nodes.conversions import pose_array_from_arrays, pose_from_arrays
-from loadshare_ros.processes import child_env
+from loadshare_ros.processes import child_env, stop_stuck
 
 SHARE = share_dir() / "config"
 
@@ -123,10 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
         node_proc.send_signal(signal.SIGINT)
-        try:
-            node_proc.wait(10)
-        except subprocess.TimeoutExpired:
-            node_proc.kill()
+        stop_stuck(node_proc, 10.0)
 
 
 if __name__ == "__main__":

@@ -51,10 +51,10 @@ def stacks_on_request() -> None:
     faulthandler.register(STACKS_SIGNAL, all_threads=True)
 
 
-def stop_group(proc: subprocess.Popen, grace: float) -> bool:
-    """Wait ``grace`` seconds for ``proc``, the leader of its process group (``process_group=0``)
-    sent SIGINT; one still running prints its stacks (``stacks_on_request``) and its group is
-    killed. Whether it exited by itself."""
+def stop_stuck(proc: subprocess.Popen, grace: float) -> bool:
+    """Wait ``grace`` seconds for ``proc``, sent SIGINT; one still running prints its stacks
+    (``stacks_on_request``) and is killed, with its process group where it leads one
+    (``process_group=0``: the nodes a graph started). Whether it exited by itself."""
     try:
         proc.wait(grace)
         return True
@@ -65,7 +65,14 @@ def stop_group(proc: subprocess.Popen, grace: float) -> bool:
         proc.wait(1.0)  # the time to write the stacks; the handler does not end the process
     except (ProcessLookupError, subprocess.TimeoutExpired):
         pass
-    _signal_group(proc, signal.SIGKILL)
+    try:
+        leads = os.getpgid(proc.pid) == proc.pid
+    except ProcessLookupError:
+        leads = False
+    if leads:
+        _signal_group(proc, signal.SIGKILL)
+    else:
+        proc.kill()
     proc.wait()
     return False
 
@@ -151,7 +158,7 @@ class Processes:
         deadline = time.monotonic() + grace
         codes = {}
         for name, proc in self.procs:
-            if not stop_group(proc, max(0.1, deadline - time.monotonic())):
+            if not stop_stuck(proc, max(0.1, deadline - time.monotonic())):
                 tail = self._stderr_tail(name, 4000)
                 print(f"{name} did not exit within {grace:g} s of SIGINT: killed\n{tail}", file=sys.stderr)
             codes[name] = proc.returncode

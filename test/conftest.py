@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from loadshare_ros.processes import PARENT_ENV
+from loadshare_ros.processes import PARENT_ENV, stop_stuck
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL_DATA = ROOT / "test" / "data" / "real"
@@ -88,11 +88,7 @@ class NodeProcess:
     def stop(self, timeout: float = 10.0) -> int:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+            stop_stuck(self.proc, timeout)  # one that hangs puts its stacks in its output
         self.output = self.proc.stdout.read()
         return self.proc.returncode
 

@@ -39,3 +39,27 @@ def test_a_child_that_ignores_sigint_is_killed_after_printing_its_stacks(capsys)
     assert "hung did not exit within 0.5 s of SIGINT: killed" in err
     assert "stuck_in_clean_up" in err.split("hung did not exit")[1]  # its stack, from its stderr
     assert "polite did not exit" not in err
+
+
+def test_a_stuck_child_outside_a_group_of_its_own_is_killed_alone():
+    """demo.py's and the tests' single nodes share their starter's process group: killing the
+    group would kill the starter."""
+    import subprocess
+    import threading
+
+    from loadshare_ros.processes import stop_stuck
+
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD.format(handler="signal.SIG_IGN")], stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stderr.readline() == "ready\n"
+    proc.send_signal(signal.SIGINT)
+    done: list[bool] = []
+    stopper = threading.Thread(target=lambda: done.append(stop_stuck(proc, 0.5)), daemon=True)
+    stopper.start()
+    stopper.join(10.0)
+    if not done:  # left running: do not leave it behind
+        proc.kill()
+    assert done == [False]
+    assert proc.returncode == -signal.SIGKILL
+    assert "stuck_in_clean_up" in proc.stderr.read()
