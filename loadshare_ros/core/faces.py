@@ -185,6 +185,7 @@ def fit_faces(
     remaining = np.ones(n_pts, dtype=bool)
     rejected = dict.fromkeys(FACE_REJECTIONS, 0)
     faces: list[Face] = []
+    sparse: list[Face] = []  # patches that fill too little alone (``_coplanar``)
     planes = 0
     while planes < max_planes and remaining.sum() >= min_points:
         plane = _ransac_plane(pts, remaining, anchors, anchor_normals, plane_distance, iterations, rng)
@@ -211,16 +212,24 @@ def fit_faces(
             )
             if face is not None:
                 faces.append(face)
-            elif reason in ("poorly_filled", "curved") and not opened:
+                continue
+            if reason in ("poorly_filled", "curved") and not opened:
                 # An adjacent face crossing the band draws a thin line of points that can join
                 # two faces into one sparse (or, fitted as one, bent) patch: split once more
                 # with that line opened away.
                 split = _patches(plane_pts.take(patch, axis=1), plane, cell, opening=True)
                 todo += [(patch[p], True) for p in split]
+                if any(len(p) >= min_points for p in split):
+                    continue
             else:
                 rejected[reason] += 1
+            if reason == "poorly_filled":  # a strip of rows of a top: with its other strips it may fill one
+                piece, _ = _face(pts, inliers[patch], near, plane_distance, cell, 0.0, support, viewpoint)
+                if piece is not None:
+                    sparse.append(piece)
     fitting = (pts, plane_distance, cell, min_fill, support, viewpoint)
-    pieces = _merged(faces, lambda f, g: _coplanar(f, g, plane_distance, min_fill), *fitting)
+    pieces = _merged(faces + sparse, lambda f, g: _coplanar(f, g, plane_distance, min_fill), *fitting)
+    pieces = [f for f in pieces if f.fill >= min_fill]  # the sparse pieces that joined no face
     layered = _merged(pieces, lambda f, g: _layers(f, g, pts, plane_distance), *fitting)
     return FaceFit(_largest_first(layered, index), rejected, planes, spacing, _largest_first(pieces, index))
 
@@ -249,7 +258,8 @@ def _merged(
     - pieces of one plane (``_coplanar``): a top seen at a slant from 2 m or more is sampled in
       rows a depth step apart along it, and the rounds fit strips of rows apart. A strip's
       rectangle follows the rows, not the top, and the edges read along its ends stood in the
-      top or past it.
+      top or past it. A strip that fills too little to be a face alone (rows crossing its
+      rectangle) is kept until this pass: the box top it belongs to was lost with it.
     - depth layers (``_layers``): a face that looks at the camera from 2 m or more has its
       points on two or three depth levels a depth step apart (1.3-1.8 cm at 2.2-2.6 m), each
       level filling the face: a band of ``distance`` takes one level, and a later round fits
@@ -290,9 +300,13 @@ def _layers(f: Face, g: Face, pts: np.ndarray, distance: float) -> bool:
 
 def _coplanar(f: Face, g: Face, distance: float, min_fill: float) -> bool:
     """Whether two faces lie in one plane (parallel, in one band) and their points could fill
-    a rectangle around both: the hull of their corners bounds its area from below."""
+    a rectangle around both: the hull of their corners bounds its area from below. A piece that
+    fills too little alone (a strip of rows, its rectangle across them) bounds nothing: the
+    union's own fill decides (``_layered_face``)."""
     if not _parallel(f, g, distance):
         return False
+    if min(f.fill, g.fill) < min_fill:
+        return True
     corners = np.vstack([f.corners(), g.corners()]) @ f.axes.T
     covered = sum(h.fill * h.lengths[0] * h.lengths[1] for h in (f, g))
     return covered >= min_fill * ConvexHull(corners).volume

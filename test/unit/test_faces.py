@@ -120,6 +120,30 @@ def test_a_top_seen_at_a_slant_from_far_is_one_face(seed, kind):
         assert np.all(ups[0].lengths < np.array(seat) + 0.02), (ups[0].lengths, seat)
 
 
+
+def test_a_strip_that_fills_too_little_alone_joins_its_top():
+    """Box 214 of the population, 2.4 m away, on the frame it latches on: the RANSAC round of
+    its top split it into two patches, one of them rows crossing its rectangle (fill below
+    ``min_fill``). That one was dropped, the top was fitted as a 9.5 cm strip of its 15.7 cm,
+    and no grasp was left that the arm could reach. The top is one face again, as on the
+    frames before and after."""
+    from loadshare_ros.sim import population
+
+    seed = 214
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == "box"
+    model = dataclasses.replace(KINECT, noise_persistence=1.0)
+    *_, frame = simulate(scene, model, seed, range(10))
+    target = extract_target(frame.xyz, CloudFilterConfig())
+    result = fit_faces(target.points, support=support(target))
+    rot = scene.world_T_camera[:3, :3]
+    top = sorted(scene.parts[0].size[:2], reverse=True)
+    ups = [f for f in result.faces if (rot @ f.normal)[2] > 0.98]
+    assert len(ups) == 1, [np.round(f.lengths, 3) for f in ups]
+    assert np.all(ups[0].lengths > 0.85 * np.array(top)), (ups[0].lengths, top)
+    assert np.all(ups[0].lengths < np.array(top) + 0.035), (ups[0].lengths, top)
+
 def test_faces_are_well_formed():
     result, *_ = fit("box")
     for face in result.faces:
