@@ -219,8 +219,6 @@ def fit_faces(
                 # with that line opened away.
                 split = _patches(plane_pts.take(patch, axis=1), plane, cell, opening=True)
                 todo += [(patch[p], True) for p in split]
-                if any(len(p) >= min_points for p in split):
-                    continue
             else:
                 rejected[reason] += 1
             if reason == "poorly_filled":  # a strip of rows of a top: with its other strips it may fill one
