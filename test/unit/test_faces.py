@@ -120,7 +120,6 @@ def test_a_top_seen_at_a_slant_from_far_is_one_face(seed, kind):
         assert np.all(ups[0].lengths < np.array(seat) + 0.02), (ups[0].lengths, seat)
 
 
-
 def test_a_strip_that_fills_too_little_alone_joins_its_top():
     """Box 214 of the population, 2.4 m away, on the frame it latches on: the RANSAC round of
     its top split it into two patches, one of them rows crossing its rectangle (fill below
@@ -143,6 +142,7 @@ def test_a_strip_that_fills_too_little_alone_joins_its_top():
     assert len(ups) == 1, [np.round(f.lengths, 3) for f in ups]
     assert np.all(ups[0].lengths > 0.85 * np.array(top)), (ups[0].lengths, top)
     assert np.all(ups[0].lengths < np.array(top) + 0.035), (ups[0].lengths, top)
+
 
 def test_faces_are_well_formed():
     result, *_ = fit("box")

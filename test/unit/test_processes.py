@@ -42,8 +42,8 @@ def test_a_child_that_ignores_sigint_is_killed_after_printing_its_stacks(capsys)
 
 
 def test_a_stuck_child_outside_a_group_of_its_own_is_killed_alone():
-    """demo.py's and the tests' single nodes share their starter's process group: killing the
-    group would kill the starter."""
+    """demo.py's and the tests' single nodes do not lead a process group: a group kill finds no
+    group of theirs, and the stop waited for ever."""
     import subprocess
     import threading
 
