@@ -40,6 +40,19 @@ def fit(name: str, seed: int = 0):
     return fit_faces(target.points, support=support(target)), scene, rot, origin
 
 
+def fit_population(seed: int, kind: str, frames: int = 1):
+    """(fit_faces result, scene) on the last of the first ``frames`` frames of population scene
+    ``seed`` (a ``kind``), with static noise."""
+    from loadshare_ros.sim import population
+
+    draw = population.draw(seed, 1.0)
+    scene = population.build(draw)
+    assert draw.kind == kind
+    *_, frame = simulate(scene, dataclasses.replace(KINECT, noise_persistence=1.0), seed, range(frames))
+    target = extract_target(frame.xyz, CloudFilterConfig())
+    return fit_faces(target.points, support=support(target)), scene
+
+
 def box_face_truth(part):
     """{outward world normal (rounded to the part frame's axes): side lengths} of a box part."""
     rot, size = part.pose[:3, :3], np.asarray(part.size)
@@ -83,14 +96,7 @@ def test_a_far_face_seen_in_depth_layers_is_one_face(seed):
     """At 2.5 m a face looking at the camera has its points on two depth levels 1.5-2 cm
     apart, each filling the face; each was fitted as a face of its own (the twin's points then
     blocked the hand on the other). One face, on the true plane, its reach spanning both."""
-    from loadshare_ros.sim import population
-
-    draw = population.draw(seed, 1.0)
-    scene = population.build(draw)
-    assert draw.kind == "box"
-    frame = next(simulate(scene, dataclasses.replace(KINECT, noise_persistence=1.0), seed, range(1)))
-    target = extract_target(frame.xyz, CloudFilterConfig())
-    result = fit_faces(target.points, support=support(target))
+    result, scene = fit_population(seed, "box")
     rot, origin = scene.world_T_camera[:3, :3], scene.world_T_camera[:3, 3]
     assert_box_faces_found_once(result, scene, rot, origin, fill=0.6, sides=0.03)
     assert len(result.layers) > len(result.faces)  # it was seen in layers
@@ -103,14 +109,7 @@ def test_a_top_seen_at_a_slant_from_far_is_one_face(seed, kind):
     rounds fitted strips of rows as faces of their own (the bench 102 in seven, the stool in
     two), their rectangles along the rows, not the seat: the edges read along the strips' ends
     stood 1-2 cm off the seat. Pieces of one plane are one face, the seat's."""
-    from loadshare_ros.sim import population
-
-    draw = population.draw(seed, 1.0)
-    scene = population.build(draw)
-    assert draw.kind == kind
-    frame = next(simulate(scene, dataclasses.replace(KINECT, noise_persistence=1.0), seed, range(1)))
-    target = extract_target(frame.xyz, CloudFilterConfig())
-    result = fit_faces(target.points, support=support(target))
+    result, scene = fit_population(seed, kind)
     rot = scene.world_T_camera[:3, :3]
     seat = sorted(scene.parts[0].size[:2], reverse=True)
     for faces in (result.faces, result.layers):  # the borders are read on the layers
@@ -126,16 +125,7 @@ def test_a_strip_that_fills_too_little_alone_joins_its_top():
     ``min_fill``). That one was dropped, the top was fitted as a 9.5 cm strip of its 15.7 cm,
     and no grasp was left that the arm could reach. The top is one face again, as on the
     frames before and after."""
-    from loadshare_ros.sim import population
-
-    seed = 214
-    draw = population.draw(seed, 1.0)
-    scene = population.build(draw)
-    assert draw.kind == "box"
-    model = dataclasses.replace(KINECT, noise_persistence=1.0)
-    *_, frame = simulate(scene, model, seed, range(10))
-    target = extract_target(frame.xyz, CloudFilterConfig())
-    result = fit_faces(target.points, support=support(target))
+    result, scene = fit_population(214, "box", frames=10)
     rot = scene.world_T_camera[:3, :3]
     top = sorted(scene.parts[0].size[:2], reverse=True)
     ups = [f for f in result.faces if (rot @ f.normal)[2] > 0.98]
