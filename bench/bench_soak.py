@@ -6,13 +6,14 @@ effort, stamped when published). Every lift starts with ``~/reset`` of the detec
 planners, then half a lift of the object alone (cycled frames: the detector latches it), then
 half a lift held (the hand's frames). Per window of the run: frames sent and dropped (no
 target_cloud came back), cloud -> target_cloud latency p50 and p99, lifts decided (a
-selected_grasp arrived while the object was held) of lifts started, each node's RSS (the
-median of the window's samples, one every 10 s, after a burst that fills the bounded buffers:
-``fill_buffers``), each process's CPU per frame, the share of the
+selected_grasp arrived while the object was held) of lifts started, each node's RSS and the
+part of it that is shared memory (medians of the window's samples, one every 10 s, after a burst
+that fills the bounded buffers: ``fill_buffers``), each process's CPU per frame, the share of the
 machine's CPU the hypervisor stole (steal time), and the UDP datagrams sent per frame (a few
-while the clouds go over shared memory). Targets: every lift decided, RSS within 5% of the
-first window's afterwards, no frame dropped (bench_graph.py: 0 of 3,000, counted after the same
-warm-up). Last line: the RSS growth and the drop rate.
+while the clouds go over shared memory). Targets: every lift decided, each node's own memory
+(RSS less shared memory: ``own_growth``) within 5% of the first window's afterwards, no frame
+dropped (bench_graph.py: 0 of 3,000, counted after the same warm-up). Last line: the growth of
+own memory and of RSS, and the drop rate.
 
     python bench/bench_soak.py [--minutes 30] [--window 5] [--lift 20] [--seed 515]
 """
@@ -138,12 +139,14 @@ class Streamer:
         if not wait_until(lambda: all(f.done() for f in calls), 10.0, 0.01):
             raise SystemExit("a node's ~/reset did not answer")
 
-    def rss_mb(self) -> dict[str, float]:
+    def memory_mb(self) -> tuple[dict[str, float], dict[str, float]]:
+        """Each node's RSS and the part of it that is shared memory [MB]."""
         try:
-            return {
-                name: psutil.Process(proc.pid).memory_info().rss / 2**20 for name, proc in self.procs.procs
-            }
-        except psutil.NoSuchProcess:
+            return (
+                {n: psutil.Process(p.pid).memory_info().rss / 2**20 for n, p in self.procs.procs},
+                {n: shared_mb(p.pid) for n, p in self.procs.procs},
+            )
+        except (psutil.NoSuchProcess, FileNotFoundError, ProcessLookupError):
             raise SystemExit(f"a node died: {self.procs.exited()}") from None
 
     def close(self) -> None:
@@ -255,14 +258,16 @@ def _windows(sent, lifts, usage, stream: Streamer) -> list[dict]:
 
 @dataclasses.dataclass(frozen=True)
 class Usage:
-    """Sampled while streaming: each node's RSS [MB]; CPU used so far per node process and this
-    one [s], the hypervisor's steal time [s], and this network namespace's UDP datagrams sent
-    and receive buffer overflows (a VGA cloud over UDP is some 75 datagrams: a run whose clouds
-    left shared memory shows), at a time [perf_counter] and a count of frames sent."""
+    """Sampled while streaming: each node's RSS and its shared memory [MB]; CPU used so far per
+    node process and this one [s], the hypervisor's steal time [s], and this network namespace's
+    UDP datagrams sent and receive buffer overflows (a VGA cloud over UDP is some 75 datagrams:
+    a run whose clouds left shared memory shows), at a time [perf_counter] and a count of frames
+    sent."""
 
     time: float
     frames: int
     rss_mb: dict[str, float]
+    shm_mb: dict[str, float]
     cpu: dict[str, float]
     steal: float
     udp: tuple[int, int]
@@ -271,20 +276,28 @@ class Usage:
     def sample(cls, now: float, frames: int, stream: Streamer) -> Usage:
         cpu = {**cpu_seconds(stream.procs), "(this)": sum(psutil.Process().cpu_times()[:2])}
         udp = udp_counters()
-        return cls(
-            now, frames, stream.rss_mb(), cpu, steal_seconds(), (udp["OutDatagrams"], udp["RcvbufErrors"])
-        )
+        rss, shm = stream.memory_mb()
+        return cls(now, frames, rss, shm, cpu, steal_seconds(), (udp["OutDatagrams"], udp["RcvbufErrors"]))
 
     @staticmethod
     def between(samples: list[Usage]) -> dict:
         """A window's RSS per node, the median of its samples (``rss_mb``: one sample can land
         while a cloud is in flight, its 4.9 MB message and its points in cloud_filter, and a
-        leak moves the median too), and between its first and last
+        leak moves the median too), the same of its shared memory (``shm_mb``) and of the rest
+        (``own_mb``), and between its first and last
         samples: CPU per frame sent [ms] per process (``cpu_ms``), the share of the machine's
         CPU (all its cores) stolen (``stolen``), UDP datagrams sent and receive buffer
         overflows per frame (``udp``)."""
         names = samples[-1].rss_mb if samples else {}
-        rss = {"rss_mb": {n: float(np.median([s.rss_mb[n] for s in samples])) for n in names}}
+
+        def median(mb) -> dict[str, float]:
+            return {n: float(np.median([mb(s, n) for s in samples])) for n in names}
+
+        rss = {
+            "rss_mb": median(lambda s, n: s.rss_mb[n]),
+            "shm_mb": median(lambda s, n: s.shm_mb[n]),
+            "own_mb": median(lambda s, n: s.rss_mb[n] - s.shm_mb[n]),
+        }
         if len(samples) < 2 or samples[-1].frames == samples[0].frames:
             return {**rss, "cpu_ms": {}, "stolen": float("nan"), "udp": (float("nan"), float("nan"))}
         a, b = samples[0], samples[-1]
@@ -305,11 +318,29 @@ def _first_missing(outputs: dict[str, list[float]], since: float, until: float) 
     return "selected_grasp (only before the hand)"
 
 
-def rss_growth(windows: list[dict]) -> float:
-    """The largest RSS growth of a node after the first window, relative to it."""
-    first = windows[0]["rss_mb"]
-    later = [w["rss_mb"] for w in windows[1:] if w["rss_mb"]]
+def shared_mb(pid: int) -> float:
+    """The shared memory in a process's RSS [MB] (``RssShmem``, Linux): mostly Fast DDS's
+    segments, its own and the pages it has read of its publishers'."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("RssShmem:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def growth(windows: list[dict], key: str) -> float:
+    """The largest growth of a node's memory ``key`` after the first window, relative to it."""
+    first = windows[0][key]
+    later = [w[key] for w in windows[1:] if w[key]]
     return max((r[n] / first[n] - 1.0 for r in later for n in first if n in r), default=0.0)
+
+
+def own_growth(windows: list[dict]) -> float:
+    """The growth that tells a leak: of RSS less shared memory. A node's RSS also holds the
+    pages it has read of each publisher's segment (64 MB each, config/fastdds_shm.xml). A
+    backlog makes the publisher hand out buffers at new places in its segment, so the reader's
+    RSS steps up by up to the segment's size, although the memory is the publisher's, bounded
+    and shared."""
+    return growth(windows, "own_mb")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -331,13 +362,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"{'window':>6s} {'sent':>6s} {'dropped':>7s} {'p50 ms':>7s} {'p99 ms':>7s} {'decided':>8s} "
-        f"{'stolen':>6s}  " + " ".join(f"{n[:12]:>12s}" for n in names) + "  (RSS MB)"
+        f"{'stolen':>6s}  " + " ".join(f"{n[:12]:>12s}" for n in names) + "  (RSS / own MB)"
     )
     for w in windows:
         print(
             f"{w['window']:>6d} {w['sent']:>6d} {w['dropped']:>7d} {w['p50_ms']:>7.1f} {w['p99_ms']:>7.1f} "
             f"{w['decided']:>3d}/{w['lifts']:<4d} {w['stolen']:>6.1%}  "
-            + " ".join(f"{w['rss_mb'].get(n, float('nan')):>12.0f}" for n in names)
+            + " ".join(
+                f"{w['rss_mb'].get(n, float('nan')):>6.0f} / {w['own_mb'].get(n, float('nan')):<3.0f}"
+                for n in names
+            )
         )
     cpu_names = list(windows[0]["cpu_ms"])
     print(
@@ -363,8 +397,9 @@ def main(argv: list[str] | None = None) -> int:
     lifts, decided = sum(w["lifts"] for w in windows), sum(w["decided"] for w in windows)
     sent, dropped = sum(w["sent"] for w in windows), sum(w["dropped"] for w in windows)
     print(
-        f"lifts decided {decided} of {lifts}; RSS growth after the first window {rss_growth(windows):+.1%} "
-        f"(target <= 5%); frames dropped {dropped} of {sent} ({dropped / max(sent, 1):.2%}, target 0)"
+        f"lifts decided {decided} of {lifts}; after the first window own memory grew "
+        f"{own_growth(windows):+.1%} (target <= 5%), RSS {growth(windows, 'rss_mb'):+.1%}; frames dropped "
+        f"{dropped} of {sent} ({dropped / max(sent, 1):.2%}, target 0)"
     )
     return 0
 
