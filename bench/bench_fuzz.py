@@ -59,6 +59,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "62")
 
 import rclpy  # noqa: E402
+from bench_graph import rss_kb  # noqa: E402 (after this benchmark's DDS env)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, WrenchStamped  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
@@ -833,19 +834,6 @@ class NodeStats:
 
     def fail(self, what: str) -> None:
         self.failures.append(f"{what} (last sent: {', '.join(self.last_kinds) or 'nothing'})")
-
-
-def rss_kb(pid: int, field: str = "VmRSS") -> int:
-    """A memory figure of /proc/<pid>/status [kB]: VmRSS, or its parts RssAnon (the process's own
-    memory), RssFile (mapped files: libraries) and RssShmem (shared memory: Fast DDS's segments,
-    its peers' included, resident once read)."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith(field + ":"):
-                return int(line.split()[1])
-    except OSError:
-        pass
-    return 0
 
 
 @dataclasses.dataclass

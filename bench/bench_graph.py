@@ -65,6 +65,19 @@ def cpu_seconds(procs: Processes) -> dict[str, float]:
         raise SystemExit(f"a node died: {procs.exited()}") from None
 
 
+def rss_kb(pid: int, field: str = "VmRSS") -> int:
+    """A memory figure of /proc/<pid>/status [kB]: VmRSS, or its parts RssAnon (the process's own
+    memory), RssFile (mapped files: libraries) and RssShmem (shared memory: Fast DDS's segments,
+    its peers' included, resident once read)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
 def steal_seconds() -> float:
     """CPU time the hypervisor gave other guests while this (virtual) machine wanted it, summed
     over its cores [s] (/proc/stat; 0 where there is none)."""

@@ -38,6 +38,7 @@ import rclpy  # noqa: E402
 from bench_graph import (  # noqa: E402 (sets DDS env)
     ROOT,
     cpu_seconds,
+    rss_kb,
     steal_seconds,
     wait_idle,
     wait_until,
@@ -144,9 +145,9 @@ class Streamer:
         try:
             return (
                 {n: psutil.Process(p.pid).memory_info().rss / 2**20 for n, p in self.procs.procs},
-                {n: shared_mb(p.pid) for n, p in self.procs.procs},
+                {n: rss_kb(p.pid, "RssShmem") / 1024 for n, p in self.procs.procs},
             )
-        except (psutil.NoSuchProcess, FileNotFoundError, ProcessLookupError):
+        except psutil.NoSuchProcess:
             raise SystemExit(f"a node died: {self.procs.exited()}") from None
 
     def close(self) -> None:
@@ -316,15 +317,6 @@ def _first_missing(outputs: dict[str, list[float]], since: float, until: float) 
         if not any(since <= t <= until for t in times):
             return topic
     return "selected_grasp (only before the hand)"
-
-
-def shared_mb(pid: int) -> float:
-    """The shared memory in a process's RSS [MB] (``RssShmem``, Linux): mostly Fast DDS's
-    segments, its own and the pages it has read of its publishers'."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("RssShmem:"):
-            return int(line.split()[1]) / 1024
-    return 0.0
 
 
 def growth(windows: list[dict], key: str) -> float:
