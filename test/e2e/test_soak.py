@@ -56,15 +56,17 @@ def test_a_backlog_after_the_first_window_is_no_growth(rclpy_context):
     assert own_growth(windows) <= 0.05, memory(windows)
 
 
+def window(*rss: float, shm: float = 80.0) -> dict:
+    """The figures of a window whose samples, one every 10 s, found a node at ``rss`` [MB],
+    ``shm`` of it shared."""
+    samples = [
+        Usage(10.0 * i, 300 * i, {"node": r}, {"node": shm}, {}, 0.0, (0, 0)) for i, r in enumerate(rss)
+    ]
+    return Usage.between(samples)
+
+
 def test_a_windows_rss_is_the_median_of_its_samples():
     """A sample that lands on a cloud in flight is no growth; memory that stays is."""
-
-    def window(*rss: float) -> dict:
-        samples = [
-            Usage(10.0 * i, 300 * i, {"node": r}, {"node": 80}, {}, 0.0, (0, 0)) for i, r in enumerate(rss)
-        ]
-        return Usage.between(samples)
-
     first = window(200, 201, 201, 201)
     assert first["rss_mb"] == {"node": 201} and first["own_mb"] == {"node": 121}
     assert own_growth([first, window(201, 201, 201, 212)]) == 0.0
@@ -73,15 +75,9 @@ def test_a_windows_rss_is_the_median_of_its_samples():
 
 def test_shared_memory_that_grows_is_no_own_growth():
     """Pages read of a publisher's segment raise RSS, not the node's own memory."""
-
-    def window(rss: float, shm: float) -> dict:
-        return Usage.between(
-            [Usage(10.0 * i, 300 * i, {"node": rss}, {"node": shm}, {}, 0.0, (0, 0)) for i in range(3)]
-        )
-
-    windows = [window(227, 84), window(253, 110)]
+    windows = [window(227, 227, 227, shm=84), window(253, 253, 253, shm=110)]
     assert growth(windows, "rss_mb") > 0.05 and own_growth(windows) == 0.0
-    assert own_growth([window(227, 84), window(253, 84)]) > 0.05
+    assert own_growth([window(227, 227, 227, shm=84), window(253, 253, 253, shm=84)]) > 0.05
 
 
 def memory(windows: list[dict]) -> list[str]:
