@@ -5,7 +5,7 @@ object is perpendicular to d (the direction from the human's side to the robot, 
 turned by up to +-30 deg, 1.0-2.5 m away, 1.1-1.6 m high, looking at the footprint centre at
 60-90 % of the object's height. A view fits when the object's bounding box lies in the VGA image
 and no corner is nearer than ``MIN_DEPTH`` (``view_fits``), and the camera sees the human's hand
-(``grasp_visible``: no part, e.g. a chair's backrest, hides it).
+and the edge it holds (``grasp_visible``: no part, e.g. a chair's backrest, hides them).
 """
 
 from __future__ import annotations
@@ -22,6 +22,10 @@ if TYPE_CHECKING:  # population imports this module
 
 VGA = KinectModel()  # fx = fy = 525, 640 x 480: the image every view must fit in
 MIN_DEPTH = 0.6  # [m] nearest allowed bounding-box corner (the Kinect sees from 0.5 m)
+# Where the held edge must be seen: on the held face this far in from the edge (a voxel of the
+# chain's default grid, the least it resolves), this far above it (clear of the face itself).
+EDGE_INSIDE = 0.01
+EDGE_ABOVE = 0.003
 
 
 def camera_pose(d: SceneDraw, parts: tuple[Part, ...], normal: np.ndarray) -> np.ndarray:
@@ -59,12 +63,21 @@ def view_fits(world_T_camera: np.ndarray, corners: np.ndarray, model: KinectMode
 def grasp_visible(
     world_T_camera: np.ndarray, point: np.ndarray, normal: np.ndarray, parts: tuple[Part, ...]
 ) -> bool:
-    """Whether the camera sees the human's hand at ``point``: the segment from the camera to the
-    point 2 cm out along the grasped side's normal and 2 cm up crosses no part (a chair's
-    backrest hides its seat's far edge)."""
-    eye = world_T_camera[:3, 3]
-    hand = np.asarray(point, float) + 0.02 * np.asarray(normal, float) + np.array([0.0, 0.0, 0.02])
-    ray = hand - eye
+    """Whether the camera sees the human's hand at ``point`` and the edge it holds: the segments
+    from the camera to the point 2 cm out along the grasped side's normal and 2 cm up (the hand),
+    and to the held face ``EDGE_INSIDE`` in from the edge (the edge: the issue's "any edge the
+    camera can see"), cross no part. A chair's backrest hides its seat's far edge; seen from
+    behind and above the backrest, the seat's side edges too, while the hand beside them shows."""
+    point, normal = np.asarray(point, float), np.asarray(normal, float)
+    up = np.array([0.0, 0.0, 1.0])
+    hand = point + 0.02 * normal + 0.02 * up
+    edge = point - EDGE_INSIDE * normal + EDGE_ABOVE * up
+    return all(_unobstructed(world_T_camera[:3, 3], target, parts) for target in (hand, edge))
+
+
+def _unobstructed(eye: np.ndarray, target: np.ndarray, parts: tuple[Part, ...]) -> bool:
+    """Whether the segment from ``eye`` to ``target`` crosses no triangle of the parts."""
+    ray = target - eye
     for part in parts:  # Moller-Trumbore against every triangle of the part at once
         vertices, tris = part.mesh()
         v0, e1, e2 = vertices[tris[:, 0]], *(vertices[tris[:, k]] - vertices[tris[:, 0]] for k in (1, 2))

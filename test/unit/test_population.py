@@ -191,7 +191,7 @@ def test_human_side_faces_across_the_camera_and_grasp_is_on_a_top_edge():
         )
 
 
-def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
+def test_the_camera_sees_every_drawn_hand_and_its_edge_and_a_backrest_hides_them():
     for scene in SCENES:
         assert views.grasp_visible(scene.world_T_camera, scene.grasp_point, scene.grasp_normal, scene.parts)
     d = DRAWS[first_seed("chair")]
@@ -211,6 +211,20 @@ def test_the_camera_sees_every_drawn_hand_and_a_backrest_hides_one():
     front[:3, 3] = [*(seat.center[:2] - 1.5 * toward_back), 0.7]
     assert not views.grasp_visible(behind, edge, out, parts)
     assert views.grasp_visible(front, edge, out, parts)
+    # higher behind the backrest, the hand 2 cm above and beyond the edge comes into view before
+    # the seat at the edge does: a hand on an edge the camera cannot see is no view
+    eyes = [np.array([*(seat.center[:2] + 1.5 * toward_back), h]) for h in np.linspace(0.7, 4.0, 331)]
+    hand = edge + 0.02 * out + [0.0, 0.0, 0.02]
+    seat_at_edge = edge - views.EDGE_INSIDE * out + [0.0, 0.0, views.EDGE_ABOVE]
+    seen = views._unobstructed
+    only_hand = [e for e in eyes if seen(e, hand, parts) and not seen(e, seat_at_edge, parts)]
+    assert only_hand
+    for eye in only_hand:
+        pose = np.eye(4)
+        pose[:3, 3] = eye
+        assert not views.grasp_visible(pose, edge, out, parts)
+    pose[:3, 3] = eyes[-1]
+    assert views.grasp_visible(pose, edge, out, parts)
 
 
 def test_hand_defaults_reproduce_the_recorded_approach():
