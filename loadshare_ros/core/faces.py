@@ -49,6 +49,10 @@ MAX_GRID_CELLS = 1 << 24
 _MIN_RADIUS = 0.5  # [m] a patch whose quadric bends tighter than this radius is curved
 _FIT_POINTS = 800
 _TRIM = 0.005  # fraction of a face's points beyond each side of its rectangle
+# A face this far from level (its normal at least 60 deg from the support's) has its sides along
+# and across the support's up projected into it: an object standing on the support has upright
+# sides, while the calipers tilt a side seen in part (a bench's end slab by 23 deg).
+_UPRIGHT_MIN = np.sin(np.radians(60.0))
 _LAYER_COS = np.cos(np.radians(10.0))  # faces this parallel...
 _LAYER_OFFSET = 3.0  # ...and within this many plane_distance of each other may be layers of one
 _EYE3 = np.eye(3)  # the constants of the small per-face helpers, built once: they cost as much
@@ -498,13 +502,17 @@ def _face(
         hull = hull[ConvexHull(hull).vertices]  # orientation only: the extent comes from all points
     except QhullError:
         return None, "degenerate"
-    axes2, lengths, mid = min_area_rectangle(hull)
+    axes2 = _upright_axes(basis, support)
+    if axes2 is None:
+        axes2, _, _ = min_area_rectangle(hull)
     # The calipers give the orientation; the extent along it is taken without the outermost
     # 0.5 % of the points per side, which sensor noise pushes out beyond the true edges.
     r = np.sort(axes2 @ ruv, axis=1)
     k = int(_TRIM * (r.shape[1] - 1))
     lo_r, hi_r = r[:, k], r[:, r.shape[1] - 1 - k]
     lengths, mid = hi_r - lo_r, ((lo_r + hi_r) / 2) @ axes2
+    if lengths[1] > lengths[0]:  # the longer side first
+        axes2, lengths = axes2[::-1].copy(), lengths[::-1].copy()
     if lengths[1] < 1e-6:
         return None, "degenerate"
     fill = _fill(ruv, mid, axes2, lengths, cell)
@@ -524,6 +532,19 @@ def _face(
     if np.dot(cross(axes[0], axes[1]), normal) < 0:
         axes[1] = -axes[1]
     return Face(face_centre, normal, axes, lengths, fill, 3 * float(np.sqrt(h @ h / len(h))), region), ""
+
+
+def _upright_axes(basis: np.ndarray, support) -> np.ndarray | None:
+    """(2, 2) in-plane sides of a plane with in-plane axes ``basis`` (2, 3), along and across the
+    support's up projected into it, when the plane is at least 60 deg from level; else None."""
+    if support is None:
+        return None
+    up = basis @ np.asarray(support[1], dtype=float)
+    norm = float(np.linalg.norm(up))
+    if norm < _UPRIGHT_MIN:
+        return None
+    up /= norm
+    return np.array([up, [-up[1], up[0]]])
 
 
 def _sag(uv: np.ndarray, h: np.ndarray) -> float:

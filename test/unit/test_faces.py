@@ -172,6 +172,29 @@ def test_chair_seat_and_backrest():
     assert found == {"seat": True, "back": True}
 
 
+def test_an_upright_face_seen_in_part_has_upright_sides():
+    """A slab's side seen in part: its points fill a parallelogram, the upper border cut at 20 deg
+    (what hides it runs at a slant). The calipers take the slanted border as a side (a bench's
+    end slab was set 23 deg off, its edges' candidates up to 4.7 cm off it); standing on the
+    support, the face's sides are along and across up, spanning the points."""
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 0.35, 6000)
+    z = 0.2 + np.tan(np.radians(20.0)) * x + rng.uniform(0.0, 0.30, 6000)
+    y = 1.5 + rng.normal(0.0, 0.002, 6000)  # the face at y = 1.5, seen from the origin
+    pts = np.column_stack([x, y, z]).astype(np.float32)
+    floor = (np.zeros(3), np.array([0.0, 0.0, 1.0]))
+
+    (face,) = fit_faces(pts, support=floor).faces
+    up = np.abs(face.axes @ floor[1])
+    assert up.max() > np.cos(np.radians(0.5))  # one side upright within half a degree
+    # spanning the points, but for the 0.5 % trimmed off each side (the corners hold few here)
+    tall = 0.30 + 0.35 * np.tan(np.radians(20.0))
+    np.testing.assert_allclose(sorted(face.lengths), [0.35, tall], atol=0.04)
+
+    (calipers,) = fit_faces(pts).faces  # no support: nothing says which way is up
+    assert np.degrees(np.arccos(np.abs(calipers.axes @ floor[1]).max())) > 15.0
+
+
 def test_sphere_has_no_face():
     rng = np.random.default_rng(0)
     d = rng.normal(size=(20000, 3))

@@ -386,18 +386,20 @@ def test_a_tops_hidden_edges_lie_at_its_own_border(seed, kind):
 
 
 @pytest.mark.parametrize(("seed", "kind"), [(93, "crate"), (82, "chair")])
-def test_an_edge_with_nothing_under_the_fingers_gets_no_candidates(seed, kind):
-    """Edges whose strip holds no points under the fingers (a crate's rim over its handle
-    hole, a chair's edge where its rectangle reaches past the seat): the hand would close on
-    nothing. Without the ``no_surface`` check, 2 of the crate's 10 candidates sat 3.8 and 6.3 cm
-    off it, and 14 of the chair's 97 up to 5.2 cm off."""
+def test_no_candidate_closes_on_nothing_past_a_face_seen_in_part(seed, kind):
+    """Faces seen in part whose rectangles reached past the object (a crate's rim over its
+    handle hole, a chair's edge past its seat): 2 of the crate's 10 candidates sat 3.8 and
+    6.3 cm off, and 14 of the chair's 97 up to 5.2 cm off, until the ``no_surface`` check
+    rejected them. Since upright faces have upright sides (``faces._upright_axes``) these
+    rectangles stay on the object and the check rejects none here; it is tested on a face of
+    its own (``test_a_candidate_where_the_face_has_no_points_closes_on_nothing``)."""
     from loadshare_ros.sim.offline import surface_distance
     from loadshare_ros.sim.sequence import ground_truth
 
     _, scene, model, _, _, result = population_plan(seed, kind)
-    assert result.rejected_candidates["no_surface"] >= 5 and len(result) > 0
+    assert len(result) >= 5
     off = surface_distance(ground_truth(scene, model, seed), result.positions)
-    assert np.all(off < 0.015), np.round(off, 3)
+    assert np.all(off < 0.01), np.round(off, 3)
 
 
 @pytest.mark.parametrize(
