@@ -28,6 +28,10 @@ ROUND_COVER = 0.6  # share of them on the circle (within 3 ROUND_RESIDUAL) for a
 ROUND_REFITS = 3  # fits, each to the last one's inliers
 TOP_COSINE = np.cos(np.radians(30.0))  # a face whose normal is within 30 deg of up looks up
 UNSEEN_FILL = 0.9  # a guessed edge needs the face's points along nearly all of its border
+# An edge may turn this much [rad] from its face's border: the calipers set a long top's sides
+# up to a degree off (1 cm at the end of a 1.4 m bench), and its edge's own points show where.
+MAX_TURN = np.radians(3.0)
+TURN_ERRORS = 3.0  # ...when the turn stands out of its fit's noise by this many standard errors
 
 
 def same_place(f: Face, g: Face, distance: float, angle: float = 30.0) -> bool:
@@ -288,54 +292,80 @@ def _edge(border: Border, thin: float, config: PrePlannerConfig) -> Face | None:
         return None
     # deeper points (a flush leg) stay obstacles; the face's own points at the border do not
     within = depth[band] <= thickness + d
-    out = beyond[band[within & below]]
-    if border.seen is not None and np.count_nonzero(band[within & below] >= border.seen) > len(out) / 2:
+    mine = within & below
+    slots, out = slot[mine], beyond[band[mine]]
+    if border.seen is not None and np.count_nonzero(band[mine] >= border.seen) > len(out) / 2:
         own = _outermost(border, ~below & (band < border.seen))
-        if len(own) >= 3:
-            out = own
-    level = float(np.median(out))
-    return _thin_face(border, band[within], level, thickness, fill, _reach(out, level))
+        if len(own[0]) >= 3:
+            slots, out = own
+    return _thin_face(border, band[within], _level(border, slots, out), thickness, fill)
 
 
 def _unseen_edge(border: Border, thickness: float) -> Face | None:
     """The thin face, ``thickness`` thick, on a border with the face's points and nothing
     behind them: at the median over the slots of the face's outermost point in each."""
-    outermost = _outermost(border, np.ones(len(border.band), dtype=bool))
+    slots, outermost = _outermost(border, np.ones(len(border.band), dtype=bool))
     fill = len(outermost) / border.slot_count()
     if len(outermost) < 3 or fill < UNSEEN_FILL:
         return None
-    level = float(np.median(outermost))
-    return _thin_face(border, border.band, level, thickness, fill, _reach(outermost, level))
+    return _thin_face(border, border.band, _level(border, slots, outermost), thickness, fill)
 
 
-def _outermost(border: Border, mask: np.ndarray) -> np.ndarray:
+def _outermost(border: Border, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per slot, the ``beyond`` [m] of the outermost of the band's points that ``mask`` (over
-    the band) selects; slots without one are left out."""
+    the band) selects: (the slots that have one, those values)."""
     band, slot = border.band[mask], border.slot[mask]
     if not len(band):
-        return np.zeros(0)
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
     order = np.lexsort((-border.beyond[band], slot))  # per slot, the outermost point first
     first = np.r_[True, slot[order][1:] != slot[order][:-1]]
-    return border.beyond[band[order[first]]]
+    return slot[order[first]], border.beyond[band[order[first]]]
 
 
-def _reach(levels: np.ndarray, level: float) -> float:
-    """An edge's ``Face.reach``: 3 RMS of its slots' levels about their median, as a fitted
-    face's is 3 RMS of its points' distances to its plane."""
-    return 3 * float(np.sqrt(np.mean((levels - level) ** 2)))
+class Level(NamedTuple):
+    """Where an edge's outer side lies: ``offset`` [m] beyond its border's midpoint, turning
+    ``slope`` [m/m] further out per metre along the border, and its ``reach`` (``Face.reach``:
+    3 RMS of the levels about that line, as a fitted face's is of its points' distances)."""
+
+    offset: float
+    slope: float
+    reach: float
 
 
-def _thin_face(
-    border: Border, region: np.ndarray, level: float, thickness: float, fill: float, reach: float
-) -> Face:
-    """The Face of a thin edge whose outer side lies ``level`` beyond the border."""
-    face, normal, along, length = border.face, border.normal, border.along, border.length
+def _level(border: Border, slot: np.ndarray, beyond: np.ndarray) -> Level:
+    """The line of an edge's levels ``beyond`` [m] (one per point or per slot, in ``slot``): its
+    slope fitted to the slots' medians, its offset the median of the levels less the slope's
+    part. No slope unless it is at least three standard errors (``TURN_ERRORS``) and at most
+    ``MAX_TURN``, fitted on at least four slots: a border along the edge has none."""
+    slots, inverse = np.unique(slot, return_inverse=True)
+    along = (slots + 0.5) * SLOT - border.length / 2  # the slots' centres from the border's midpoint
+    slope = 0.0
+    if len(slots) >= 4:
+        medians = np.array([np.median(beyond[inverse == k]) for k in range(len(slots))])  # a slot each
+        (fit, _), residual = np.polyfit(along, medians, 1, full=True)[:2]
+        spread = np.sum((along - along.mean()) ** 2)
+        error = np.sqrt(float(residual[0]) / (len(along) - 2) / spread) if len(residual) else 0.0
+        if TURN_ERRORS * error < abs(fit) <= np.tan(MAX_TURN):
+            slope = float(fit)
+    rest = beyond - slope * along[inverse]
+    offset = float(np.median(rest))
+    return Level(offset, slope, 3 * float(np.sqrt(np.mean((rest - offset) ** 2))))
+
+
+def _thin_face(border: Border, region: np.ndarray, level: Level, thickness: float, fill: float) -> Face:
+    """The Face of a thin edge whose outer side lies along ``level`` beyond the border."""
+    face, along, normal, length = border.face, border.along, border.normal, border.length
+    if level.slope:
+        along = along + level.slope * normal
+        along = along / np.linalg.norm(along)
+        normal = cross(along, face.normal)
+        normal = normal if normal @ border.normal > 0 else -normal
     axes = np.vstack([along, cross(normal, along)])
     lengths = np.array([length, thickness])
     if lengths[1] > lengths[0]:
         axes, lengths = np.vstack([axes[1], -axes[0]]), lengths[::-1]
-    side = border.point + normal * level
-    return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, reach, region)
+    side = border.point + border.normal * level.offset
+    return Face(side - face.normal * thickness / 2, normal, axes, lengths, fill, level.reach, region)
 
 
 def _attached_depth(slot: np.ndarray, depth: np.ndarray, gap: float) -> np.ndarray:

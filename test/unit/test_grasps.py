@@ -456,6 +456,37 @@ def test_a_top_seen_from_above_gets_edges_on_the_borders_it_hides():
     assert [tuple(np.round(e.normal, 3)) for e in edge_faces(face, loc, [], 0.04, seen_only, UP)] == seen
 
 
+def test_an_edge_follows_its_own_points_where_the_top_is_set_askew():
+    """The calipers set a long top's rectangle up to a degree off its sides (bench 388: 0.9 deg,
+    its seat's edges 1.0-1.4 cm off at the ends). The edge read along a border turns to the line
+    of its own points behind it; where they show no turn, it keeps the border's direction."""
+    from loadshare_ros.core.edge_faces import edge_faces
+
+    rng = np.random.default_rng(5)
+    turn = np.radians(1.0)
+    c, s = np.cos(turn), np.sin(turn)
+    askew = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # the true top, turned 1 deg
+    top = np.column_stack([rng.uniform(-0.7, 0.7, 20000), rng.uniform(-0.2, 0.2, 20000), np.zeros(20000)])
+    side = np.column_stack([rng.uniform(-0.7, 0.7, 2000), np.full(2000, -0.2), -rng.uniform(0, 0.025, 2000)])
+    side[:, 1] += rng.normal(0.0, 0.003, 2000)  # the depth noise across the side
+    pts = (np.vstack([top, side]) @ askew.T).T
+    face = flat_face([1.4, 0.4], 20000)  # the rectangle as the calipers set it: along x and y
+    edges = edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG, UP)
+    (edge,) = [e for e in edges if e.normal[1] < -0.9]
+    true_normal = askew @ [0.0, -1.0, 0.0]
+    assert np.degrees(np.arccos(edge.normal @ true_normal)) < 0.2
+    outer = edge.centre + UP * edge.lengths.min() / 2  # the side's line at the top's level
+    for end in (-0.7, 0.7):
+        point = outer + end * edge.axes[np.argmax(edge.lengths)]
+        assert abs((point - askew @ [0.0, -0.2, 0.0]) @ true_normal) < 0.003, end  # on the true side
+
+    square = flat_face([1.4, 0.4], 20000)  # the same points unturned: the border's own direction
+    pts = np.vstack([top, side]).T
+    edges = edge_faces(square, square.local_rows(pts), [], 0.04, CONFIG, UP)
+    (edge,) = [e for e in edges if e.normal[1] < -0.9]
+    np.testing.assert_array_equal(edge.normal, [0.0, -1.0, 0.0])
+
+
 def test_a_round_border_is_told_from_a_rectangle():
     from loadshare_ros.core.edge_faces import round_border
 
