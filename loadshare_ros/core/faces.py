@@ -499,14 +499,15 @@ def _face(
     region, ruv = band[inside], buv.compress(inside, axis=1)
     try:
         hull = ruv[:, :: max(1, ruv.shape[1] // _FIT_POINTS)].T
-        hull = hull[ConvexHull(hull).vertices]  # orientation only: the extent comes from all points
+        hull = hull[ConvexHull(hull).vertices]  # the calipers' orientation: the extent comes from all points
     except QhullError:
         return None, "degenerate"
     axes2 = _upright_axes(basis, support)
     if axes2 is None:
         axes2, _, _ = min_area_rectangle(hull)
-    # The calipers give the orientation; the extent along it is taken without the outermost
-    # 0.5 % of the points per side, which sensor noise pushes out beyond the true edges.
+    # Up (an upright face) or the calipers give the orientation; the extent along it is taken
+    # without the outermost 0.5 % of the points per side, which sensor noise pushes out beyond
+    # the true edges.
     r = np.sort(axes2 @ ruv, axis=1)
     k = int(_TRIM * (r.shape[1] - 1))
     lo_r, hi_r = r[:, k], r[:, r.shape[1] - 1 - k]

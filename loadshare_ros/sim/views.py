@@ -65,9 +65,9 @@ def grasp_visible(
 ) -> bool:
     """Whether the camera sees the human's hand at ``point`` and the edge it holds: the segments
     from the camera to the point 2 cm out along the grasped side's normal and 2 cm up (the hand),
-    and to the held face ``EDGE_INSIDE`` in from the edge (the edge: the issue's "any edge the
-    camera can see"), cross no part. A chair's backrest hides its seat's far edge; seen from
-    behind and above the backrest, the seat's side edges too, while the hand beside them shows."""
+    and to the held face ``EDGE_INSIDE`` in from the edge (the human holds an edge the camera can
+    see), cross no part. A chair's backrest hides its seat's far edge; seen from behind and above
+    the backrest, the seat's side edges too, while the hand beside them shows."""
     point, normal = np.asarray(point, float), np.asarray(normal, float)
     up = np.array([0.0, 0.0, 1.0])
     hand = point + 0.02 * normal + 0.02 * up
