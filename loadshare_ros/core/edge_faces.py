@@ -341,7 +341,11 @@ def _level(border: Border, slot: np.ndarray, beyond: np.ndarray) -> Level:
     along = (slots + 0.5) * SLOT - border.length / 2  # the slots' centres from the border's midpoint
     slope = 0.0
     if len(slots) >= 4:
-        medians = np.array([np.median(beyond[inverse == k]) for k in range(len(slots))])  # a slot each
+        order = np.lexsort((beyond, inverse))  # each slot's levels in turn, in order
+        count = np.bincount(inverse)
+        first = np.cumsum(count) - count
+        ranked = beyond[order]
+        medians = (ranked[first + (count - 1) // 2] + ranked[first + count // 2]) / 2
         (fit, _), residual = np.polyfit(along, medians, 1, full=True)[:2]
         spread = np.sum((along - along.mean()) ** 2)
         error = np.sqrt(float(residual[0]) / (len(along) - 2) / spread) if len(residual) else 0.0
