@@ -480,9 +480,8 @@ def test_an_edge_follows_its_own_points_where_the_top_is_set_askew():
         point = outer + end * edge.axes[np.argmax(edge.lengths)]
         assert abs((point - askew @ [0.0, -0.2, 0.0]) @ true_normal) < 0.003, end  # on the true side
 
-    square = flat_face([1.4, 0.4], 20000)  # the same points unturned: the border's own direction
-    pts = np.vstack([top, side]).T
-    edges = edge_faces(square, square.local_rows(pts), [], 0.04, CONFIG, UP)
+    pts = np.vstack([top, side]).T  # the same points unturned: the border's own direction
+    edges = edge_faces(face, face.local_rows(pts), [], 0.04, CONFIG, UP)
     (edge,) = [e for e in edges if e.normal[1] < -0.9]
     np.testing.assert_array_equal(edge.normal, [0.0, -1.0, 0.0])
 
